@@ -1,0 +1,1 @@
+"""Sensor components: object generators that turn raw sensor data into detected objects."""

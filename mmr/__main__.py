@@ -1,0 +1,5 @@
+import sys
+
+from mmr.cli import main
+
+sys.exit(main())
