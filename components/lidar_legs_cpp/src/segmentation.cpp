@@ -26,28 +26,53 @@ std::vector<Point> scan_to_points(const Scan& scan) {
 }
 
 std::vector<Segment> jump_distance_segments(const std::vector<Point>& points,
-                                            const SegmentationParams& params) {
+                                            const SegmentationParams& params, bool circular) {
   if (!(params.jump_distance > 0.0)) {
     throw std::invalid_argument("segmentation: jump_distance must be > 0");
   }
-  std::vector<Segment> segments;
-  Segment current;
-  const auto close_current = [&]() {
-    if (current.points.size() >= params.min_points) segments.push_back(std::move(current));
-    current = Segment{};
-  };
   const double jump_sq = params.jump_distance * params.jump_distance;
+  const auto far_apart = [jump_sq](const Point& a, const Point& b) {
+    const double dx = a.x - b.x;
+    const double dy = a.y - b.y;
+    return dx * dx + dy * dy > jump_sq;
+  };
+  // Runs of consecutive close points, before the minimum-size filter (so that a small piece on either
+  // side of a full circle's seam is joined before it is judged).
+  std::vector<Segment> runs;
   for (const Point& p : points) {
-    if (!current.points.empty()) {
-      const Point& last = current.points.back();
-      const double dx = p.x - last.x;
-      const double dy = p.y - last.y;
-      if (dx * dx + dy * dy > jump_sq) close_current();
-    }
-    current.points.push_back(p);
+    if (runs.empty() || far_apart(runs.back().points.back(), p)) runs.emplace_back();
+    runs.back().points.push_back(p);
   }
-  close_current();
+  if (circular && runs.size() > 1 && !far_apart(runs.back().points.back(), runs.front().points.front())) {
+    Segment& last = runs.back();
+    last.points.insert(last.points.end(), runs.front().points.begin(), runs.front().points.end());
+    runs.front() = std::move(last);
+    runs.pop_back();
+  }
+  const auto dist = [](const Point& a, const Point& b) { return std::hypot(a.x - b.x, a.y - b.y); };
+  const std::size_t n = runs.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    const bool has_prev = i > 0 || (circular && n > 1);
+    const bool has_next = i + 1 < n || (circular && n > 1);
+    if (has_prev) runs[i].gap_before = dist(runs[(i + n - 1) % n].points.back(), runs[i].points.front());
+    if (has_next) runs[i].gap_after = dist(runs[i].points.back(), runs[(i + 1) % n].points.front());
+  }
+  std::vector<Segment> segments;
+  segments.reserve(runs.size());
+  for (Segment& r : runs) {
+    if (r.points.size() >= params.min_points) segments.push_back(std::move(r));
+  }
   return segments;
+}
+
+bool scan_is_full_circle(const Scan& scan) {
+  const double inc = std::fabs(scan.angle_increment);
+  const double span = static_cast<double>(scan.ranges.size()) * inc;
+  return inc > 0.0 && std::fabs(span - 2.0 * M_PI) <= 0.5 * inc;
+}
+
+std::vector<Segment> segment_scan(const Scan& scan, const SegmentationParams& params) {
+  return jump_distance_segments(scan_to_points(scan), params, scan_is_full_circle(scan));
 }
 
 }  // namespace lidar_legs

@@ -75,3 +75,68 @@ TEST(JumpDistance, EmptyScanGivesNoSegment) {
   Scan s = flat_scan(10, std::numeric_limits<float>::quiet_NaN());
   EXPECT_TRUE(jump_distance_segments(scan_to_points(s)).empty());
 }
+
+TEST(JumpDistance, SinglePointsBetweenGapsAreDropped) {
+  // Every other beam invalid at 5 m (1 degree beams: 8.7 cm apart, 17 cm across a hole): isolated points.
+  Scan s = flat_scan(41, 5.0f);
+  for (std::size_t i = 0; i < s.ranges.size(); i += 2) s.ranges[i] = std::numeric_limits<float>::quiet_NaN();
+  SegmentationParams p;
+  EXPECT_TRUE(jump_distance_segments(scan_to_points(s), p).empty());
+  p.min_points = 1;
+  EXPECT_EQ(jump_distance_segments(scan_to_points(s), p).size(), 20u);
+}
+
+TEST(JumpDistance, GapsGiveNeighbourDistances) {
+  Scan s = flat_scan(181, 1.0f);
+  for (std::size_t i = 50; i < 60; ++i) s.ranges[i] = 0.5f;
+  const auto segs = segment_scan(s);
+  ASSERT_EQ(segs.size(), 3u);
+  EXPECT_LT(segs[0].gap_before, 0.0);  // the edge of the field of view: no neighbour
+  EXPECT_NEAR(segs[0].gap_after, 0.5, 0.02);
+  EXPECT_NEAR(segs[1].gap_before, 0.5, 0.02);
+  EXPECT_NEAR(segs[1].gap_after, 0.5, 0.02);
+  EXPECT_LT(segs[2].gap_after, 0.0);
+}
+
+TEST(JumpDistance, FieldOfViewEdgesAreNotNeighboursBelowAFullTurn) {
+  // 270 degrees: the first and last beams are 90 degrees apart, never one segment.
+  Scan s;
+  s.ranges.assign(271, 1.0f);
+  s.angle_min = -3.0 * M_PI / 4.0;
+  s.angle_increment = M_PI / 180.0;
+  s.range_min = 0.05;
+  s.range_max = 10.0;
+  EXPECT_FALSE(scan_is_full_circle(s));
+  EXPECT_EQ(segment_scan(s).size(), 1u);
+  EXPECT_LT(segment_scan(s)[0].gap_before, 0.0);
+}
+
+TEST(JumpDistance, FullTurnWrapsAtTheSeam) {
+  // 360 one-degree beams on a 1 m circle; an object on beams 355..359 and 0..4 straddles the seam.
+  Scan s;
+  s.ranges.assign(360, 1.0f);
+  s.angle_min = -M_PI;
+  s.angle_increment = M_PI / 180.0;
+  s.range_min = 0.05;
+  s.range_max = 10.0;
+  ASSERT_TRUE(scan_is_full_circle(s));
+  for (std::size_t i = 0; i < 5; ++i) s.ranges[i] = 0.5f;
+  for (std::size_t i = 355; i < 360; ++i) s.ranges[i] = 0.5f;
+  const auto segs = segment_scan(s);
+  ASSERT_EQ(segs.size(), 2u);
+  // the straddling object is one segment of 10 points in angular order: 355..359 then 0..4
+  const Segment& obj = segs[0];
+  ASSERT_EQ(obj.points.size(), 10u);
+  EXPECT_EQ(obj.points.front().beam, 355u);
+  EXPECT_EQ(obj.points.back().beam, 4u);
+  EXPECT_EQ(segs[1].points.size(), 350u);
+  EXPECT_NEAR(obj.gap_before, 0.5, 0.02);
+  EXPECT_NEAR(obj.gap_after, 0.5, 0.02);
+  // a plain wall all around is one closed segment
+  s.ranges.assign(360, 1.0f);
+  EXPECT_EQ(segment_scan(s).size(), 1u);
+  // without the wrap the same object is two pieces of 5 points
+  for (std::size_t i = 0; i < 5; ++i) s.ranges[i] = 0.5f;
+  for (std::size_t i = 355; i < 360; ++i) s.ranges[i] = 0.5f;
+  EXPECT_EQ(jump_distance_segments(scan_to_points(s), {}, false).size(), 3u);
+}

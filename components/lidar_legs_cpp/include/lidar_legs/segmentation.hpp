@@ -45,13 +45,29 @@ struct SegmentationParams {
 // A segment: consecutive valid points of one scan, in beam order.
 struct Segment {
   std::vector<Point> points;
+  // Distances (metres) from the first point to the valid point before it and from the last point to
+  // the valid point after it, whatever segment those belong to (also one dropped for being small);
+  // negative when there is no such point (the edge of a scan with a field of view below 360 degrees,
+  // or nothing else valid in the scan). They are the jump-distance features of Arras et al.
+  double gap_before = -1.0;
+  double gap_after = -1.0;
 };
 
 // Splits the valid points of a scan into segments at every jump larger than params.jump_distance.
 // Invalid readings between two valid ones do not split by themselves; the distance between the valid
-// points on either side decides. The scan is not treated as circular: the first and last beams of a
-// scan with a field of view below 360 degrees are not neighbours.
+// points on either side decides. With `circular` false (the default) the first and last points are not
+// neighbours, as for any scanner whose field of view is below 360 degrees. With `circular` true (a full
+// turn, see scan_is_full_circle) the last and first points are neighbours too: a segment that straddles
+// the seam comes out as one segment, starting at the seam's far side (so its points stay in angular
+// order).
 std::vector<Segment> jump_distance_segments(const std::vector<Point>& points,
-                                            const SegmentationParams& params = {});
+                                            const SegmentationParams& params = {}, bool circular = false);
+
+// True when the scan's beams cover a full turn (n * |angle_increment| within half a beam of 2 pi), so
+// that its last beam is the first beam's neighbour.
+bool scan_is_full_circle(const Scan& scan);
+
+// scan_to_points then jump_distance_segments, circular when the scan covers a full turn.
+std::vector<Segment> segment_scan(const Scan& scan, const SegmentationParams& params = {});
 
 }  // namespace lidar_legs

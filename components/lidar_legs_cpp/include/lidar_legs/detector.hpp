@@ -1,0 +1,46 @@
+// The whole per-scan pipeline: segmentation, features, classification, persons.
+#pragma once
+
+#include <vector>
+
+#include "lidar_legs/classifier.hpp"
+#include "lidar_legs/features.hpp"
+#include "lidar_legs/persons.hpp"
+#include "lidar_legs/segmentation.hpp"
+
+namespace lidar_legs {
+
+struct DetectorParams {
+  SegmentationParams segmentation;
+  // A segment is a leg when the classifier's margin exceeds this. 0 is the boosted vote's own decision
+  // boundary; raise it to trade recall for precision.
+  double margin_threshold = 0.0;
+  // Legs farther than this from the sensor (metres) are ignored: beyond it a leg is 2-3 points and
+  // the training data had none. 0 = no limit.
+  double max_leg_distance = 0.0;
+  // Pose of a leg: the median of its points when true (robust to a stray point from the background
+  // at the segment's edge), the centroid otherwise.
+  bool use_median = false;
+  PersonParams persons;
+};
+
+struct Detection {
+  std::size_t segments = 0;  // segments in the scan
+  std::vector<Leg> legs;
+  std::vector<Person> persons;
+};
+
+class Detector {
+ public:
+  Detector(LegClassifier classifier, DetectorParams params);
+  // Throws std::invalid_argument for a scan with unusable geometry (see scan_to_points).
+  Detection detect(const Scan& scan) const;
+  const DetectorParams& params() const { return params_; }
+  const LegClassifier& classifier() const { return classifier_; }
+
+ private:
+  LegClassifier classifier_;
+  DetectorParams params_;
+};
+
+}  // namespace lidar_legs

@@ -1,0 +1,70 @@
+// Geometric features of a laser segment, for telling legs from everything else.
+//
+// After K. O. Arras, O. Martinez Mozos, W. Burgard, "Using Boosted Features for the Detection of People
+// in 2D Range Data", ICRA 2007, and A. Leigh et al.'s leg_tracker (ICRA 2015): each feature is cheap,
+// weak on its own, and AdaBoost picks and weights them. They are invariant to the segment's bearing, so
+// a leg seen at the left edge of the scan looks like one seen straight ahead.
+//
+// The features are fixed: a trained model is only valid for the exact list below (kFeatureNames, which
+// the model file records and the loader checks), so nothing here is a run-time parameter.
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <string>
+#include <vector>
+
+#include "lidar_legs/segmentation.hpp"
+
+namespace lidar_legs {
+
+// Order of the entries of a FeatureVector.
+enum Feature : std::size_t {
+  kNumPoints = 0,         // number of points
+  kStdDev,                // sqrt(sum |p - mean|^2 / (n - 1)), metres
+  kMeanDevFromMedian,     // mean |p - median|, the median taken per coordinate, metres
+  kJumpBefore,            // Segment::gap_before, metres (kFarJump when there is no point before)
+  kJumpAfter,             // Segment::gap_after, metres (kFarJump when there is no point after)
+  kWidth,                 // |last - first|, metres
+  kLinearity,             // 1 - l_min / l_max of the points' scatter matrix: 1 on a line, 0 on a blob
+  kLineResidual,          // sum of squared orthogonal distances to the total-least-squares line, m^2
+  kCircularity,           // sum of squared radial residuals to the fitted circle, m^2 (0 on a circle)
+  kCircleRadius,          // radius of the least-squares circle (Kasa fit), metres, at most kMaxRadius
+  kBoundaryLength,        // sum of distances between consecutive points, metres
+  kBoundaryRegularity,    // standard deviation of those distances, metres
+  kMeanCurvature,         // mean Menger curvature 4 A / (a b c) over consecutive triples, 1/metres
+  kMeanAngularDifference, // mean turning angle between consecutive chords, radians; > 0 when the
+                          // boundary bulges towards the sensor (a leg), < 0 for a concave corner
+  kDistance,              // distance from the sensor to the centroid, metres
+  kFeatureCount
+};
+
+using FeatureVector = std::array<float, kFeatureCount>;
+
+// Names of the features in FeatureVector order, as written into model files.
+extern const std::array<const char*, kFeatureCount> kFeatureNames;
+
+// Jumps larger than this (metres), and missing neighbours, are reported as this: past a few metres a
+// jump says only "nothing close", and capping keeps scanners with longer range in the trained domain.
+inline constexpr double kFarJump = 10.0;
+// Radius reported for (nearly) collinear segments, whose circle fit is degenerate, and the cap of all
+// fitted radii (metres).
+inline constexpr double kMaxRadius = 10.0;
+
+// Where a segment is and how spread out it is, for the pose of a detection.
+struct SegmentGeometry {
+  double cx = 0.0, cy = 0.0;  // centroid (laser frame, metres)
+  double mx = 0.0, my = 0.0;  // per-coordinate median
+  double sxx = 0.0, sxy = 0.0, syy = 0.0;  // covariance of the points (population), m^2
+};
+
+SegmentGeometry segment_geometry(const Segment& segment);
+
+// The features of one segment. Throws std::invalid_argument for a segment of fewer than 3 points
+// (segmentation's min_points should be at least 3).
+FeatureVector compute_features(const Segment& segment);
+
+// compute_features of each segment, in order.
+std::vector<FeatureVector> compute_features(const std::vector<Segment>& segments);
+
+}  // namespace lidar_legs

@@ -1,0 +1,39 @@
+#include "lidar_legs/detector.hpp"
+
+#include <cmath>
+#include <utility>
+
+namespace lidar_legs {
+
+Detector::Detector(LegClassifier classifier, DetectorParams params)
+    : classifier_(std::move(classifier)), params_(std::move(params)) {
+  if (!std::isfinite(params_.margin_threshold) || !(params_.max_leg_distance >= 0.0)) {
+    throw std::invalid_argument("detector: margin_threshold must be finite and max_leg_distance >= 0");
+  }
+}
+
+Detection Detector::detect(const Scan& scan) const {
+  Detection out;
+  const std::vector<Segment> segments = segment_scan(scan, params_.segmentation);
+  out.segments = segments.size();
+  for (std::size_t i = 0; i < segments.size(); ++i) {
+    const FeatureVector f = compute_features(segments[i]);
+    if (params_.max_leg_distance > 0.0 && f[kDistance] > params_.max_leg_distance) continue;
+    const double m = classifier_.margin(f);
+    if (!(m > params_.margin_threshold)) continue;
+    const SegmentGeometry g = segment_geometry(segments[i]);
+    Leg leg;
+    leg.x = params_.use_median ? g.mx : g.cx;
+    leg.y = params_.use_median ? g.my : g.cy;
+    leg.sx = std::sqrt(g.sxx);
+    leg.sy = std::sqrt(g.syy);
+    leg.margin = m;
+    leg.score = LegClassifier::score_of_margin(m);
+    leg.segment = i;
+    out.legs.push_back(leg);
+  }
+  out.persons = pair_legs(out.legs, params_.persons);
+  return out;
+}
+
+}  // namespace lidar_legs

@@ -1,0 +1,175 @@
+#include "lidar_legs/features.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace lidar_legs {
+
+const std::array<const char*, kFeatureCount> kFeatureNames = {
+    "num_points",      "std_dev",         "mean_dev_from_median", "jump_before",
+    "jump_after",      "width",           "linearity",            "line_residual",
+    "circularity",     "circle_radius",   "boundary_length",      "boundary_regularity",
+    "mean_curvature",  "mean_angular_difference",                 "distance",
+};
+
+namespace {
+
+double median_of(std::vector<double>& v) {
+  const std::size_t mid = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(mid), v.end());
+  const double upper = v[mid];
+  if (v.size() % 2 == 1) return upper;
+  const double lower = *std::max_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(mid));
+  return 0.5 * (lower + upper);
+}
+
+double capped_jump(double gap) { return gap < 0.0 ? kFarJump : std::min(gap, kFarJump); }
+
+}  // namespace
+
+SegmentGeometry segment_geometry(const Segment& segment) {
+  SegmentGeometry g;
+  const auto& pts = segment.points;
+  if (pts.empty()) return g;
+  const double n = static_cast<double>(pts.size());
+  for (const Point& p : pts) {
+    g.cx += p.x;
+    g.cy += p.y;
+  }
+  g.cx /= n;
+  g.cy /= n;
+  for (const Point& p : pts) {
+    const double dx = p.x - g.cx;
+    const double dy = p.y - g.cy;
+    g.sxx += dx * dx;
+    g.sxy += dx * dy;
+    g.syy += dy * dy;
+  }
+  g.sxx /= n;
+  g.sxy /= n;
+  g.syy /= n;
+  std::vector<double> coord(pts.size());
+  std::transform(pts.begin(), pts.end(), coord.begin(), [](const Point& p) { return p.x; });
+  g.mx = median_of(coord);
+  std::transform(pts.begin(), pts.end(), coord.begin(), [](const Point& p) { return p.y; });
+  g.my = median_of(coord);
+  return g;
+}
+
+FeatureVector compute_features(const Segment& segment) {
+  const auto& pts = segment.points;
+  if (pts.size() < 3) {
+    throw std::invalid_argument("features: a segment needs at least 3 points, this one has " +
+                                std::to_string(pts.size()));
+  }
+  const std::size_t count = pts.size();
+  const double n = static_cast<double>(count);
+  const SegmentGeometry g = segment_geometry(segment);
+  FeatureVector f{};
+
+  f[kNumPoints] = static_cast<float>(n);
+  const double scatter = (g.sxx + g.syy) * n;  // sum |p - mean|^2
+  f[kStdDev] = static_cast<float>(std::sqrt(scatter / (n - 1.0)));
+  double dev = 0.0;
+  for (const Point& p : pts) dev += std::hypot(p.x - g.mx, p.y - g.my);
+  f[kMeanDevFromMedian] = static_cast<float>(dev / n);
+  f[kJumpBefore] = static_cast<float>(capped_jump(segment.gap_before));
+  f[kJumpAfter] = static_cast<float>(capped_jump(segment.gap_after));
+  f[kWidth] = static_cast<float>(std::hypot(pts.back().x - pts.front().x, pts.back().y - pts.front().y));
+
+  // Line: eigenvalues of the 2x2 covariance.
+  const double half_trace = 0.5 * (g.sxx + g.syy);
+  const double root = std::sqrt(0.25 * (g.sxx - g.syy) * (g.sxx - g.syy) + g.sxy * g.sxy);
+  const double l_max = half_trace + root;
+  const double l_min = std::max(0.0, half_trace - root);
+  f[kLinearity] = static_cast<float>(l_max > 0.0 ? 1.0 - l_min / l_max : 0.0);
+  f[kLineResidual] = static_cast<float>(l_min * n);
+
+  // Circle (Kasa): in coordinates centred on the centroid, u^2 + v^2 = 2 a u + 2 b v + c, whose normal
+  // equations decouple because sum u = sum v = 0.
+  double suu = 0.0, suv = 0.0, svv = 0.0, suz = 0.0, svz = 0.0, sz = 0.0;
+  for (const Point& p : pts) {
+    const double u = p.x - g.cx;
+    const double v = p.y - g.cy;
+    const double z = u * u + v * v;
+    suu += u * u;
+    suv += u * v;
+    svv += v * v;
+    suz += u * z;
+    svz += v * z;
+    sz += z;
+  }
+  const double det = suu * svv - suv * suv;
+  double radius = kMaxRadius;
+  double ccx = 0.0, ccy = 0.0;
+  bool circle_ok = false;
+  if (det > 1e-12 * (suu + svv) * (suu + svv)) {
+    const double a = 0.5 * (svv * suz - suv * svz) / det;
+    const double b = 0.5 * (suu * svz - suv * suz) / det;
+    const double r = std::sqrt(sz / n + a * a + b * b);
+    if (std::isfinite(r) && r < kMaxRadius) {
+      radius = r;
+      ccx = g.cx + a;
+      ccy = g.cy + b;
+      circle_ok = true;
+    }
+  }
+  double circ = 0.0;
+  if (circle_ok) {
+    for (const Point& p : pts) {
+      const double e = radius - std::hypot(p.x - ccx, p.y - ccy);
+      circ += e * e;
+    }
+  } else {
+    circ = l_min * n;  // a circle too large to fit: the line is the limit of the circle
+  }
+  f[kCircularity] = static_cast<float>(circ);
+  f[kCircleRadius] = static_cast<float>(radius);
+
+  // Boundary: consecutive distances, curvature, turning angles.
+  std::vector<double> steps(count - 1);
+  double length = 0.0;
+  for (std::size_t i = 1; i < count; ++i) {
+    steps[i - 1] = std::hypot(pts[i].x - pts[i - 1].x, pts[i].y - pts[i - 1].y);
+    length += steps[i - 1];
+  }
+  const double mean_step = length / static_cast<double>(count - 1);
+  double step_var = 0.0;
+  for (double s : steps) step_var += (s - mean_step) * (s - mean_step);
+  f[kBoundaryLength] = static_cast<float>(length);
+  f[kBoundaryRegularity] = static_cast<float>(std::sqrt(step_var / static_cast<double>(count - 1)));
+
+  // +1 when the points go counter-clockwise around the sensor, -1 otherwise.
+  const double direction = pts.front().x * pts.back().y - pts.front().y * pts.back().x >= 0.0 ? 1.0 : -1.0;
+  double curvature = 0.0, turning = 0.0;
+  std::size_t triples = 0;
+  for (std::size_t i = 1; i + 1 < count; ++i) {
+    const double ax = pts[i].x - pts[i - 1].x, ay = pts[i].y - pts[i - 1].y;
+    const double bx = pts[i + 1].x - pts[i].x, by = pts[i + 1].y - pts[i].y;
+    const double la = steps[i - 1], lb = steps[i];
+    const double lc = std::hypot(pts[i + 1].x - pts[i - 1].x, pts[i + 1].y - pts[i - 1].y);
+    if (la < 1e-9 || lb < 1e-9 || lc < 1e-9) continue;  // repeated points carry no shape
+    const double cross = ax * by - ay * bx;
+    curvature += 2.0 * std::fabs(cross) / (la * lb * lc);
+    turning += -direction * std::atan2(cross, ax * bx + ay * by);
+    ++triples;
+  }
+  if (triples > 0) {
+    curvature /= static_cast<double>(triples);
+    turning /= static_cast<double>(triples);
+  }
+  f[kMeanCurvature] = static_cast<float>(curvature);
+  f[kMeanAngularDifference] = static_cast<float>(turning);
+  f[kDistance] = static_cast<float>(std::hypot(g.cx, g.cy));
+  return f;
+}
+
+std::vector<FeatureVector> compute_features(const std::vector<Segment>& segments) {
+  std::vector<FeatureVector> out;
+  out.reserve(segments.size());
+  for (const Segment& s : segments) out.push_back(compute_features(s));
+  return out;
+}
+
+}  // namespace lidar_legs
