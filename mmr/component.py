@@ -1,0 +1,504 @@
+"""The component base: config, Zenoh session, inbound queue and worker, heartbeat, status query, clean stop.
+
+A component is a subclass of `Component` with a config schema, run as `python -m <module> etc/<x>.toml`
+or by the launcher. A minimal, complete one (an `etc/relay.toml` holds `[component] name = "relay"` and
+`[relay] source = "lidar"`):
+
+    import msgspec
+    from mmr.component import Component, Rejected
+    from mmr.config import ComponentConfig
+    from mmr.messages import DetectedObjects
+
+    class RelaySection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+        source: str            # generator whose objects are relayed
+        min_c_type: float = 0.0  # objects below this type confidence are dropped, [0, 1]
+
+    class RelayConfig(ComponentConfig):
+        relay: RelaySection
+
+    class Relay(Component):
+        config_type = RelayConfig
+
+        def setup(self) -> None:          # declare inputs and outputs here
+            cfg = self.config.relay
+            self.out = self.publisher(self.key("objects", "relay"))
+            self.subscribe(self.key("objects", cfg.source), DetectedObjects, self.on_objects)
+
+        def on_objects(self, msg: DetectedObjects, key: str) -> None:   # runs on the worker thread
+            if not msg.objects:
+                raise Rejected("empty", f"{key}: no objects")                # counted by reason
+            keep = [o for o in msg.objects if o.c_type >= self.config.relay.min_c_type]
+            self.out.put(DetectedObjects(header=msg.header, objects=keep))  # counted as published
+
+    if __name__ == "__main__":
+        raise SystemExit(Relay.main())
+
+What the base does:
+- Loads and validates the config (`mmr.config.load`); `[transport]` may be overridden by the
+  `MMR_TRANSPORT` environment variable (the launcher's deployment-wide table) and then by the
+  command-line options `--port`, `--listen`, `--connect` (see `load_config`).
+- Zenoh callbacks only queue the raw payload. One worker thread decodes (`mmr.messages.decode`) and calls
+  the handlers, `step()` (every `period` seconds when `period > 0`) and `on_idle()` (when the queue has
+  been emptied after a burst), so handlers never run concurrently and need no locks.
+- Each subscription's queue is bounded (`queue_size`, default `[component] queue_size`). When it is full,
+  `overflow="drop"` discards the new sample and counts it in `dropped` (never silently);
+  `overflow="block"` makes Zenoh's thread wait, which pushes back to BLOCK publishers (nothing lost,
+  but a stalled component then stalls its inputs' senders).
+- A payload that does not decode is rejected as `malformed` or `schema_version`; a handler raising
+  `Rejected(reason, detail)` is counted under `reason`; any other exception from a handler is counted as
+  `error <ExceptionType>` and logged with its traceback. None of them stops the component. Logs of one
+  reason are rate-limited (the first few, then one in 1,000).
+- Every `[component] heartbeat_period` seconds a `ComponentStatus` is published on
+  `<robot>/status/<name>` (state, period, counters received/published/dropped/rejected/queued plus the
+  component's own `count()`s, rejected by reason, parameters = the flattened config, pid); the same
+  status answers Zenoh queries (`get`) on that key (robocomp's CommonBehavior).
+- SIGINT/SIGTERM: inputs are undeclared, the queued samples processed (within `drain_timeout`),
+  `teardown()` called, the session closed, exit code 0. A second signal exits at once (code 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import signal
+import sys
+import threading
+import time
+import traceback
+from collections import deque
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, ClassVar, Generic, Literal, TypeVar
+
+import msgspec
+import zenoh
+
+from mmr import messages
+from mmr.config import ComponentConfig, ConfigError, flatten, load
+from mmr.messages import ComponentStatus, MessageError
+from mmr.transport import Transport, transport_from_env
+
+M = TypeVar("M")
+C = TypeVar("C", bound=ComponentConfig)
+
+Overflow = Literal["drop", "block"]
+
+__all__ = ["Component", "Publisher", "Rejected", "load_config", "reject_reason"]
+
+
+class Rejected(ValueError):
+    """Raised by a handler to reject its input: counted under `reason`, logged with `detail`."""
+
+    def __init__(self, reason: str, detail: str = "") -> None:
+        super().__init__(f"{reason}: {detail}" if detail else reason)
+        self.reason, self.detail = reason, detail
+
+
+def reject_reason(err: MessageError) -> str:
+    """The rejection reason of a decoding error: `schema_version` or `malformed`."""
+    return "schema_version" if "schema version" in str(err) else "malformed"
+
+
+class Publisher:
+    """Encodes and publishes messages on one key, counting them in the component's `published`."""
+
+    def __init__(self, owner: Component, key: str, zpub: zenoh.Publisher) -> None:
+        self.key = key
+        self._owner = owner
+        self._zpub = zpub
+
+    def put(self, message: Any) -> None:
+        """Encodes `message` (an `mmr.messages` struct) and publishes it."""
+        self._zpub.put(messages.encode(message))
+        self._owner._counts["published"] += 1
+
+    def put_raw(self, payload: bytes) -> None:
+        """Publishes already-encoded bytes (e.g. relayed or pre-encoded payloads)."""
+        self._zpub.put(payload)
+        self._owner._counts["published"] += 1
+
+
+class _Subscription(Generic[M]):
+    __slots__ = ("handler", "key", "overflow", "queue_size", "queued", "type", "zsub")
+
+    def __init__(self, key: str, kind: type[M], handler: Callable[[M, str], Any],
+                 overflow: Overflow, queue_size: int) -> None:
+        self.key, self.type, self.handler = key, kind, handler
+        self.overflow, self.queue_size = overflow, queue_size
+        self.queued = 0
+        self.zsub: zenoh.Subscriber | None = None
+
+
+class Component(Generic[C]):
+    """Base of every component; see the module docstring for a complete example.
+
+    Args:
+        config: the validated config (an instance of `config_type`).
+        transport: an already open transport to use (and not close); by default one is opened from
+            `config.transport` when the component runs.
+    """
+
+    config_type: ClassVar[type[ComponentConfig]] = ComponentConfig
+    """The config schema `main()` validates the file against; subclasses set their own."""
+
+    period: float = 0.0
+    """Seconds between `step()` calls on the worker thread; 0 means event-driven (no step)."""
+
+    drain_timeout: float = 2.0
+    """Seconds, at stop, to finish processing already queued samples before they are counted dropped."""
+
+    def __init__(self, config: C, *, transport: Transport | None = None) -> None:
+        self.config = config
+        self.name = config.component.name
+        self.robot = config.component.robot
+        self.log = logging.getLogger(f"mmr.{self.name}")
+        self.state = "starting"
+        self.transport: Transport | None = transport
+        self._own_transport = transport is None
+        self._counts: dict[str, int] = {"received": 0, "published": 0, "dropped": 0, "rejected": 0}
+        self._rejected: dict[str, int] = {}
+        self._subs: list[_Subscription[Any]] = []
+        self._items: deque[tuple[_Subscription[Any], str, bytes]] = deque()
+        self._cond = threading.Condition()
+        self._stop = threading.Event()
+        self._inputs_closed = False
+        self._worker: threading.Thread | None = None
+        self._runner: threading.Thread | None = None
+        self._worker_error: BaseException | None = None
+        self._status_pub: zenoh.Publisher | None = None
+        self._exit_code: int | None = None
+        self._started = threading.Event()
+        self._parameters = flatten(config)
+
+    # --- for subclasses ------------------------------------------------------------------------
+
+    def setup(self) -> None:
+        """Declares subscriptions and publishers; runs once, before any input is processed."""
+
+    def step(self) -> None:
+        """Periodic work on the worker thread, every `period` seconds (when `period > 0`)."""
+
+    def on_idle(self) -> None:
+        """Called on the worker thread when the inbound queue has been emptied after a burst."""
+
+    def teardown(self) -> None:
+        """Releases the component's own resources; runs once at stop, after the last input."""
+
+    def key(self, *parts: str) -> str:
+        """`<robot>/<parts...>`: a key expression of this robot."""
+        return "/".join((self.robot, *parts))
+
+    def subscribe(self, key: str, message_type: type[M], handler: Callable[[M, str], Any], *,
+                  overflow: Overflow = "drop", queue_size: int | None = None) -> None:
+        """Subscribes to `key`: payloads are decoded as `message_type` and passed to
+        `handler(message, key)` on the worker thread. See the module docstring for `overflow`."""
+        if overflow not in ("drop", "block"):
+            raise ValueError(f"overflow {overflow!r} is not 'drop' or 'block'")
+        sub = _Subscription(key, message_type, handler, overflow,
+                            queue_size or self.config.component.queue_size)
+        self._subs.append(sub)
+        sub.zsub = self._transport().subscriber(key, lambda sample: self._enqueue(sub, sample))
+
+    def publisher(self, key: str, *, block: bool = True) -> Publisher:
+        """A publisher on `key`; `block=True` (BLOCK congestion control) for object streams."""
+        return Publisher(self, key, self._transport().publisher(key, block=block))
+
+    def count(self, name: str, n: int = 1) -> None:
+        """Adds `n` to the counter `name`, shown in the heartbeat's counters."""
+        self._counts[name] = self._counts.get(name, 0) + n
+
+    def reject(self, reason: str, detail: str = "") -> None:
+        """Counts one rejected input under `reason` and logs it (rate-limited)."""
+        n = self._rejected.get(reason, 0) + 1
+        self._rejected[reason] = n
+        self._counts["rejected"] += 1
+        if n <= 3 or n % 1000 == 0:
+            self.log.warning("rejected (%s, %d so far): %s", reason, n, detail or reason)
+
+    @property
+    def stopping(self) -> bool:
+        return self._stop.is_set()
+
+    def stop(self) -> None:
+        """Asks the component to stop (thread- and signal-safe); `run()` then returns 0."""
+        self._stop.set()
+        with self._cond:
+            self._cond.notify_all()
+
+    # --- status ------------------------------------------------------------------------------
+
+    def status(self) -> ComponentStatus:
+        """The current `ComponentStatus` (what the heartbeat publishes)."""
+        counts = dict(self._counts)
+        counts["queued"] = len(self._items)
+        return ComponentStatus(
+            component=self.name, state=self.state, t=time.time(), period=float(self.period),
+            counters=counts, rejected=dict(self._rejected),
+            parameters=self._parameters, pid=os.getpid(),
+        )
+
+    def _heartbeat(self) -> None:
+        if self._status_pub is not None:
+            try:
+                self._status_pub.put(messages.encode(self.status()))
+            except zenoh.ZError as err:
+                self.log.debug("heartbeat: %s", err)
+
+    def _on_query(self, query: zenoh.Query) -> None:
+        try:
+            query.reply(self.key("status", self.name), messages.encode(self.status()))
+        except zenoh.ZError as err:
+            self.log.debug("status query: %s", err)
+
+    # --- the inbound queue and the worker -----------------------------------------------------
+
+    def _enqueue(self, sub: _Subscription[Any], sample: zenoh.Sample) -> None:
+        item = (sub, str(sample.key_expr), sample.payload.to_bytes())
+        with self._cond:
+            if sub.queued >= sub.queue_size:
+                if sub.overflow == "drop" or self._inputs_closed:
+                    self._counts["dropped"] += 1
+                    return
+                self._counts["blocked"] = self._counts.get("blocked", 0) + 1
+                while sub.queued >= sub.queue_size and not self._inputs_closed:
+                    self._cond.wait(0.1)
+                if self._inputs_closed:
+                    self._counts["dropped"] += 1
+                    return
+            sub.queued += 1
+            self._items.append(item)
+            if len(self._items) == 1:
+                self._cond.notify_all()
+
+    def _take(self, timeout: float) -> deque[tuple[_Subscription[Any], str, bytes]]:
+        with self._cond:
+            if not self._items and not self._stop.is_set():
+                self._cond.wait(timeout)
+            batch, self._items = self._items, deque()
+            if batch:
+                for sub in self._subs:
+                    sub.queued = 0
+                self._cond.notify_all()  # room again for blocked producers
+            return batch
+
+    def _dispatch(self, sub: _Subscription[Any], key: str, payload: bytes) -> None:
+        self._counts["received"] += 1
+        try:
+            message = messages.decode(payload, sub.type)
+        except MessageError as err:
+            self.reject(reject_reason(err), f"{key}: {err}")
+            return
+        try:
+            sub.handler(message, key)
+        except Rejected as err:
+            self.reject(err.reason, f"{key}: {err.detail or err.reason}")
+        except Exception as err:
+            reason = f"error {type(err).__name__}"
+            if self._rejected.get(reason, 0) < 3:
+                self.log.error("handler of %s failed on %s:\n%s", sub.key, key, traceback.format_exc())
+            self.reject(reason, f"{key}: {err}")
+
+    def _work(self) -> None:
+        try:
+            next_step = time.monotonic() + self.period if self.period > 0 else float("inf")
+            drain_until = float("inf")
+            while True:
+                now = time.monotonic()
+                if self._stop.is_set():
+                    drain_until = min(drain_until, now + self.drain_timeout)
+                    if now >= drain_until:
+                        break
+                batch = self._take(max(0.0, min(next_step - now, 0.2)))
+                for sub, key, payload in batch:
+                    if time.monotonic() > drain_until:
+                        self._counts["dropped"] += 1
+                        continue
+                    self._dispatch(sub, key, payload)
+                if batch and not self._items:
+                    self._call(self.on_idle)
+                if self.period > 0 and time.monotonic() >= next_step:
+                    self._call(self.step)
+                    next_step = max(next_step + self.period, time.monotonic())
+                if self._stop.is_set() and self._inputs_closed and not self._items and not batch:
+                    break
+            with self._cond:  # what arrived after the drain deadline is lost: count it
+                self._counts["dropped"] += len(self._items)
+                self._items.clear()
+        except BaseException as err:  # a bug in the base itself: make it visible and stop
+            self._worker_error = err
+            self.log.critical("worker thread died:\n%s", traceback.format_exc())
+            self.stop()
+
+    def _call(self, fn: Callable[[], Any]) -> None:
+        try:
+            fn()
+        except Exception:
+            n = self._counts.get("errors", 0) + 1
+            self._counts["errors"] = n
+            if n <= 3 or n % 1000 == 0:
+                self.log.error("%s failed (%d errors so far):\n%s", fn.__name__, n, traceback.format_exc())
+
+    # --- running -----------------------------------------------------------------------------
+
+    def _transport(self) -> Transport:
+        if self.transport is None:
+            self.transport = Transport(self.config.transport)
+        return self.transport
+
+    def run(self) -> int:
+        """Runs until `stop()` or SIGINT/SIGTERM; returns the exit code (0 clean, 1 failed)."""
+        if threading.current_thread() is threading.main_thread():
+            self._install_signals()
+        code = 1
+        try:
+            code = self._run()
+        finally:
+            self._exit_code = code
+            self._started.set()
+        return code
+
+    def _run(self) -> int:
+        transport = self._transport()
+        status_key = self.key("status", self.name)
+        self._status_pub = transport.publisher(status_key, block=False)
+        transport.queryable(status_key, self._on_query)
+        self._heartbeat()
+        try:
+            self.setup()
+        except Exception as err:
+            self.state = "failed"
+            self.log.critical("setup failed: %s\n%s", err, traceback.format_exc())
+            self._heartbeat()
+            self._close()
+            return 1
+        self.state = "running"
+        self.log.info("running: %s (zenoh %s, %s)", status_key, transport.session.zid(), transport.role)
+        self._worker = threading.Thread(target=self._work, name=f"{self.name}-worker", daemon=True)
+        self._worker.start()
+        self._heartbeat()
+        self._started.set()
+        while not self._stop.wait(self.config.component.heartbeat_period):
+            self._heartbeat()
+        failed = self._worker_error is not None
+        self.state = "failed" if failed else "stopping"
+        self._heartbeat()
+        for sub in self._subs:  # no new inputs; the worker drains what is queued
+            if sub.zsub is not None:
+                try:
+                    sub.zsub.undeclare()
+                except zenoh.ZError:
+                    pass
+                sub.zsub = None
+        with self._cond:
+            self._inputs_closed = True
+            self._cond.notify_all()
+        self._worker.join(self.drain_timeout + 5.0)
+        if not failed:
+            self._call(self.teardown)
+        self._heartbeat()
+        self._close()
+        self.log.info("stopped: received %d, published %d, dropped %d, rejected %s",
+                      self._counts["received"], self._counts["published"], self._counts["dropped"],
+                      self._rejected or 0)
+        return 1 if failed else 0
+
+    def _close(self) -> None:
+        if self._own_transport and self.transport is not None:
+            self.transport.close()
+
+    def _install_signals(self) -> None:
+        def handler(signum: int, _frame: Any) -> None:
+            if self._stop.is_set():
+                os.write(2, f"{self.name}: second {signal.Signals(signum).name}, exiting now\n".encode())
+                os._exit(1)
+            self.stop()
+        signal.signal(signal.SIGINT, handler)
+        signal.signal(signal.SIGTERM, handler)
+
+    def start(self) -> Component[C]:
+        """Runs the component on a background thread (tests, embedding); returns once it is running."""
+        self._runner = threading.Thread(target=self.run, name=f"{self.name}-main", daemon=True)
+        self._runner.start()
+        self._started.wait(30.0)
+        return self
+
+    def join(self, timeout: float | None = None) -> int | None:
+        """Waits for a `start()`ed component to finish; returns its exit code (None if still running)."""
+        if self._runner is not None:
+            self._runner.join(timeout)
+        return self._exit_code
+
+    def __enter__(self) -> Component[C]:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+        self.join(30.0)
+
+    # --- the command line ----------------------------------------------------------------------
+
+    @classmethod
+    def main(cls, argv: Sequence[str] | None = None) -> int:
+        """`python -m <module> CONFIG [--port N] [--listen EP] [--connect EP] [--log-level L]`."""
+        doc = (cls.__doc__ or "").strip().splitlines()
+        parser = argparse.ArgumentParser(prog=f"python -m {cls.__module__.removesuffix('.__main__')}",
+                                         description=doc[0] if doc else None)
+        parser.add_argument("config", type=Path, help="the component's TOML config (etc/<name>.toml)")
+        add_transport_options(parser)
+        parser.add_argument("--log-level", help="overrides [component] log_level")
+        args = parser.parse_args(argv)
+        try:
+            config = load_config(args.config, cls.config_type, port=args.port, listen=args.listen,
+                                 connect=args.connect)
+        except (ConfigError, ValueError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        level = (args.log_level or config.component.log_level).upper()
+        logging.basicConfig(level=level, stream=sys.stderr,
+                            format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+        try:
+            component = cls(config)
+        except Exception as err:
+            logging.getLogger(f"mmr.{config.component.name}").critical(
+                "cannot create the component: %s\n%s", err, traceback.format_exc())
+            return 1
+        try:
+            return component.run()
+        except zenoh.ZError as err:
+            component.log.critical("zenoh: %s", err)
+            return 1
+
+
+def add_transport_options(parser: argparse.ArgumentParser) -> None:
+    """Adds `--port`, `--listen`, `--connect` (overriding `[transport]`) to a command's parser."""
+    parser.add_argument("--port", type=int, help="hub port of the automatic loopback endpoints")
+    parser.add_argument("--listen", action="append", metavar="ENDPOINT", help="explicit listen endpoint")
+    parser.add_argument("--connect", action="append", metavar="ENDPOINT", help="explicit connect endpoint")
+
+
+def load_config(path: str | Path, schema: type[C], *, environ: dict[str, str] | None = None,
+                port: int | None = None, listen: list[str] | None = None,
+                connect: list[str] | None = None) -> C:
+    """Loads a component config, then applies the transport overrides in order: the `MMR_TRANSPORT`
+    environment variable replaces `[transport]` as a whole; `port`, `listen`, `connect` (the
+    command-line options) replace those fields.
+
+    Raises:
+        ConfigError: the file does not fit `schema`.
+        ValueError: `MMR_TRANSPORT` is not a valid transport table.
+    """
+    config = load(path, schema)
+    transport = transport_from_env(environ) or config.transport
+    changes: dict[str, Any] = {}
+    if port is not None:
+        if not 1 <= port <= 65535:
+            raise ValueError(f"--port {port} is not in 1..65535")
+        changes["port"] = port
+    if listen:
+        changes["listen"] = list(listen)
+    if connect:
+        changes["connect"] = list(connect)
+    if changes:
+        transport = msgspec.structs.replace(transport, **changes)
+    return msgspec.structs.replace(config, transport=transport)

@@ -1,0 +1,247 @@
+"""TOML configs validated against msgspec structs, with errors naming the file, the key and the line.
+
+A config schema is a `msgspec.Struct(kw_only=True, forbid_unknown_fields=True)` whose fields are the
+file's tables; each field is documented where it is declared (units, default, why). A component's
+config is a subclass of `ComponentConfig` (the common `[component]` and `[transport]` tables) that adds
+its own tables:
+
+    class LegsSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+        jump_distance: float = 0.15   # metres between consecutive points that splits a segment
+
+    class LegsConfig(ComponentConfig):
+        legs: LegsSection = LegsSection()
+
+    cfg = mmr.config.load("etc/lidar_legs.toml", LegsConfig)
+
+A missing key, a wrong type, a value out of its declared range (`msgspec.Meta(ge=..)`) or an unknown key
+raises `ConfigError`, e.g. `etc/x.toml:7: key 'component.nmae': unknown key (not in ComponentSection)`.
+tomllib keeps no positions, so the line is found by scanning the text for the key within its table.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
+
+import msgspec
+import tomllib
+
+from mmr.transport import TransportConfig
+
+T = TypeVar("T")
+
+__all__ = [
+    "ComponentConfig",
+    "ComponentSection",
+    "ConfigError",
+    "TransportConfig",
+    "find_line",
+    "flatten",
+    "load",
+    "load_data",
+]
+
+
+class ConfigError(ValueError):
+    """A config that cannot be used; `file`, `key` (dotted path) and `line` (1-based, 0 unknown)."""
+
+    def __init__(self, file: str, key: str, line: int, reason: str) -> None:
+        where = f"{file}:{line}" if line else file
+        super().__init__(f"{where}: key '{key or '<top level>'}': {reason}")
+        self.file, self.key, self.line, self.reason = file, key, line, reason
+
+
+class ComponentSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    """The `[component]` table every component's config has."""
+
+    name: str
+    """The component's name: its status key is `<robot>/status/<name>`; unique within a robot."""
+    robot: str = "robot"
+    """The robot's name, the first segment of every key expression of this component."""
+    heartbeat_period: Annotated[float, msgspec.Meta(gt=0.0, le=60.0)] = 1.0
+    """Seconds between status heartbeats on `<robot>/status/<name>`."""
+    queue_size: Annotated[int, msgspec.Meta(ge=1, le=10_000_000)] = 100_000
+    """Bound of each subscription's inbound queue (messages); overflow is counted (see mmr.component)."""
+    log_level: str = "INFO"
+    """Python logging level name: DEBUG, INFO, WARNING, ERROR."""
+
+    def __post_init__(self) -> None:
+        if not _NAME.fullmatch(self.name):
+            raise ValueError(f"name {self.name!r} must be letters, digits, '_' or '-' (it is a key segment)")
+        if not _NAME.fullmatch(self.robot):
+            raise ValueError(f"robot {self.robot!r} must be letters, digits, '_' or '-' (a key segment)")
+        if self.log_level.upper() not in ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL"):
+            raise ValueError(f"log_level {self.log_level!r} is not DEBUG, INFO, WARNING, ERROR or CRITICAL")
+
+
+_NAME = re.compile(r"[A-Za-z0-9_\-]+")
+
+
+class ComponentConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    """Base of every component's config: `[component]` and `[transport]`; subclasses add tables."""
+
+    component: ComponentSection
+    transport: TransportConfig = msgspec.field(default_factory=TransportConfig)
+
+
+# --- loading --------------------------------------------------------------------------------------
+
+
+def load(path: str | Path, schema: type[T]) -> T:
+    """Reads the TOML file at `path` and validates it against `schema`.
+
+    Raises:
+        ConfigError: the file is missing or unreadable, is not valid TOML, or does not fit the schema
+            (unknown key, missing key, wrong type, value out of range); the message names the file,
+            the dotted key and the line.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ConfigError(str(path), "", 0, f"cannot read: {err.strerror or err}") from err
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        m = re.search(r"line (\d+)", str(err))
+        raise ConfigError(str(path), "", int(m.group(1)) if m else 0, f"invalid TOML: {err}") from err
+    return load_data(data, schema, file=str(path), text=text)
+
+
+def load_data(data: dict[str, Any], schema: type[T], *, file: str = "<config>", text: str = "") -> T:
+    """Validates already-parsed config data against `schema` (the TOML `text`, if given, gives lines)."""
+    try:
+        return msgspec.convert(data, schema, strict=True)
+    except msgspec.ValidationError as err:
+        key, reason = _explain(str(err))
+        line = find_line(text, key) if text else 0
+        raise ConfigError(file, ".".join(str(k) for k in key), line, reason) from err
+
+
+_AT = re.compile(r"^(?P<msg>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", re.S)
+_UNKNOWN = re.compile(r"Object contains unknown field `(?P<f>[^`]+)`")
+_MISSING = re.compile(r"Object missing required field `(?P<f>[^`]+)`")
+
+
+def _explain(message: str) -> tuple[list[str | int], str]:
+    m = _AT.match(message)
+    msg = m.group("msg") if m else message
+    path = _split_path(m.group("path") or "") if m else []
+    if u := _UNKNOWN.fullmatch(msg):
+        return [*path, u.group("f")], "unknown key (not declared in the schema; a typo?)"
+    if u := _MISSING.fullmatch(msg):
+        return [*path, u.group("f")], "missing required key"
+    return path, msg.replace("Expected", "expected")
+
+
+def _split_path(path: str) -> list[str | int]:
+    out: list[str | int] = []
+    for name, index in re.findall(r"\.([^.\[]+)|\[(\d+)\]", path):
+        out.append(int(index) if index else name)
+    return out
+
+
+# --- finding a key's line -------------------------------------------------------------------------
+
+_HEADER = re.compile(r"^\s*(\[\[?)\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
+_PART = r"""(?:[A-Za-z0-9_\-]+|"[^"]*"|'[^']*')"""
+_KEY = re.compile(rf"^\s*({_PART}(?:\s*\.\s*{_PART})*)\s*=")
+
+
+def _parts(dotted: str) -> list[str]:
+    return [p.strip().strip("\"'") for p in re.findall(r"""(?:"[^"]*"|'[^']*'|[^.]+)""", dotted)]
+
+
+def find_line(text: str, key: list[str | int] | str) -> int:
+    """The 1-based line where the dotted `key` (list items as ints) is defined in the TOML `text`.
+
+    A key defined inside an inline table or a multi-line value gives the line of its nearest defined
+    ancestor; a missing key gives the line of its table's header. 0 when nothing matches.
+    """
+    if isinstance(key, str):
+        key = [int(p) if p.isdigit() else p for p in _parts(key)]
+    target = [str(k) for k in key]
+    table: list[str] = []
+    counts: dict[tuple[str, ...], int] = {}
+    best_line, best_len = 0, 0
+    in_multiline: str | None = None
+    depth = 0  # open brackets/braces of a multi-line array or table value
+    for number, raw in enumerate(text.splitlines(), start=1):
+        if in_multiline:
+            if raw.count(in_multiline) % 2 == 1:
+                in_multiline = None
+            continue
+        if depth > 0:
+            depth += _balance(raw)
+            continue
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        if h := _HEADER.match(raw):
+            names = _parts(h.group(2))
+            if h.group(1) == "[[":
+                base = tuple(names)
+                index = counts.get(base, -1) + 1
+                counts[base] = index
+                table = [*names, str(index)]
+            else:
+                table = _with_indices(names, counts)
+            path = table
+        elif k := _KEY.match(raw):
+            path = [*table, *_parts(k.group(1))]
+            rest = raw[k.end():]
+            for quote in ('"""', "'''"):
+                if rest.count(quote) % 2 == 1:
+                    in_multiline = quote
+            if in_multiline is None:
+                depth = max(0, _balance(rest))
+        else:
+            continue
+        n = _common_prefix(path, target)
+        if n == len(path) and n > best_len:
+            best_line, best_len = number, n
+            if n == len(target):
+                break
+    return best_line
+
+
+def _balance(text: str) -> int:
+    """Opened minus closed brackets and braces, outside strings and comments."""
+    text = re.sub(r'"(?:[^"\\]|\\.)*"|\'[^\']*\'', "", text).split("#", 1)[0]
+    return text.count("[") + text.count("{") - text.count("]") - text.count("}")
+
+
+def _with_indices(names: list[str], counts: dict[tuple[str, ...], int]) -> list[str]:
+    """`[a.b]` after `[[a]]` means a[last].b: insert the array indices seen so far."""
+    out: list[str] = []
+    for name in names:
+        out.append(name)
+        index = counts.get(tuple(n for n in out if not n.isdigit()))
+        if index is not None:
+            out.append(str(index))
+    return out
+
+
+def _common_prefix(a: list[str], b: list[str]) -> int:
+    n = 0
+    for x, y in zip(a, b, strict=False):
+        if x != y:
+            break
+        n += 1
+    return n
+
+
+def flatten(value: Any, prefix: str = "") -> dict[str, str]:
+    """A config struct as `{"table.key": "value"}` strings (the status query's `parameters`)."""
+    out: dict[str, str] = {}
+    raw = msgspec.to_builtins(value)
+    stack: list[tuple[str, Any]] = [(prefix, raw)]
+    while stack:
+        name, v = stack.pop()
+        if isinstance(v, dict):
+            for k, item in v.items():
+                stack.append((f"{name}.{k}" if name else str(k), item))
+        else:
+            out[name] = str(v)
+    return dict(sorted(out.items()))

@@ -1,0 +1,197 @@
+"""The one place that opens Zenoh sessions: peer mode, loopback only by default, endpoints, TLS from config.
+
+Topology on one host (the default, `listen` and `connect` empty): every session first tries to listen
+on `tcp/127.0.0.1:<port>` (the "hub"); when another process holds that port it listens on an ephemeral
+loopback port instead and connects to the hub ("spoke"). Zenoh's gossip then links the peers to each
+other directly, so the system keeps working when the hub's process dies, and the next process to
+start takes the port over. The launcher opens its own session first and so is the hub of a deployment.
+Multicast scouting is off: nothing leaves the host unless a config names other endpoints.
+
+Explicit `listen` / `connect` endpoints (e.g. `tcp/192.168.1.10:7447`, `tls/robot.local:7447`) replace
+the automatic loopback ones, for systems spanning machines; `[transport.tls]` gives the certificates.
+
+The deployment's `[transport]` table overrides each component's one: the launcher passes it to every
+child in the `MMR_TRANSPORT` environment variable (JSON of the table); `python -m <module> x.toml`
+honours the same variable and the `--port/--listen/--connect` options (see `mmr.component`).
+
+Object streams are published with `CongestionControl.BLOCK` (Zenoh's default DROP loses messages in
+bursts); `Transport.close()` undeclares every publisher, subscriber and queryable, then closes the session.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import threading
+from collections.abc import Callable
+from typing import Annotated, Any
+
+import msgspec
+import zenoh
+
+log = logging.getLogger("mmr.transport")
+
+ENV_VAR = "MMR_TRANSPORT"
+"""Environment variable holding a JSON `[transport]` table that replaces the config file's one."""
+
+
+class TlsConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    """`[transport.tls]`: TLS links (endpoints `tls/host:port`); paths to PEM files."""
+
+    root_ca_certificate: str
+    """The CA certificate that signs the peers' certificates."""
+    listen_certificate: str = ""
+    """This peer's certificate when it listens (required to listen on TLS)."""
+    listen_private_key: str = ""
+    """Its private key."""
+    connect_certificate: str = ""
+    """This peer's certificate when it connects (needed with enable_mtls)."""
+    connect_private_key: str = ""
+    """Its private key."""
+    enable_mtls: bool = False
+    """Mutual TLS: listeners also verify the connecting peer's certificate."""
+    verify_name_on_connect: bool = True
+    """Check that the listener's certificate names the host connected to."""
+
+
+class TransportConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    """`[transport]`: where this process's Zenoh session listens and connects."""
+
+    port: Annotated[int, msgspec.Meta(ge=1, le=65535)] = 7447
+    """The deployment's hub port on `host` (automatic mode: `listen` and `connect` empty)."""
+    host: str = "127.0.0.1"
+    """The address of the automatic endpoints. Keep the loopback unless you mean to expose the robot."""
+    listen: list[str] = []
+    """Explicit listen endpoints, e.g. `tcp/127.0.0.1:7447`; with `connect`, replaces the automatic mode."""
+    connect: list[str] = []
+    """Explicit connect endpoints."""
+    multicast_scouting: bool = False
+    """Zenoh multicast scouting (off: peers are found only through the endpoints)."""
+    shared_memory: bool = True
+    """Zenoh shared memory between processes on one host (used above about 3 KB payloads)."""
+    tls: TlsConfig | None = None
+    """TLS certificates; automatic endpoints then use `tls/` instead of `tcp/`."""
+
+    @property
+    def automatic(self) -> bool:
+        return not self.listen and not self.connect
+
+
+def transport_from_env(environ: dict[str, str] | None = None) -> TransportConfig | None:
+    """The `[transport]` override from `MMR_TRANSPORT` (JSON), or None when unset.
+
+    Raises:
+        ValueError: the variable does not hold a valid transport table.
+    """
+    raw = (os.environ if environ is None else environ).get(ENV_VAR, "").strip()
+    if not raw:
+        return None
+    try:
+        return msgspec.json.decode(raw.encode(), type=TransportConfig)
+    except msgspec.DecodeError as err:  # ValidationError is a DecodeError
+        raise ValueError(f"{ENV_VAR}: not a valid [transport] table: {err}") from err
+
+
+def transport_to_env(config: TransportConfig) -> str:
+    """The JSON value of `MMR_TRANSPORT` that makes a child process use `config`."""
+    return msgspec.json.encode(config).decode()
+
+
+def zenoh_config(config: TransportConfig, listen: list[str], connect: list[str]) -> zenoh.Config:
+    """The Zenoh config of a peer session listening on `listen` and connecting to `connect`."""
+    doc: dict[str, Any] = {
+        "mode": "peer",
+        "listen": {"endpoints": listen},
+        "connect": {"endpoints": connect},
+        "scouting": {"multicast": {"enabled": config.multicast_scouting}},
+        "transport": {"shared_memory": {"enabled": config.shared_memory}},
+    }
+    if config.tls is not None:
+        tls = {k: v for k, v in msgspec.structs.asdict(config.tls).items() if v != ""}
+        doc["transport"]["link"] = {"tls": tls}
+    return zenoh.Config.from_json5(json.dumps(doc))
+
+
+def _open(config: TransportConfig) -> tuple[zenoh.Session, str]:
+    if not config.automatic:
+        return zenoh.open(zenoh_config(config, list(config.listen), list(config.connect))), "explicit"
+    proto = "tls" if config.tls is not None else "tcp"
+    hub = f"{proto}/{config.host}:{config.port}"
+    try:
+        return zenoh.open(zenoh_config(config, [hub], [])), "hub"
+    except zenoh.ZError as err:
+        if "in use" not in str(err):
+            raise
+    return zenoh.open(zenoh_config(config, [f"{proto}/{config.host}:0"], [hub])), "spoke"
+
+
+class Transport:
+    """A Zenoh session and everything declared on it, closed together (a context manager).
+
+    Args:
+        config: where to listen and connect (see the module docstring).
+    Raises:
+        zenoh.ZError: the session cannot open (a bad endpoint, a TLS file missing, ...).
+    """
+
+    def __init__(self, config: TransportConfig | None = None) -> None:
+        self.config = config or TransportConfig()
+        self.session, self.role = _open(self.config)
+        self._declared: list[Any] = []
+        self._lock = threading.Lock()
+        self._closed = False
+        log.debug("zenoh session %s opened as %s", self.session.zid(), self.role)
+
+    def publisher(self, key: str, *, block: bool = True,
+                  priority: zenoh.Priority | None = None) -> zenoh.Publisher:
+        """Declares a publisher on `key`; `block=True` (object streams) waits instead of dropping."""
+        cc = zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
+        kwargs: dict[str, Any] = {"congestion_control": cc}
+        if priority is not None:
+            kwargs["priority"] = priority
+        return self._keep(self.session.declare_publisher(key, **kwargs))
+
+    def subscriber(self, key: str, callback: Callable[[zenoh.Sample], Any]) -> zenoh.Subscriber:
+        """Declares a callback subscriber; the callback runs on a Zenoh thread and must stay short."""
+        return self._keep(self.session.declare_subscriber(key, callback))
+
+    def queryable(self, key: str, callback: Callable[[zenoh.Query], Any]) -> zenoh.Queryable:
+        """Declares a queryable answering `get`s on `key` from a Zenoh thread."""
+        return self._keep(self.session.declare_queryable(key, callback))
+
+    def get(self, selector: str, *, timeout: float = 1.0) -> list[zenoh.Sample]:
+        """Queries `selector` and returns the replies' samples received within `timeout` seconds."""
+        out = []
+        for reply in self.session.get(selector, timeout=timeout):
+            if reply.ok is not None:
+                out.append(reply.ok)
+        return out
+
+    def _keep(self, entity: Any) -> Any:
+        with self._lock:
+            if self._closed:
+                entity.undeclare()
+                raise RuntimeError("transport is closed")
+            self._declared.append(entity)
+        return entity
+
+    def close(self) -> None:
+        """Undeclares everything declared here (newest first), then closes the session. Idempotent."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            declared, self._declared = self._declared, []
+        for entity in reversed(declared):
+            try:
+                entity.undeclare()
+            except zenoh.ZError as err:  # already gone with a dying session: nothing left to free
+                log.debug("undeclare: %s", err)
+        self.session.close()
+
+    def __enter__(self) -> Transport:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,153 @@
+"""The component base over real Zenoh, in separate processes: counters, rejection by reason, clean stop."""
+
+from __future__ import annotations
+
+import math
+import signal
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import msgspec
+import pytest
+
+from mmr import messages
+from mmr.messages import ComponentStatus, DetectedObjects, Header, ObjectMsg
+from mmr.transport import Transport, TransportConfig
+
+
+def obj(i: int, **changes: object) -> ObjectMsg:
+    o = ObjectMsg(id="unknown", c_id=0.0, type="person", c_type=0.7, pose=(1.0, float(i), 0.0, 0.0, 0.0, 0.0),
+                  pose_err=(0.1, 0.1, 0.1, 0.1, 0.1, 0.1), t=float(i), source="test")
+    return msgspec.structs.replace(o, **changes)
+
+
+def objects(i: int, **changes: object) -> DetectedObjects:
+    header = Header(stamp=float(i), frame_id="world", seq=i)
+    return DetectedObjects(header=header, objects=[obj(i, **changes)])
+
+
+def wait_for(predicate: Callable[[], bool], timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.02)
+
+
+def relay_config(tmp_path: Path, port: int, robot: str = "r1") -> Path:
+    path = tmp_path / "relay.toml"
+    path.write_text(f'[component]\nname = "relay"\nrobot = "{robot}"\nheartbeat_period = 0.2\n'
+                    f"[transport]\nport = {port}\n[relay]\n")
+    return path
+
+
+class Watcher:
+    """Collects decoded messages of one key and the latest status heartbeats in this (test) process."""
+
+    def __init__(self, transport: Transport, key: str, status_key: str) -> None:
+        self.lock = threading.Lock()
+        self.received: list[DetectedObjects] = []
+        self.status: ComponentStatus | None = None
+        transport.subscriber(key, self._on_data)
+        transport.subscriber(status_key, self._on_status)
+
+    def _on_data(self, sample) -> None:
+        with self.lock:
+            self.received.append(messages.decode(sample.payload.to_bytes(), DetectedObjects))
+
+    def _on_status(self, sample) -> None:
+        self.status = messages.decode(sample.payload.to_bytes(), ComponentStatus)
+
+
+def test_relay_counts_rejects_by_reason_and_stops_cleanly(tmp_path: Path, runtime_port: int, spawn) -> None:
+    with Transport(TransportConfig(port=runtime_port)) as tr:
+        watch = Watcher(tr, "r1/relay/objects", "r1/status/relay")
+        proc = spawn("mmr.relay", relay_config(tmp_path, runtime_port))
+        wait_for(lambda: watch.status is not None and watch.status.state == "running", 20, "the relay to run")
+        pub = tr.publisher("r1/objects/gen")
+        wait_for(lambda: pub.matching_status.matching, 5, "the relay's subscriber")
+
+        good = [messages.encode(objects(i)) for i in range(200)]
+        v2 = msgspec.msgpack.encode({**msgspec.to_builtins(objects(0)), "v": 2})
+        bad = {
+            "malformed": [good[0][: len(good[0]) // 2], b"\xc1garbage",
+                          messages.encode(Header(stamp=0.0, frame_id="x"))],
+            "schema_version": [v2],
+            "invalid pose": [messages.encode(objects(1, pose=(math.nan, 0.0, 0.0, 0.0, 0.0, 0.0)))],
+            "invalid c_type": [messages.encode(objects(1, c_type=1.5))],
+            "invalid t": [messages.encode(objects(1, t=math.inf))],
+        }
+        bad_payloads = [p for ps in bad.values() for p in ps]
+        for i, payload in enumerate(good):  # the bad ones interleaved with the good ones
+            pub.put(payload)
+            if i % 25 == 0 and bad_payloads:
+                pub.put(bad_payloads.pop())
+        total = len(good) + sum(len(v) for v in bad.values())
+        wait_for(lambda: len(watch.received) == len(good), 10, "every valid message to come through")
+        assert [m.header.seq for m in watch.received] == list(range(200))  # in order, none lost
+        wait_for(lambda: watch.status.counters["received"] == total, 5, "the heartbeat to count them all")
+        st = watch.status
+        assert st.rejected == {k: len(v) for k, v in bad.items()}
+        assert st.counters["rejected"] == sum(len(v) for v in bad.values())
+        assert st.counters["published"] == len(good) and st.counters["objects"] == len(good)
+        assert st.counters["dropped"] == 0 and st.period == 0.0 and st.pid == proc.proc.pid
+        assert st.parameters["relay.input"] == "objects/*"
+        assert st.parameters["transport.port"] == str(runtime_port)
+
+        replies = tr.get("r1/status/*", timeout=2.0)  # the status query (CommonBehavior)
+        queried = [messages.decode(s.payload.to_bytes(), ComponentStatus) for s in replies]
+        assert [q.component for q in queried] == ["relay"] and queried[0].state == "running"
+
+        proc.proc.send_signal(signal.SIGINT)
+        assert proc.proc.wait(15) == 0, proc.output()
+        wait_for(lambda: watch.status.state == "stopping", 5, "the last heartbeat")
+    log = proc.output()
+    assert "rejected (invalid c_type, 1 so far)" in log and "c_type 1.5 is not in [0, 1]" in log
+    assert "stopped: received" in log
+
+
+def test_component_config_error_exits_2_naming_the_key(tmp_path: Path, runtime_port: int, spawn) -> None:
+    path = relay_config(tmp_path, runtime_port)
+    path.write_text(path.read_text().replace("[relay]\n", '[relay]\noutptu = "x"\n'))
+    proc = spawn("mmr.relay", path)
+    assert proc.proc.wait(20) == 2
+    out = proc.output()
+    assert f"{path}:8: key 'relay.outptu': unknown key" in out, out
+
+
+def test_bounded_queue_counts_drops_and_block_loses_nothing(runtime_port: int) -> None:
+    from mmr.component import Component
+    from mmr.config import ComponentConfig, ComponentSection
+
+    class Slow(Component):
+        def setup(self) -> None:
+            self.seen: list[int] = []
+            self.subscribe(self.key("in", "drop"), DetectedObjects, self.on, queue_size=5)
+            self.subscribe(self.key("in", "block"), DetectedObjects, self.on, overflow="block", queue_size=5)
+
+        def on(self, msg: DetectedObjects, key: str) -> None:
+            time.sleep(0.002)
+            self.seen.append(msg.header.seq)
+
+    cfg = ComponentConfig(component=ComponentSection(name="slow", robot="q"),
+                          transport=TransportConfig(port=runtime_port))
+    with Slow(cfg) as comp, Transport(TransportConfig(port=runtime_port)) as tr:
+        pub_drop, pub_block = tr.publisher("q/in/drop"), tr.publisher("q/in/block")
+        wait_for(lambda: pub_drop.matching_status.matching and pub_block.matching_status.matching, 5, "match")
+        for i in range(300):
+            pub_block.put(messages.encode(objects(i)))
+        wait_for(lambda: len(comp.seen) == 300, 10, "all blocked messages")
+        assert comp.seen == list(range(300)) and comp.status().counters["dropped"] == 0
+        assert comp.status().counters.get("blocked", 0) > 0
+        for i in range(300):
+            pub_drop.put(messages.encode(objects(1000 + i)))
+        wait_for(lambda: comp.status().counters["received"] + comp.status().counters["dropped"] == 600, 10,
+                 "every message received or counted dropped")
+        assert comp.status().counters["dropped"] > 0
+    assert comp.join() == 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(pytest.main([__file__, "-q"]))

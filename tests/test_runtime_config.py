@@ -1,0 +1,132 @@
+"""mmr.config: TOML validated against msgspec structs, errors naming file, key and line."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import msgspec
+import pytest
+
+from mmr.component import load_config
+from mmr.config import ComponentConfig, ConfigError, find_line, flatten, load
+from mmr.transport import ENV_VAR, TransportConfig, transport_from_env, transport_to_env
+
+
+class Legs(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    jump: float = 0.15
+    sizes: list[int] = []
+
+
+class Sensor(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    name: str
+    rate: float
+
+
+class LegsConfig(ComponentConfig):
+    legs: Legs = msgspec.field(default_factory=Legs)
+    sensor: list[Sensor] = msgspec.field(default_factory=list)
+
+
+GOOD = """\
+# a comment
+[component]
+name = "legs"
+robot = "shelly"
+
+[transport]
+port = 17111
+
+[legs]
+jump = 0.2
+sizes = [
+  1,
+  2,
+]
+
+[[sensor]]
+name = "front"
+rate = 10.0
+
+[[sensor]]
+name = "back"
+rate = 5
+"""
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "legs.toml"
+    path.write_text(text)
+    return path
+
+
+def test_good_config_loads_with_defaults(tmp_path: Path) -> None:
+    cfg = load(write(tmp_path, GOOD), LegsConfig)
+    assert cfg.component.name == "legs" and cfg.component.robot == "shelly"
+    assert cfg.component.heartbeat_period == 1.0
+    assert cfg.transport.port == 17111 and cfg.transport.listen == []
+    assert cfg.legs.jump == 0.2 and cfg.legs.sizes == [1, 2]
+    assert [s.name for s in cfg.sensor] == ["front", "back"] and cfg.sensor[1].rate == 5.0
+    params = flatten(cfg)
+    assert params["legs.jump"] == "0.2" and params["component.robot"] == "shelly"
+
+
+def line_of(text: str, needle: str) -> int:
+    return next(i for i, line in enumerate(text.splitlines(), 1) if needle in line)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key", "needle", "reason"),
+    [
+        ('robot = "shelly"', 'robto = "shelly"', "component.robto", "robto", "unknown key"),
+        ("jump = 0.2", 'jump = "far"', "legs.jump", 'jump = "far"', "expected `float`, got `str`"),
+        ('name = "back"', 'nmae = "back"', "sensor.1.nmae", "nmae", "unknown key"),
+        ("rate = 5\n", 'rate = "5"\n', "sensor.1.rate", 'rate = "5"', "expected `float`"),
+        ('name = "legs"\n', "", "component.name", "[component]", "missing required key"),
+        ("port = 17111", "port = 0", "transport.port", "port = 0", ">= 1"),
+        ("port = 17111", "port = 17111\ntsl = 1", "transport.tsl", "tsl = 1", "unknown key"),
+        ("[legs]", "[legz]", "legz", "[legz]", "unknown key"),
+        ('robot = "shelly"', 'robot = "a/b"', "component", "[component]", "key segment"),
+    ],
+)
+def test_bad_config_names_file_key_and_line(tmp_path: Path, old: str, new: str, key: str, needle: str,
+                                            reason: str) -> None:
+    assert old in GOOD
+    text = GOOD.replace(old, new, 1)
+    path = write(tmp_path, text)
+    with pytest.raises(ConfigError) as info:
+        load(path, LegsConfig)
+    err = info.value
+    assert err.file == str(path)
+    assert err.key == key
+    assert err.line == line_of(text, needle), str(err)
+    assert reason in str(err)
+    assert str(err).startswith(f"{path}:{err.line}: key '{key}'")
+
+
+def test_invalid_toml_and_missing_file(tmp_path: Path) -> None:
+    path = write(tmp_path, GOOD.replace("jump = 0.2", "jump = = 0.2"))
+    with pytest.raises(ConfigError, match=rf"{path.name}:10: .*invalid TOML"):
+        load(path, LegsConfig)
+    with pytest.raises(ConfigError, match="cannot read"):
+        load(tmp_path / "nope.toml", LegsConfig)
+
+
+def test_find_line_inline_tables_dotted_keys_and_strings() -> None:
+    text = '[a]\nx = { y = 1, z = 2 }\nb.c = """\n[not.a.table]\nd = 1\n"""\n[e]\nf = [\n [1],\n]\ng = 1\n'
+    assert find_line(text, "a.x.z") == 2  # inside an inline table: the table's line
+    assert find_line(text, "a.b.c") == 3
+    assert find_line(text, "a.d") == 1  # 'd = 1' sits inside a multi-line string: only [a] matches
+    assert find_line(text, "e.g") == 11  # the array's continuation lines are no table headers
+    assert find_line(text, "zz") == 0
+
+
+def test_transport_overrides_env_then_options(tmp_path: Path) -> None:
+    path = write(tmp_path, GOOD)
+    env = {ENV_VAR: transport_to_env(TransportConfig(port=17112, connect=["tcp/127.0.0.1:17113"]))}
+    cfg = load_config(path, LegsConfig, environ=env)
+    assert cfg.transport.port == 17112 and cfg.transport.connect == ["tcp/127.0.0.1:17113"]
+    cfg = load_config(path, LegsConfig, environ=env, port=17114, listen=["tcp/127.0.0.1:17115"])
+    assert cfg.transport.port == 17114 and cfg.transport.listen == ["tcp/127.0.0.1:17115"]
+    assert load_config(path, LegsConfig, environ={}).transport.port == 17111
+    with pytest.raises(ValueError, match=f"{ENV_VAR}: .*unknown field `prot`"):
+        transport_from_env({ENV_VAR: '{"prot": 1}'})
