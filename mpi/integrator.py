@@ -1,0 +1,254 @@
+"""The MPI's loop (MPI.md section 2): forget, sort, fuse or append, and report the changes."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from typing import Any, NamedTuple
+
+from mpi.errors import InvalidObject
+from mpi.fusion import Fusion, FusionRules
+from mpi.growth import GrowthModel, LinearGrowth
+from mpi.index import LabelIndex
+from mpi.matching import MATCHERS, Matcher
+from mpi.objects import DetectedObject, FusedObject, as_detected, make_fused
+from mpi.settings import FusionSettings, settings_from_mapping
+from mpi.sorting import NineSubsetSorter, Sorter
+
+
+class Event(NamedTuple):
+    """One change of the fused set in an iteration.
+
+    kind: "created", "updated" or "removed"; uid: the fused object's uid; object: its new state (for
+    "removed", its last state); reason: for "removed", "forgotten" or "merged" (into `into`).
+    """
+
+    kind: str
+    uid: int
+    object: FusedObject
+    reason: str = ""
+    into: int | None = None
+
+
+COUNTERS = ("inputs", "rejected", "dropped_old", "created", "fused", "forgotten", "merged", "ticks")
+
+
+class Integrator:
+    """The Multimodal Perception Integrator: fuses a stream of detected objects into a set of objects.
+
+    Args:
+        sorter: f_sort strategy; default the paper's `NineSubsetSorter`.
+        matcher: match strategy; default from the `match` setting.
+        growth: f_u strategy; default a `LinearGrowth` from the growth settings.
+        **settings: the fields of `FusionSettings` (theta, match, growth_position, growth_angle,
+            growth_per_type, require_position, merge_duplicates, min_pose_err, min_angle_err,
+            max_distance); the defaults are the paper's literal algorithm.
+
+    Raises:
+        InvalidSettings: an unknown setting, or a value of the wrong type or range.
+
+    After each `process` or `tick`: `objects` is the fused set O_i, `events` its changes, `counters`
+    and `rejected` (source -> reason -> count) the running counts.
+    """
+
+    def __init__(self, *, sorter: Sorter | None = None, matcher: Matcher | None = None,
+                 growth: GrowthModel | None = None, **settings: Any) -> None:
+        self._setup(settings_from_mapping(settings, where="Integrator settings"), sorter, matcher, growth)
+
+    @classmethod
+    def from_settings(cls, settings: FusionSettings, *, sorter: Sorter | None = None,
+                      matcher: Matcher | None = None, growth: GrowthModel | None = None) -> Integrator:
+        """Builds an Integrator from validated settings (e.g. `mpi.settings.load_settings(path)`)."""
+        self = cls.__new__(cls)
+        self._setup(settings, sorter, matcher, growth)
+        return self
+
+    @classmethod
+    def from_config(cls, table: Mapping[str, Any], **strategies: Any) -> Integrator:
+        """Builds an Integrator from a parsed `[fusion]` table (a dict)."""
+        return cls.from_settings(settings_from_mapping(table, where="[fusion]"), **strategies)
+
+    def _setup(self, s: FusionSettings, sorter: Sorter | None, matcher: Matcher | None,
+               growth: GrowthModel | None) -> None:
+        self.settings = s
+        self.theta = float(s.theta)
+        self.growth = growth or LinearGrowth(
+            s.growth_position, s.growth_angle,
+            {t: (g.position, g.angle) for t, g in s.growth_per_type.items()})
+        self.sorter = sorter or NineSubsetSorter()
+        self.matcher = matcher or MATCHERS[s.match]()
+        self.rules = FusionRules(self.growth, s.require_position, s.min_pose_err, s.min_angle_err,
+                                 None if math.isinf(s.max_distance) else s.max_distance)
+        self.merge_duplicates = s.merge_duplicates
+        self._index = LabelIndex()
+        self._next_uid = 1
+        self._max_t = -math.inf  # an upper bound of the newest t in the set
+        self._expiry_lb = math.inf  # a lower bound of min(t_E + horizon(type_E)) over the set
+        self._horizons: dict[str, float] = {}
+        self.iteration = 0
+        self.events: list[Event] = []
+        self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)
+        self.rejected: dict[str, dict[str, int]] = {}
+
+    # --- the set ------------------------------------------------------------------------------------
+
+    @property
+    def objects(self) -> list[FusedObject]:
+        """The fused set O_i, in set order (oldest first)."""
+        return list(self._index.by_uid.values())
+
+    def __len__(self) -> int:
+        return len(self._index)
+
+    def get(self, uid: int) -> FusedObject | None:
+        return self._index.by_uid.get(uid)
+
+    # --- one iteration --------------------------------------------------------------------------
+
+    def process(self, obj: DetectedObject | Any) -> list[FusedObject]:
+        """One iteration of MPI.md section 2 with input `obj`; returns the fused set O_i.
+
+        `obj` is a DetectedObject (valid by construction) or anything with its fields (e.g. an
+        `mmr.messages.ObjectMsg`), which is validated first.
+
+        Raises:
+            InvalidObject: when `obj` breaks a rule; it is counted under `rejected[source][field]` and
+                the set is left unchanged.
+        """
+        self.events = events = []
+        counters = self.counters
+        counters["inputs"] += 1
+        if type(obj) is DetectedObject:
+            r = obj
+        else:
+            try:
+                r = as_detected(obj)
+            except InvalidObject as err:
+                self._reject(obj, err)
+                raise
+        self.iteration += 1
+        t = r.t
+        index = self._index
+        # 1. forget the incoming object if it is too old for the present of the set
+        if t < self._max_t:
+            measure = self.growth.forget_measure
+            if measure(r.type, self._max_t - t) > self.theta:
+                newest = max(o.t for o in index.by_uid.values())
+                self._max_t = newest
+                if newest > t and measure(r.type, newest - t) > self.theta:
+                    counters["dropped_old"] += 1
+                    return list(index.by_uid.values())
+        # 2. forget stale objects
+        if t >= self._expiry_lb - 1e-9 * (1.0 + abs(self._expiry_lb)):
+            self._forget(t, events)
+        # 3-4. order the candidates and try to fuse
+        attempt = self.rules.attempt
+        fusion = self.matcher.match(self.sorter.groups(r, index), lambda c: attempt(c, r))
+        # 5. replace or append
+        if fusion is not None:
+            fused = fusion.fused
+            index.replace(fusion.candidate, fused)
+            counters["fused"] += 1
+            events.append(Event("updated", fused.uid, fused))
+            self._note(fused)
+            if self.merge_duplicates:
+                self._merge(fused, events)
+        else:
+            uid = self._next_uid
+            self._next_uid = uid + 1
+            err = r.pose_err
+            if self.rules.floor is not None:
+                err = self.rules.apply_floor(err)
+            new = make_fused(r.id, r.c_id, r.type, r.c_type, r.pose, err, t, r.source, uid,
+                             (r.source,) if r.source else ())
+            index.add(new)
+            counters["created"] += 1
+            events.append(Event("created", uid, new))
+            self._note(new)
+        return list(index.by_uid.values())
+
+    def tick(self, now: float) -> list[FusedObject]:
+        """Forgetting without input (MPI.md section 2 [decision]): removes every object E with
+        ``t_E < now`` and ``f_u(now - t_E) > theta``. `now` is the clock the system runs on (the
+        sensor or simulation clock in replay). Returns the fused set; `events` lists the removals."""
+        self.events = events = []
+        if not math.isfinite(now):
+            raise ValueError(f"tick: now must be finite, got {now!r}")
+        self.counters["ticks"] += 1
+        if now >= self._expiry_lb - 1e-9 * (1.0 + abs(self._expiry_lb)):
+            self._forget(now, events)
+            if events:
+                self.iteration += 1
+        return list(self._index.by_uid.values())
+
+    # --- helpers ---------------------------------------------------------------------------------
+
+    def _reject(self, obj: Any, err: InvalidObject) -> None:
+        self.counters["rejected"] += 1
+        source = getattr(obj, "source", "")
+        source = source if isinstance(source, str) else "?"
+        per = self.rejected.setdefault(source, {})
+        per[err.reason] = per.get(err.reason, 0) + 1
+
+    def _horizon(self, type: str) -> float:
+        h = self._horizons.get(type)
+        if h is None:
+            h = self._horizons[type] = self.growth.horizon(type, self.theta)
+        return h
+
+    def _note(self, o: FusedObject) -> None:
+        if o.t > self._max_t:
+            self._max_t = o.t
+        h = self._horizons.get(o.type)
+        expiry = o.t + (h if h is not None else self._horizon(o.type))
+        if expiry < self._expiry_lb:
+            self._expiry_lb = expiry
+
+    def _forget(self, t: float, events: list[Event]) -> None:
+        measure = self.growth.forget_measure
+        theta = self.theta
+        index = self._index
+        stale = [o for o in index.by_uid.values() if o.t < t and measure(o.type, t - o.t) > theta]
+        for o in stale:
+            index.remove(o)
+            events.append(Event("removed", o.uid, o, "forgotten"))
+        self.counters["forgotten"] += len(stale)
+        lb = math.inf
+        for o in index.by_uid.values():
+            h = self._horizons.get(o.type)
+            e = o.t + (h if h is not None else self._horizon(o.type))
+            if e < lb:
+                lb = e
+        self._expiry_lb = lb
+
+    def _merge(self, u: FusedObject, events: list[Event]) -> None:
+        """merge_duplicates: fuses `u` with every other object it has become fusable with."""
+        attempt = self.rules.attempt
+        index = self._index
+        while True:
+            current = u
+            found = self.matcher.match(self.sorter.groups(current, index), _excluding(attempt, current))
+            if found is None:
+                return
+            other = found.candidate
+            if other.uid < current.uid:
+                survivor, merged, gone = other, found.fused, current
+            else:
+                f = attempt(current, other)
+                if f is None:  # fusability is symmetric; kept as a guard against a custom model
+                    return
+                survivor, merged, gone = current, f.fused, other
+            index.remove(gone)
+            index.replace(survivor, merged)
+            self.counters["merged"] += 1
+            events.append(Event("removed", gone.uid, gone, "merged", merged.uid))
+            events.append(Event("updated", merged.uid, merged))
+            self._note(merged)
+            u = merged
+
+
+def _excluding(attempt: Callable[[FusedObject, FusedObject], Fusion | None], u: FusedObject
+               ) -> Callable[[FusedObject], Fusion | None]:
+    def try_pair(c: FusedObject) -> Fusion | None:
+        return None if c.uid == u.uid else attempt(c, u)
+    return try_pair

@@ -1,0 +1,133 @@
+"""The MPI's settings: the `[fusion]` table of a config file (e.g. `etc/mpi.toml`), declared once here.
+
+The defaults are the paper's literal algorithm (MPI.md section 5 [decision]); the system's own
+configuration turns the remedies on. Example::
+
+    [fusion]
+    theta = 2.0              # m
+    match = "best"
+    merge_duplicates = true
+    min_pose_err = 0.05      # m
+    [fusion.growth_per_type.chair]
+    position = 0.1           # m/s
+    angle = 0.5              # rad/s
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import msgspec
+import tomllib
+
+from mpi.errors import InvalidSettings
+
+NonNegative = Annotated[float, msgspec.Meta(ge=0.0)]
+Positive = Annotated[float, msgspec.Meta(gt=0.0)]
+
+
+class TypeGrowth(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    """Growth rates f_u of one object type."""
+
+    position: NonNegative
+    """m/s added to the x, y, z errors; forgetting uses this rate."""
+    angle: NonNegative = 2.0 * math.pi
+    """rad/s added to the yaw, pitch, roll errors."""
+
+
+class FusionSettings(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    """Every setting of the fusion core, with units and defaults (= the paper's algorithm)."""
+
+    theta: Positive = 2.0
+    """m. Forgetting threshold: an object whose f_u(dt) exceeds it is obsolete (MPI.md section 2)."""
+
+    match: Literal["first", "best"] = "first"
+    """"first": the first fusable candidate in f_sort order (paper). "best": within the first f_sort
+    subset holding any fusable candidate, the one with the smallest normalised distance."""
+
+    growth_position: NonNegative = 2.0
+    """m/s. Default f_u rate for x, y, z (and forgetting), for types without their own rates (paper: 2)."""
+
+    growth_angle: NonNegative = 2.0 * math.pi
+    """rad/s. Default f_u rate for yaw, pitch, roll (paper: 2 pi)."""
+
+    growth_per_type: dict[str, TypeGrowth] = {}
+    """Per-type rates, e.g. a chair moves slower than a person: ``{"chair": {position = 0.1}}``."""
+
+    require_position: bool = True
+    """MPI.md 4.4 [decision]: poses fuse only if at least one of x, y, z is known in both objects.
+    False is the paper's literal reading (a pose-less detection fuses with anything)."""
+
+    merge_duplicates: bool = False
+    """Remedy (MPI.md 5). After an update, the updated object is tested against the other objects with
+    the same rules (f_sort order, the matcher); fusable pairs merge, the older uid survives and the other
+    gets a "removed" event. Repeats until no pair fuses. Stops twins starving the identified object."""
+
+    min_pose_err: NonNegative = 0.0
+    """m. Remedy (MPI.md 5): floor under the known x, y, z errors of every object entering the fused set
+    (the sensors' own noise), so that no fused object shrinks to a point that the next detection misses."""
+
+    min_angle_err: NonNegative = 0.0
+    """rad. The same floor for yaw, pitch, roll."""
+
+    max_distance: NonNegative = math.inf
+    """Remedy, gating (dimensionless): a pair fuses only if its normalised distance
+    ``sum_k (d_k / e_k)^2`` over coordinates known in both is at most this. inf = no gate (paper)."""
+
+
+def settings_from_mapping(table: Mapping[str, Any], where: str = "fusion") -> FusionSettings:
+    """Validates a mapping (a parsed `[fusion]` table, or keyword settings) as FusionSettings.
+
+    Raises:
+        InvalidSettings: naming the key and what is wrong with it.
+    """
+    if isinstance(table, FusionSettings):
+        return table
+    if not isinstance(table, Mapping):
+        raise InvalidSettings(f"{where}: expected a table of settings, got {type(table).__name__}")
+    known = set(FusionSettings.__struct_fields__)
+    unknown = sorted(k for k in table if k not in known)
+    if unknown:
+        raise InvalidSettings(f"{where}: unknown setting(s) {unknown}; known: {sorted(known)}")
+    try:
+        return msgspec.convert(dict(table), FusionSettings, strict=False)
+    except msgspec.ValidationError as err:
+        msg = str(err).replace("$.", f"{where}.").replace("`$`", where)
+        raise InvalidSettings(f"{where}: {msg}") from None
+
+
+def load_settings(path: str | Path, section: str = "fusion") -> FusionSettings:
+    """Reads the `[fusion]` table (or `section`) of a TOML file.
+
+    Raises:
+        InvalidSettings: naming the file, the key and, where it can be found, the line.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+        data = tomllib.loads(text)
+    except OSError as err:
+        raise InvalidSettings(f"{path}: cannot read: {err}") from None
+    except tomllib.TOMLDecodeError as err:
+        raise InvalidSettings(f"{path}: not valid TOML: {err}") from None
+    table = data.get(section)
+    if table is None:
+        raise InvalidSettings(f"{path}: has no [{section}] table")
+    try:
+        return settings_from_mapping(table, where=f"[{section}]")
+    except InvalidSettings as err:
+        line = _line_of(text, str(err))
+        raise InvalidSettings(f"{path}{f':{line}' if line else ''}: {err}") from None
+
+
+def _line_of(text: str, message: str) -> int | None:
+    for key in re.findall(r"[A-Za-z_][A-Za-z0-9_]*", message):
+        if key in FusionSettings.__struct_fields__ or f"'{key}'" in message or f"`{key}`" in message:
+            m = re.search(rf"^\s*{re.escape(key)}\s*=", text, re.MULTILINE)
+            if m:
+                return text.count("\n", 0, m.start()) + 1
+    return None
