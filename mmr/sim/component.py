@@ -1,0 +1,69 @@
+"""The simulator as a component: `python -m mmr.sim etc/sim.toml`.
+
+It stands in for the robot's drivers: it publishes, on the simulation clock and paced by `[sim] speed`,
+every raw stream the real sensors would (keys under `<robot>/`):
+
+    sensors/laser/<name>              LaserScan        (the LIDAR)
+    sensors/rgbd/<name>/detections    Detections2D     (the upstream 2D detector, with the depth image)
+    sensors/faceid/<name>             FaceIdResult     (the face-ID device, with its depth image)
+    sensors/rfid/<name>               RfidReads        (the RFID reader)
+    odom                              Odometry
+    sim/ground_truth                  GroundTruth      (for evaluation only)
+
+When the scenario is over it stays up, idle (state `finished` in its counters), until stopped.
+"""
+
+from __future__ import annotations
+
+import threading
+
+from mmr import messages as m
+from mmr.component import Component, Publisher
+from mmr.sim.config import SimConfig
+from mmr.sim.simulator import Simulator
+
+
+class SimComponent(Component[SimConfig]):
+    """The simulated robot: raw sensor data and ground truth from a scenario."""
+
+    config_type = SimConfig
+
+    def setup(self) -> None:
+        self.sim = Simulator(self.config)
+        for note in self.sim.notes:
+            self.log.warning("%s", note)
+        self.pubs: dict[str, Publisher] = {
+            s.key: self.publisher(self.key(*s.key.split("/")), block=True) for s in self.sim.sensors}
+        self.count("sim_finished", 0)
+        self._halt = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="sim-loop", daemon=True)
+        self._thread.start()
+
+    def _publish(self, key: str, msg: m._Message) -> None:
+        self.pubs[key].put(msg)
+
+    def _loop(self) -> None:
+        if self.config.sim.start_delay > 0 and self._halt.wait(self.config.sim.start_delay):
+            return
+        self.log.info("scenario %s: %.1f s of simulation at speed %s, sensors %s",
+                      self.sim.scenario.name, self.sim.duration, self.config.sim.speed,
+                      [s.key for s in self.sim.sensors])
+        try:
+            self.sim.run(self._publish, stop=self._halt)
+        except Exception:
+            self.log.exception("simulation failed")
+            self.count("sim_failed")
+            return
+        if not self._halt.is_set():
+            self.count("sim_finished")
+            self.log.info("scenario over: %s", self.sim.counts)
+
+    def teardown(self) -> None:
+        self._halt.set()
+        self._thread.join(5.0)
+
+    def stop(self) -> None:
+        halt = getattr(self, "_halt", None)
+        if halt is not None:
+            halt.set()
+        super().stop()
