@@ -42,7 +42,7 @@ class GridConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     bearing_step: float = 0.0174533  # radians between bearing cells (1 degree), over the full circle
     coverage: float = 0.95  # posterior mass inside each axis' error bar (per axis)
     model_error_db: float = 0.5  # dB, model error beyond the channel's shadowing (does not average out)
-    inventory_rate_hz: float = 20.0  # inventory attempts per antenna per second (the reader's rate)
+    inventory_rate_hz: float = 4.0  # inventory attempts per antenna per second: the reader's read-cycle rate
     point: str = "max"  # "max": the most probable cell; "mean": the posterior mean
     quadrature_nodes: int = 7  # Gauss-Hermite nodes averaging the misses over the channel offset
 

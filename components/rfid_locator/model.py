@@ -189,8 +189,8 @@ def world_from_robot(xy_robot: np.ndarray | Sequence[float],
 
 def default_antennas() -> list[AntennaConfig]:
     """The paper's layout: two antennas at the robot's front, +-30 degrees off its x axis."""
-    return [AntennaConfig(id=1, x=0.15, y=0.1, yaw=math.radians(30.0)),
-            AntennaConfig(id=2, x=0.15, y=-0.1, yaw=math.radians(-30.0))]
+    return [AntennaConfig(id=1, x=0.15, y=0.1, z=0.8, yaw=math.radians(30.0)),
+            AntennaConfig(id=2, x=0.15, y=-0.1, z=0.8, yaw=math.radians(-30.0))]
 
 
 def default_model() -> ReaderModel:
