@@ -46,6 +46,14 @@ class GrowthModel(ABC):
                 hi = mid
         return lo
 
+    def position_bound(self, type: str, theta: float) -> float:
+        """The largest x, y, z increment an object of `type` can get while it is not forgotten: the
+        increment at the forgetting horizon (inf when there is no horizon)."""
+        h = self.horizon(type, theta)
+        if not math.isfinite(h):
+            return math.inf
+        return max(self.increment(type, h)[:3])
+
 
 class LinearGrowth(GrowthModel):
     """f_u(dt) = rate * dt: the paper's worst-case error increment, with rates per object type.
@@ -91,6 +99,10 @@ class LinearGrowth(GrowthModel):
         while pr * h > theta:
             h = math.nextafter(h, 0.0)
         return h
+
+    def position_bound(self, type: str, theta: float) -> float:
+        pr = self.per_type.get(type, self.default)[0]
+        return 0.0 if pr <= 0.0 else pr * self.horizon(type, theta)
 
     def __repr__(self) -> str:
         return f"LinearGrowth(position={self.default[0]}, angle={self.default[1]}, per_type={self.per_type})"

@@ -1,25 +1,42 @@
-"""The fused set, indexed by (type, id) label classes so that f_sort does not rebuild its subsets.
+"""The fused set, with a uniform grid over (x, y) so that an input is only tried against the objects whose
+boxes could reach it (an acceleration structure: it never changes which objects fuse).
 
-The set's order is creation order, which is uid order (uids grow, and an update keeps its uid and place),
-so every bucket is a list kept sorted by uid.
+An object E can fuse with input R only if ``|x_E - x_R| <= err_E + err_R + growth`` (and the same in y),
+where the growth added to the older one is at most `growth_bound` (f_u up to the forgetting horizon; a
+larger one would have been forgotten). So the objects farther than ``W = err_R + growth_bound + max_err``
+in x or y, with `max_err` the largest x, y error in the set, are skipped. Objects whose x or y is unknown
+(error -1) can overlap anything in that axis and are always candidates.
 """
 
 from __future__ import annotations
 
-from bisect import bisect_left
+import math
 from collections.abc import Iterator
 
-from mpi.objects import FusedObject
+from mpi.objects import DetectedObject, FusedObject
+
+_floor = math.floor
+_Cell = tuple[int, int]
 
 
-class LabelIndex:
-    """The fused set: ``uid -> object`` in set order, and ``type -> id -> [objects by uid]``."""
+class GridIndex:
+    """``uid -> object`` in set order, plus a grid of `cell` metres over (x, y).
 
-    __slots__ = ("by_type", "by_uid")
+    Args:
+        cell: metres, the grid's cell size; the best is about the query half-width W (a few metres).
+    """
 
-    def __init__(self) -> None:
+    __slots__ = ("by_uid", "cell", "cell_of", "cells", "max_err", "wide")
+
+    def __init__(self, cell: float) -> None:
+        if not cell > 0.0 or not math.isfinite(cell):
+            raise ValueError(f"grid cell must be finite and > 0, got {cell!r}")
+        self.cell = cell
         self.by_uid: dict[int, FusedObject] = {}
-        self.by_type: dict[str, dict[str, list[FusedObject]]] = {}
+        self.cells: dict[_Cell, dict[int, FusedObject]] = {}
+        self.cell_of: dict[int, _Cell | None] = {}
+        self.wide: dict[int, FusedObject] = {}  # x or y unknown: always a candidate
+        self.max_err = 0.0  # an upper bound of the x, y errors of gridded objects
 
     def __len__(self) -> int:
         return len(self.by_uid)
@@ -27,59 +44,98 @@ class LabelIndex:
     def __iter__(self) -> Iterator[FusedObject]:
         return iter(self.by_uid.values())
 
-    def bucket(self, type: str, id: str) -> list[FusedObject]:
-        ids = self.by_type.get(type)
-        if ids is None:
-            return []
-        return ids.get(id, [])
+    def _key(self, o: FusedObject) -> _Cell | None:
+        e = o.pose_err
+        ex = e[0]
+        ey = e[1]
+        if ex < 0.0 or ey < 0.0:
+            return None
+        if ex > self.max_err:
+            self.max_err = ex
+        if ey > self.max_err:
+            self.max_err = ey
+        c = self.cell
+        return (_floor(o.pose[0] / c), _floor(o.pose[1] / c))
 
-    def add(self, obj: FusedObject) -> None:
-        """Adds a new object; its uid must be larger than every uid in the set."""
-        self.by_uid[obj.uid] = obj
-        self._insert(obj)
+    def _put(self, o: FusedObject, key: _Cell | None) -> None:
+        self.cell_of[o.uid] = key
+        if key is None:
+            self.wide[o.uid] = o
+            return
+        members = self.cells.get(key)
+        if members is None:
+            self.cells[key] = {o.uid: o}
+        else:
+            members[o.uid] = o
+
+    def _take(self, uid: int) -> None:
+        key = self.cell_of.pop(uid)
+        if key is None:
+            del self.wide[uid]
+            return
+        members = self.cells[key]
+        del members[uid]
+        if not members:
+            del self.cells[key]
+
+    def add(self, o: FusedObject) -> None:
+        """Adds a new object; its uid must be larger than every uid in the set (set order = uid order)."""
+        self.by_uid[o.uid] = o
+        self._put(o, self._key(o))
 
     def replace(self, old: FusedObject, new: FusedObject) -> None:
-        """Puts `new` (same uid) in place of `old`, moving it between buckets if its labels changed."""
-        self.by_uid[new.uid] = new
-        if old.type == new.type and old.id == new.id:
-            bucket = self.by_type[old.type][old.id]
-            bucket[self._position(bucket, old.uid)] = new
+        """Puts `new` (same uid) in place of `old`; the set order is kept."""
+        uid = new.uid
+        self.by_uid[uid] = new
+        key = self._key(new)
+        if key is not None and key == self.cell_of[uid]:
+            self.cells[key][uid] = new
         else:
-            self._discard(old)
-            self._insert(new)
+            self._take(uid)
+            self._put(new, key)
 
-    def remove(self, obj: FusedObject) -> None:
-        del self.by_uid[obj.uid]
-        self._discard(obj)
+    def remove(self, o: FusedObject) -> None:
+        del self.by_uid[o.uid]
+        self._take(o.uid)
 
-    @staticmethod
-    def _position(bucket: list[FusedObject], uid: int) -> int:
-        i = bisect_left(bucket, uid, key=_uid)
-        if i == len(bucket) or bucket[i].uid != uid:
-            raise KeyError(f"uid {uid} is not in its label bucket (index corrupted)")
-        return i
+    def refresh_bound(self) -> None:
+        """Recomputes `max_err` exactly (after removals it may only be too large, which is safe)."""
+        m = 0.0
+        for o in self.by_uid.values():
+            ex, ey = o.pose_err[0], o.pose_err[1]
+            if ex >= 0.0 and ey >= 0.0:
+                m = max(m, ex, ey)
+        self.max_err = m
 
-    def _insert(self, obj: FusedObject) -> None:
-        ids = self.by_type.get(obj.type)
-        if ids is None:
-            ids = self.by_type[obj.type] = {}
-        bucket = ids.get(obj.id)
-        if bucket is None:
-            ids[obj.id] = [obj]
-        elif bucket[-1].uid < obj.uid:
-            bucket.append(obj)
+    def candidates(self, r: DetectedObject, growth_bound: float) -> list[FusedObject]:
+        """The set's objects that could fuse with `r`, a superset of those that can (any order)."""
+        e = r.pose_err
+        ex = e[0]
+        ey = e[1]
+        if ex < 0.0 or ey < 0.0 or len(self.by_uid) <= 8:
+            return list(self.by_uid.values())
+        w = (ex if ex > ey else ey) + growth_bound + self.max_err
+        x = r.pose[0]
+        y = r.pose[1]
+        w += 1e-9 * (1.0 + abs(x) + abs(y) + w)  # rounding margin: stay a superset
+        if not math.isfinite(w):
+            return list(self.by_uid.values())
+        c = self.cell
+        x0 = _floor((x - w) / c)
+        x1 = _floor((x + w) / c)
+        y0 = _floor((y - w) / c)
+        y1 = _floor((y + w) / c)
+        out = list(self.wide.values()) if self.wide else []
+        cells = self.cells
+        if (x1 - x0 + 1) * (y1 - y0 + 1) > len(cells):
+            for (i, j), members in cells.items():
+                if x0 <= i <= x1 and y0 <= j <= y1:
+                    out.extend(members.values())
         else:
-            bucket.insert(bisect_left(bucket, obj.uid, key=_uid), obj)
-
-    def _discard(self, obj: FusedObject) -> None:
-        ids = self.by_type[obj.type]
-        bucket = ids[obj.id]
-        del bucket[self._position(bucket, obj.uid)]
-        if not bucket:
-            del ids[obj.id]
-            if not ids:
-                del self.by_type[obj.type]
-
-
-def _uid(obj: FusedObject) -> int:
-    return obj.uid
+            get = cells.get
+            for i in range(x0, x1 + 1):
+                for j in range(y0, y1 + 1):
+                    members = get((i, j))
+                    if members:
+                        out.extend(members.values())
+        return out

@@ -9,7 +9,7 @@ from typing import Any, NamedTuple
 from mpi.errors import InvalidObject
 from mpi.fusion import Fusion, FusionRules
 from mpi.growth import GrowthModel, LinearGrowth
-from mpi.index import LabelIndex
+from mpi.index import GridIndex
 from mpi.matching import MATCHERS, Matcher
 from mpi.objects import DetectedObject, FusedObject, as_detected, make_fused
 from mpi.settings import FusionSettings, settings_from_mapping
@@ -80,7 +80,10 @@ class Integrator:
         self.rules = FusionRules(self.growth, s.require_position, s.min_pose_err, s.min_angle_err,
                                  None if math.isinf(s.max_distance) else s.max_distance)
         self.merge_duplicates = s.merge_duplicates
-        self._index = LabelIndex()
+        # grid cell about the query half-width (theta + the errors), see mpi.index
+        self._index = GridIndex(cell=self.theta + 1.0 if math.isfinite(self.theta) else 1e9)
+        self._bounds: dict[str, float] = {}
+        self._growth_bound = 0.0  # max position_bound over the types seen
         self._next_uid = 1
         self._max_t = -math.inf  # an upper bound of the newest t in the set
         self._expiry_lb = math.inf  # a lower bound of min(t_E + horizon(type_E)) over the set
@@ -142,8 +145,11 @@ class Integrator:
         if t >= self._expiry_lb - 1e-9 * (1.0 + abs(self._expiry_lb)):
             self._forget(t, events)
         # 3-4. order the candidates and try to fuse
+        if r.type not in self._bounds:
+            self._bound(r.type)
         attempt = self.rules.attempt
-        fusion = self.matcher.match(self.sorter.groups(r, index), lambda c: attempt(c, r))
+        candidates = index.candidates(r, self._growth_bound)
+        fusion = self.matcher.match(self.sorter.groups(r, candidates), lambda c: attempt(c, r))
         # 5. replace or append
         if fusion is not None:
             fused = fusion.fused
@@ -196,7 +202,15 @@ class Integrator:
             h = self._horizons[type] = self.growth.horizon(type, self.theta)
         return h
 
+    def _bound(self, type: str) -> float:
+        b = self._bounds[type] = self.growth.position_bound(type, self.theta)
+        if b > self._growth_bound:
+            self._growth_bound = b
+        return b
+
     def _note(self, o: FusedObject) -> None:
+        if o.type not in self._bounds:
+            self._bound(o.type)
         if o.t > self._max_t:
             self._max_t = o.t
         h = self._horizons.get(o.type)
@@ -213,6 +227,8 @@ class Integrator:
             index.remove(o)
             events.append(Event("removed", o.uid, o, "forgotten"))
         self.counters["forgotten"] += len(stale)
+        if stale:
+            index.refresh_bound()
         lb = math.inf
         for o in index.by_uid.values():
             h = self._horizons.get(o.type)
@@ -227,7 +243,8 @@ class Integrator:
         index = self._index
         while True:
             current = u
-            found = self.matcher.match(self.sorter.groups(current, index), _excluding(attempt, current))
+            candidates = index.candidates(current, self._growth_bound)
+            found = self.matcher.match(self.sorter.groups(current, candidates), _excluding(attempt, current))
             if found is None:
                 return
             other = found.candidate
