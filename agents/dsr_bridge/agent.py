@@ -1,0 +1,176 @@
+"""The graph-store agent: the MPI's events and the robot's odometry into the DSR graph, persisted.
+
+It holds the graph's persistent replica (SQLite WAL, `[dsr] store`): on start it restores it, joins the
+other participants, makes sure the root node and the robot's node exist, and rebuilds its uid -> node
+map from the nodes' `obj_uid`. Then, on the component base's worker thread:
+
+- `<robot>/mpi/events` (FusedEvents): `created` makes a node (see `mapping.py`), `updated` changes its
+  attributes and RT edge in place (an update for an unknown uid creates it), `removed` deletes it;
+- `<robot>/odom` (Odometry): the robot node's RT edge from the root follows the pose;
+- every `[dsr] commit_period` seconds the store is committed with the last MPI iteration fully written as
+  mark `mpi_iteration`; the Ack that follows on `dsr/<graph>/ack/<agent_id>` says so.
+
+Invalid objects (NaN, confidences out of [0, 1]) are rejected by reason; the rest of the message goes on.
+With `[viewer] enabled`, the agent also serves the read-only web viewer on `host:port`.
+"""
+
+from __future__ import annotations
+
+import msgspec
+
+from agents.dsr_bridge.mapping import InvalidObject, attributes, check, node_type, rt_of
+from mmr.component import Component, Rejected
+from mmr.config import ComponentConfig
+from mmr.dsr.graph import DsrError
+from mmr.dsr.participant import DsrSection, Participant
+from mmr.messages import FusedEvents, Odometry
+
+DEFAULT_NODE_TYPES = ["person", "chair", "table", "sofa", "bed", "plant", "bottle", "cup", "tv", "laptop",
+                      "door", "desk", "bench", "toilet", "refrigerator", "book", "clock", "backpack"]
+
+
+class BridgeSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    """`[bridge]`: what the agent reads and how it names things in the graph."""
+
+    events: str = "mpi/events"
+    """Key (after `<robot>/`) of the MPI's FusedEvents."""
+    odom: str = "odom"
+    """Key (after `<robot>/`) of the robot's Odometry; empty: no robot pose."""
+    root_name: str = "world"
+    """Name of the root node (type `root`), the fused frame the MPI's poses are in."""
+    robot_name: str = "robot"
+    """Name of the robot's own node."""
+    robot_type: str = "omnirobot"
+    """Type of the robot's node (`omnirobot` or `differentialrobot` in DSR)."""
+    node_types: list[str] = msgspec.field(default_factory=lambda: list(DEFAULT_NODE_TYPES))
+    """Object types that get a node of their own type; others get `fallback_type`."""
+    fallback_type: str = "object"
+    """Node type of objects whose type is not in `node_types`."""
+    stats_period: float = 0.5
+    """Seconds between updates of the graph's counters in the heartbeat."""
+
+
+class ViewerSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    """`[viewer]`: the read-only web viewer served by the agent."""
+
+    enabled: bool = False
+    host: str = "127.0.0.1"
+    """Address to bind; keep the loopback unless the robot's network is trusted."""
+    port: int = 8770
+    """TCP port of the viewer."""
+    refresh_period: float = 0.2
+    """Seconds between live updates pushed to the browser."""
+
+
+class BridgeConfig(ComponentConfig):
+    dsr: DsrSection
+    bridge: BridgeSection = msgspec.field(default_factory=BridgeSection)
+    viewer: ViewerSection = msgspec.field(default_factory=ViewerSection)
+
+
+class DsrBridge(Component[BridgeConfig]):
+    """Graph-store agent: fused objects and odometry into the replicated, persisted DSR graph."""
+
+    config_type = BridgeConfig
+
+    def setup(self) -> None:
+        cfg = self.config.bridge
+        self.period = cfg.stats_period
+        assert self.transport is not None
+        self.dsr = Participant(self.transport.session, self.config.dsr)
+        g = self.dsr.graph
+        self.count("restored_registers", self.dsr.restored)
+        root = g.root()
+        self.root = root.id if root is not None else g.insert_node("root", cfg.root_name, {"level": 0})
+        robot = g.id_of(cfg.robot_name)
+        if robot is None:
+            robot = g.insert_node(cfg.robot_type, cfg.robot_name)
+            g.insert_or_assign_rt(self.root, robot, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+        self.robot = robot
+        self.uids: dict[int, int] = {}
+        for node in g.nodes():
+            uid = node.get("obj_uid")
+            if uid is not None:
+                self.uids[uid] = node.id
+        self.iteration = self.dsr.durable_marks.get("mpi_iteration", -1)
+        self.viewer = None
+        if self.config.viewer.enabled:
+            from mmr.dsr.viewer import ViewerServer
+            v = self.config.viewer
+            self.viewer = ViewerServer(g, v.host, v.port, refresh_period=v.refresh_period).start()
+            self.log.info("viewer on http://%s:%d/", v.host, self.viewer.port)
+        self.subscribe(self.key(cfg.events), FusedEvents, self.on_events, overflow="block")
+        if cfg.odom:
+            self.subscribe(self.key(cfg.odom), Odometry, self.on_odom)
+
+    def on_events(self, msg: FusedEvents, key: str) -> None:
+        g = self.dsr.graph
+        cfg = self.config.bridge
+        bad: list[InvalidObject] = []
+        for ev in msg.events:
+            nid = self.uids.get(ev.uid)
+            if ev.kind == "removed":
+                if nid is None or nid not in g:
+                    self.reject("unknown uid", f"{key}: removed uid {ev.uid} has no node")
+                    continue
+                g.delete_node(nid)
+                del self.uids[ev.uid]
+                self.count("nodes_removed")
+                continue
+            obj = ev.object
+            if obj is None:
+                self.reject("missing object", f"{key}: {ev.kind} event for uid {ev.uid} without an object")
+                continue
+            try:
+                check(obj)
+            except InvalidObject as err:
+                bad.append(err)
+                continue
+            translation, rotation = rt_of(obj)
+            if nid is None or nid not in g:
+                ntype = node_type(obj.type, cfg.node_types, cfg.fallback_type)
+                name = f"{ntype}_{ev.uid}"
+                if name in g:  # a stale node of that name (e.g. from before a crash): replace it
+                    g.delete_node(name)
+                nid = g.insert_node(ntype, name, attributes(obj))
+                self.uids[ev.uid] = nid
+                self.count("nodes_created")
+            else:
+                g.update_node_attrs(nid, attributes(obj))
+                self.count("nodes_updated")
+            g.insert_or_assign_rt(self.root, nid, translation, rotation)
+        self.count("events", len(msg.events))
+        self.iteration = max(self.iteration, msg.iteration)
+        self.dsr.mark("mpi_iteration", self.iteration)
+        for err in bad:
+            self.reject(err.reason, f"{key}: {err.detail}")
+        if bad and len(bad) == len(msg.events):
+            raise Rejected("no valid events", f"{key}: iteration {msg.iteration}")
+
+    def on_odom(self, msg: Odometry, key: str) -> None:
+        import math
+        if not all(math.isfinite(v) for v in (msg.x, msg.y, msg.yaw)):
+            raise Rejected("invalid odometry", f"{key}: pose ({msg.x}, {msg.y}, {msg.yaw}) is not finite")
+        g = self.dsr.graph
+        try:
+            g.insert_or_assign_rt(self.root, self.robot, [msg.x * 1000.0, msg.y * 1000.0, 0.0],
+                                  [0.0, 0.0, msg.yaw])
+            g.update_node_attrs(self.robot, {"odom_timestamp": float(msg.header.stamp)})
+        except DsrError as err:
+            raise Rejected("graph", str(err)) from None
+        self.count("odometry")
+
+    def step(self) -> None:
+        st = self.dsr.replica.stats
+        self._counts["dsr_nodes"] = len(self.dsr.graph)
+        self._counts["dsr_ops_sent"] = st.ops_sent
+        self._counts["dsr_ops_received"] = st.ops_received
+        self._counts["dsr_committed"] = self.dsr.store.committed if self.dsr.store else 0
+        self._counts["dsr_pending"] = self.dsr.graph.pending
+        for reason, n in st.rejected.items():
+            self._rejected[f"dsr {reason}"] = n
+
+    def teardown(self) -> None:
+        if self.viewer is not None:
+            self.viewer.stop()
+        self.dsr.close()

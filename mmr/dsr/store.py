@@ -1,0 +1,102 @@
+"""SQLite (WAL) persistence of a graph replica: one row per register, written in batched transactions.
+
+The store mirrors the replica's registers (see `graph.py`): it observes every register the graph sets
+or drops and keeps the latest op per register in memory until `commit()`, which writes them in one
+transaction (so 1,000 events/s cost a few transactions per second, not thousands). A change is durable,
+and may be acknowledged, once the `commit()` that includes it has returned. `restore()` re-applies every
+stored op to an empty replica on start-up. `synchronous=NORMAL` in WAL mode survives a killed process
+(the case this guards against); `FULL` also survives power loss, at a cost per commit.
+Application marks (e.g. the last MPI iteration fully written) are committed in the same transaction.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import threading
+from pathlib import Path
+from typing import Any
+
+from mmr.dsr.graph import Graph
+from mmr.dsr.ops import Op, decode_op, encode_op
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS regs (key TEXT PRIMARY KEY, op BLOB NOT NULL) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value INTEGER NOT NULL);
+"""
+
+
+class StoreError(RuntimeError):
+    """The store cannot be opened or written (path, permissions, corrupt file)."""
+
+
+class Store:
+    def __init__(self, path: str | Path, synchronous: str = "NORMAL") -> None:
+        if synchronous.upper() not in ("OFF", "NORMAL", "FULL", "EXTRA"):
+            raise StoreError(f"store: synchronous={synchronous!r} is not one of OFF, NORMAL, FULL, EXTRA")
+        self.path = Path(path)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._db = sqlite3.connect(str(self.path), isolation_level=None, check_same_thread=False)
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute(f"PRAGMA synchronous={synchronous.upper()}")
+            self._db.executescript(_SCHEMA)
+        except sqlite3.Error as err:
+            raise StoreError(f"store {self.path}: {err}") from None
+        self._dirty: dict[str, bytes | None] = {}
+        self._lock = threading.Lock()
+        self._commit_lock = threading.Lock()
+        self.committed = 0
+        self.commits = 0
+
+    def restore(self, graph: Graph) -> int:
+        """Applies every stored register to `graph` (before attaching); returns how many."""
+        rows = self._db.execute("SELECT op FROM regs").fetchall()
+        ops: list[Op] = [decode_op(r[0]) for r in rows]
+        graph.apply(ops)
+        return len(ops)
+
+    def marks(self) -> dict[str, int]:
+        return dict(self._db.execute("SELECT name, value FROM meta").fetchall())
+
+    def attach(self, graph: Graph) -> None:
+        graph.observers.append(self._observe)
+
+    def _observe(self, key: tuple[Any, ...], op: Op | None) -> None:
+        k = repr(key)
+        data = None if op is None else encode_op(op)
+        with self._lock:
+            self._dirty[k] = data
+
+    @property
+    def dirty(self) -> int:
+        return len(self._dirty)
+
+    def commit(self, marks: dict[str, int] | None = None) -> int:
+        """Writes every change observed so far in one transaction; returns the registers written."""
+        with self._commit_lock:
+            with self._lock:
+                dirty, self._dirty = self._dirty, {}
+            if not dirty and not marks:
+                return 0
+            upserts = [(k, v) for k, v in dirty.items() if v is not None]
+            deletes = [(k,) for k, v in dirty.items() if v is None]
+            try:
+                self._db.execute("BEGIN")
+                self._db.executemany("INSERT OR REPLACE INTO regs (key, op) VALUES (?, ?)", upserts)
+                self._db.executemany("DELETE FROM regs WHERE key = ?", deletes)
+                if marks:
+                    self._db.executemany("INSERT OR REPLACE INTO meta (name, value) VALUES (?, ?)",
+                                         list(marks.items()))
+                self._db.execute("COMMIT")
+            except sqlite3.Error as err:
+                self._db.execute("ROLLBACK")
+                with self._lock:  # keep them for the next try, unless newer changes replaced them
+                    for k, v in dirty.items():
+                        self._dirty.setdefault(k, v)
+                raise StoreError(f"store {self.path}: commit failed: {err}") from None
+            self.committed += len(dirty)
+            self.commits += 1
+            return len(dirty)
+
+    def close(self) -> None:
+        self._db.close()
