@@ -24,8 +24,9 @@ import json
 import logging
 import os
 import threading
+import time
 from collections.abc import Callable
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import msgspec
 import zenoh
@@ -103,7 +104,9 @@ def zenoh_config(config: TransportConfig, listen: list[str], connect: list[str])
     doc: dict[str, Any] = {
         "mode": "peer",
         "listen": {"endpoints": listen},
-        "connect": {"endpoints": connect},
+        "connect": {"endpoints": connect,
+                    # re-dial a lost hub soon: the next process to take the port must be found quickly
+                    "retry": {"period_init_ms": 200, "period_max_ms": 2000, "period_increase_factor": 2.0}},
         "scouting": {"multicast": {"enabled": config.multicast_scouting}},
         "transport": {"shared_memory": {"enabled": config.shared_memory}},
     }
@@ -113,16 +116,32 @@ def zenoh_config(config: TransportConfig, listen: list[str], connect: list[str])
     return zenoh.Config.from_json5(json.dumps(doc))
 
 
-def _open(config: TransportConfig) -> tuple[zenoh.Session, str]:
+Role = Literal["auto", "hub", "spoke"]
+
+
+class PortInUse(RuntimeError):
+    """The hub port is held by another process (a `role="hub"` session cannot open)."""
+
+
+def _open(config: TransportConfig, role: Role, hub_wait: float) -> tuple[zenoh.Session, str]:
     if not config.automatic:
         return zenoh.open(zenoh_config(config, list(config.listen), list(config.connect))), "explicit"
     proto = "tls" if config.tls is not None else "tcp"
     hub = f"{proto}/{config.host}:{config.port}"
-    try:
-        return zenoh.open(zenoh_config(config, [hub], [])), "hub"
-    except zenoh.ZError as err:
-        if "in use" not in str(err):
-            raise
+    if role != "spoke":
+        deadline = time.monotonic() + (hub_wait if role == "hub" else 0.0)
+        while True:
+            try:
+                return zenoh.open(zenoh_config(config, [hub], [])), "hub"
+            except zenoh.ZError as err:
+                if "in use" not in str(err):
+                    raise
+            if time.monotonic() >= deadline:
+                break
+            time.sleep(0.1)
+        if role == "hub":
+            raise PortInUse(f"{hub} is in use by another process (another deployment, or a component "
+                            f"started by hand on the same port?)")
     return zenoh.open(zenoh_config(config, [f"{proto}/{config.host}:0"], [hub])), "spoke"
 
 
@@ -131,13 +150,20 @@ class Transport:
 
     Args:
         config: where to listen and connect (see the module docstring).
+        role: automatic endpoints only: `"auto"` (components) takes the hub port when it is free,
+            else connects to it; `"hub"` (the launcher) must hold the port, waiting up to `hub_wait`
+            seconds for it; `"spoke"` (tools such as `mmr status`, test clients) never takes it, so a
+            short-lived tool cannot leave a deployment without its hub.
+        hub_wait: seconds a `"hub"` session waits for the port to be free.
     Raises:
+        PortInUse: `role="hub"` and the port stays taken.
         zenoh.ZError: the session cannot open (a bad endpoint, a TLS file missing, ...).
     """
 
-    def __init__(self, config: TransportConfig | None = None) -> None:
+    def __init__(self, config: TransportConfig | None = None, *, role: Role = "auto",
+                 hub_wait: float = 3.0) -> None:
         self.config = config or TransportConfig()
-        self.session, self.role = _open(self.config)
+        self.session, self.role = _open(self.config, role, hub_wait)
         self._declared: list[Any] = []
         self._lock = threading.Lock()
         self._closed = False

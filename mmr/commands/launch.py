@@ -1,0 +1,85 @@
+"""`mmr launch etc/<deployment>.toml`: runs a whole deployment with a live status table until Ctrl-C."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "launch", help="run a deployment: every component its own process, restarted when it dies",
+        description="Starts every component of a deployment file as its own process, shows a live status "
+                    "table, restarts components that die (with backoff), writes one log per component "
+                    "and stops everything on Ctrl-C (exit code 0).")
+    p.add_argument("deployment", type=Path, help="deployment TOML ([deployment], [transport], [[component]])")
+    p.add_argument("--port", type=int, help="hub port for the whole deployment (overrides [transport])")
+    p.add_argument("--log-dir", type=Path, help="per-component log folder (overrides [deployment] log_dir)")
+    p.add_argument("--no-table", action="store_true",
+                   help="print events only, no live table (the default when stdout is not a terminal)")
+    p.add_argument("--duration", type=float, default=0.0,
+                   help="stop by itself after this many seconds (0: run until Ctrl-C/SIGTERM)")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import signal
+    import sys
+    import threading
+    import time
+
+    from rich.console import Console
+    from rich.live import Live
+
+    from mmr.config import ConfigError
+    from mmr.deployment import load_deployment
+    from mmr.launcher import Launcher, transport_for
+    from mmr.status_view import render_table
+    from mmr.transport import PortInUse
+
+    console = Console()
+    if not console.is_terminal:
+        console = Console(width=160)
+    try:
+        loaded = load_deployment(args.deployment)
+    except ConfigError as err:
+        console.print(f"[bold red]error:[/] {err}", highlight=False)
+        return 2
+    dep = loaded[0]
+    stop = threading.Event()
+
+    def on_signal(_signum: int, _frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    table = not args.no_table and sys.stdout.isatty()
+    launcher = Launcher(loaded, transport=transport_for(dep, args.port), log_dir=args.log_dir,
+                        on_event=None if table else lambda m: print(m, flush=True))
+    title = f"{dep.deployment.name} (port {launcher.transport_config.port}, logs {launcher.log_dir})"
+    deadline = time.monotonic() + args.duration if args.duration > 0 else float("inf")
+    try:
+        try:
+            launcher.start()
+        except PortInUse as err:
+            console.print(f"[bold red]error:[/] {err}", highlight=False)
+            return 1
+        if table:
+            with Live(render_table(launcher.status(), title), console=console, refresh_per_second=4) as live:
+                while not stop.wait(0.5) and time.monotonic() < deadline:
+                    from rich.console import Group
+
+                    events = "\n".join(list(launcher.events)[-8:])
+                    live.update(Group(render_table(launcher.status(), title), events))
+        else:
+            while not stop.wait(0.5) and time.monotonic() < deadline:
+                pass
+    finally:
+        codes = launcher.stop()
+    if table:
+        console.print(render_table(launcher.status(), title))
+        console.print("\n".join(list(launcher.events)[-5:]), highlight=False)
+    bad = {n: c for n, c in codes.items() if c not in (0, None, -signal.SIGTERM)}
+    if bad:
+        print(f"components that did not stop cleanly: {bad}", file=sys.stderr)
+    return 0

@@ -1,0 +1,97 @@
+"""`mmr status`: the status table of running components, from their heartbeats and status queries."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "status", help="show running components (state, rates, counters) from another terminal",
+        description="Queries the components' status (<robot>/status/<name>) and listens to their heartbeats, "
+                    "then prints the same table as `mmr launch`. Exit code 0 when every expected component "
+                    "answers and is running, 1 otherwise.")
+    p.add_argument("deployment", type=Path, nargs="?",
+                   help="deployment TOML: its transport, and the components expected (default: any)")
+    p.add_argument("--port", type=int, help="hub port (default: the deployment's, or 7447)")
+    p.add_argument("--connect", action="append", metavar="ENDPOINT", help="explicit connect endpoint")
+    p.add_argument("--robot", default="*", help="robot name to show (default: all)")
+    p.add_argument("--listen-time", type=float, default=2.5,
+                   help="seconds to collect heartbeats (rates need two of them)")
+    p.add_argument("--watch", action="store_true", help="refresh the table until Ctrl-C")
+    p.add_argument("--json", action="store_true", help="print the rows as JSON instead of a table")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import time
+
+    import msgspec
+    from rich.console import Console
+    from rich.live import Live
+
+    from mmr import messages
+    from mmr.config import ConfigError
+    from mmr.deployment import load_deployment
+    from mmr.messages import ComponentStatus, MessageError
+    from mmr.status_view import StatusBook, render_table
+    from mmr.transport import Transport, TransportConfig
+
+    console = Console()
+    if not console.is_terminal:
+        console = Console(width=160)
+    expected: dict[str, str] = {}  # status key -> deployment name
+    transport = TransportConfig()
+    timeout = 5.0
+    if args.deployment is not None:
+        try:
+            dep, where = load_deployment(args.deployment)
+        except ConfigError as err:
+            console.print(f"[bold red]error:[/] {err}", highlight=False)
+            return 2
+        transport = dep.transport
+        timeout = dep.deployment.heartbeat_timeout
+        expected = {f"{s.robot}/status/{s.name}": n for n, (_, s) in where.items()}
+    changes: dict[str, object] = {}
+    if args.port is not None:
+        changes["port"] = args.port
+    if args.connect:
+        changes["connect"] = args.connect
+    transport = msgspec.structs.replace(transport, **changes)
+    book = StatusBook(heartbeat_timeout=timeout)
+
+    def feed(sample: object) -> None:
+        try:
+            st = messages.decode(sample.payload.to_bytes(), ComponentStatus)  # type: ignore[attr-defined]
+        except MessageError:
+            return
+        book.update(str(sample.key_expr), st)  # type: ignore[attr-defined]
+
+    def rows() -> list:
+        keys = sorted(set(book.keys()) | set(expected))
+        return [book.view(k, name=expected.get(k)) for k in keys]
+
+    selector = f"{args.robot}/status/*"
+    with Transport(transport, role="spoke") as tr:
+        tr.subscriber(selector, feed)
+        time.sleep(0.2)  # let the peers' queryable declarations reach this new session
+        for sample in tr.get(selector, timeout=1.0):
+            feed(sample)
+        if args.watch:
+            try:
+                with Live(render_table(rows()), console=console, refresh_per_second=2) as live:
+                    while True:
+                        time.sleep(0.5)
+                        live.update(render_table(rows()))
+            except KeyboardInterrupt:
+                return 0
+        time.sleep(max(0.0, args.listen_time))
+        result = rows()
+    if args.json:
+        print(msgspec.json.encode(result).decode())
+    else:
+        console.print(render_table(result, f"status on port {transport.port}") if result
+                      else f"no component answered on {selector} (port {transport.port})")
+    ok = bool(result) and all(r.state == "running" for r in result)
+    return 0 if ok else 1

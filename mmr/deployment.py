@@ -1,0 +1,117 @@
+"""Deployment files: the components of a whole robot, each with its module and config, plus `[transport]`.
+
+    [deployment]
+    name = "robot"
+    log_dir = "out/logs"
+
+    [transport]            # replaces every component's [transport] (passed down in MMR_TRANSPORT)
+    port = 7447
+
+    [[component]]
+    name = "mpi"           # the launcher's label; the status key comes from the config's [component]
+    module = "mpi"         # run as: python -m mpi etc/mpi.toml
+    config = "etc/mpi.toml"
+
+Relative `config` paths are taken from the current directory, or else from the deployment file's folder.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import msgspec
+import tomllib
+
+from mmr.config import ComponentSection, ConfigError, find_line, load
+from mmr.transport import TransportConfig
+
+__all__ = ["ComponentEntry", "Deployment", "DeploymentSection", "load_deployment"]
+
+
+class DeploymentSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    """`[deployment]`: how the launcher runs the components."""
+
+    name: str = "robot"
+    """A label for the deployment (shown in the status table)."""
+    log_dir: str = "out/logs"
+    """Folder of the per-component log files `<log_dir>/<component>.log` (relative: current directory)."""
+    restart: bool = True
+    """Restart a component that dies (each entry may turn it off)."""
+    backoff_initial: Annotated[float, msgspec.Meta(gt=0.0)] = 0.5
+    """Seconds before the first restart; doubles on each quick death up to `backoff_max`."""
+    backoff_max: Annotated[float, msgspec.Meta(gt=0.0)] = 30.0
+    """The longest wait between restarts, seconds."""
+    backoff_reset: Annotated[float, msgspec.Meta(gt=0.0)] = 30.0
+    """Seconds of running after which a death counts as the first again (backoff back to initial)."""
+    stop_timeout: Annotated[float, msgspec.Meta(gt=0.0)] = 10.0
+    """Seconds a component has to stop after SIGTERM before it is killed (SIGKILL)."""
+    heartbeat_timeout: Annotated[float, msgspec.Meta(gt=0.0)] = 5.0
+    """Seconds without a heartbeat after which a live process is shown as `stale`."""
+
+
+class ComponentEntry(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    """One `[[component]]` of a deployment."""
+
+    name: str
+    """The launcher's label for it (log file name); unique in the deployment."""
+    module: str
+    """The Python module run as `python -m <module> <config>`."""
+    config: str
+    """Its TOML config."""
+    args: list[str] = msgspec.field(default_factory=list)
+    """Extra command-line arguments after the config path."""
+    env: dict[str, str] = msgspec.field(default_factory=dict)
+    """Extra environment variables."""
+    restart: bool = True
+    """Restart it when it dies (and `[deployment] restart` is on)."""
+
+
+class Deployment(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    deployment: DeploymentSection = msgspec.field(default_factory=DeploymentSection)
+    transport: TransportConfig = msgspec.field(default_factory=TransportConfig)
+    component: list[ComponentEntry] = msgspec.field(default_factory=list)
+
+
+class _ComponentOnly(msgspec.Struct, kw_only=True):
+    """A component config read only for its `[component]` table (the rest is the component's job)."""
+
+    component: ComponentSection
+
+
+def load_deployment(path: str | Path) -> tuple[Deployment, dict[str, tuple[Path, ComponentSection]]]:
+    """Loads a deployment file; returns it and, per entry name, its resolved config path and `[component]`.
+
+    Raises:
+        ConfigError: the file does not fit the schema, names a config that does not exist, or repeats
+            a name or a status key; the message names the file, the key and the line.
+    """
+    path = Path(path)
+    dep = load(path, Deployment)
+    text = path.read_text(encoding="utf-8")
+    where: dict[str, tuple[Path, ComponentSection]] = {}
+    keys: dict[str, str] = {}
+    for i, entry in enumerate(dep.component):
+        if entry.name in where:
+            raise ConfigError(str(path), f"component.{i}.name", find_line(text, ["component", i, "name"]),
+                              f"name {entry.name!r} is used twice")
+        config = Path(entry.config)
+        if not config.is_absolute() and not config.exists():
+            config = path.parent / config
+        if not config.is_file():
+            raise ConfigError(str(path), f"component.{i}.config", find_line(text, ["component", i, "config"]),
+                              f"config {entry.config!r} of {entry.name!r} does not exist")
+        try:
+            raw = tomllib.loads(config.read_text(encoding="utf-8"))
+            section = msgspec.convert(raw, _ComponentOnly).component
+        except (tomllib.TOMLDecodeError, msgspec.ValidationError):
+            load(config, _ComponentOnly)  # raises the precise ConfigError of that file
+            raise
+        key = f"{section.robot}/status/{section.name}"
+        if key in keys:
+            raise ConfigError(str(path), f"component.{i}.config", find_line(text, ["component", i, "config"]),
+                              f"{entry.name!r} and {keys[key]!r} both report on {key}: give their "
+                              f"configs different [component] names")
+        keys[key] = entry.name
+        where[entry.name] = (config, section)
+    return dep, where

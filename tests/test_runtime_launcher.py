@@ -1,0 +1,160 @@
+"""The launcher: components as processes, restart after SIGKILL, logs, `mmr launch` / `mmr status`."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from mmr import messages
+from mmr.config import ConfigError
+from mmr.deployment import load_deployment
+from mmr.launcher import Launcher
+from mmr.messages import DetectedObjects, Header, ObjectMsg
+from mmr.transport import Transport, TransportConfig
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def write_deployment(tmp_path: Path, port: int, robot: str = "lt") -> Path:
+    (tmp_path / "relay_a.toml").write_text(
+        f'[component]\nname = "relay_a"\nrobot = "{robot}"\nheartbeat_period = 0.2\n'
+        '[relay]\ninput = "objects/*"\noutput = "a/objects"\n')
+    (tmp_path / "relay_b.toml").write_text(
+        f'[component]\nname = "relay_b"\nrobot = "{robot}"\nheartbeat_period = 0.2\n'
+        '[relay]\ninput = "a/objects"\noutput = "b/objects"\n')
+    dep = tmp_path / "deployment.toml"
+    dep.write_text(
+        f'[deployment]\nname = "test"\nlog_dir = "{tmp_path / "logs"}"\nbackoff_initial = 0.2\n'
+        f"heartbeat_timeout = 2.0\n[transport]\nport = {port}\n"
+        '[[component]]\nname = "a"\nmodule = "mmr.relay"\nconfig = "relay_a.toml"\n'
+        '[[component]]\nname = "b"\nmodule = "mmr.relay"\nconfig = "relay_b.toml"\n')
+    return dep
+
+
+def objects(seq: int) -> bytes:
+    o = ObjectMsg(id="unknown", c_id=0.0, type="chair", c_type=0.5, pose=(1.0, 2.0, 0.0, 0.0, 0.0, 0.0),
+                  pose_err=(0.2,) * 6, t=float(seq), source="gen")
+    return messages.encode(DetectedObjects(header=Header(stamp=float(seq), frame_id="world", seq=seq),
+                                           objects=[o]))
+
+
+class Sink:
+    def __init__(self, transport: Transport, key: str) -> None:
+        self.seqs: list[int] = []
+        self.lock = threading.Lock()
+        transport.subscriber(key, self._on)
+
+    def _on(self, sample) -> None:
+        with self.lock:
+            self.seqs.append(messages.decode(sample.payload.to_bytes(), DetectedObjects).header.seq)
+
+
+def flows(pub, sink: Sink, start: int, n: int = 20, timeout: float = 10.0) -> bool:
+    """Publishes seqs start..start+n until they all arrive through the chain (re-sending while it heals)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for s in range(start, start + n):
+            pub.put(objects(s))
+        time.sleep(0.3)
+        with sink.lock:
+            if set(range(start, start + n)) <= set(sink.seqs):
+                return True
+    return False
+
+
+def test_launcher_restarts_a_sigkilled_component_and_the_system_goes_on(tmp_path: Path,
+                                                                        runtime_port: int) -> None:
+    events: list[str] = []
+    with Launcher(write_deployment(tmp_path, runtime_port), on_event=events.append) as launcher:
+        assert launcher.transport is not None and launcher.transport.role == "hub"
+        assert launcher.wait_running(30), launcher.status()
+        tr = launcher.transport
+        sink = Sink(tr, "lt/b/objects")
+        pub = tr.publisher("lt/objects/gen")
+        assert flows(pub, sink, 0), "objects did not flow through relay a and relay b"
+
+        old = launcher.pid("b")
+        assert old is not None
+        os.kill(old, signal.SIGKILL)
+        deadline = time.monotonic() + 20
+        while (launcher.pid("b") in (None, old)) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert launcher.pid("b") not in (None, old), "b was not restarted"
+        assert launcher.wait_running(30), launcher.status()
+        assert flows(pub, sink, 1000), "objects did not flow again after the restart"
+
+        rows = {r.name: r for r in launcher.status()}
+        assert rows["b"].restarts == 1 and rows["b"].last_exit == "killed by signal SIGKILL"
+        assert rows["a"].restarts == 0 and rows["a"].state == "running" and rows["a"].received >= 40
+        assert any("b: killed by signal SIGKILL" in e and "Restarting in 0.2 s (restart #1)" in e
+                   for e in events), events
+    assert all(r.pid == 0 for r in launcher.status())  # all stopped
+    log_b = (tmp_path / "logs" / "b.log").read_text()
+    assert log_b.count("=== ") == 2 and "stopped: received" in log_b  # two runs, the second clean
+    assert "stopped: received" in (tmp_path / "logs" / "a.log").read_text()
+
+
+def test_component_with_invalid_config_is_not_restarted(tmp_path: Path, runtime_port: int) -> None:
+    dep = write_deployment(tmp_path, runtime_port)
+    cfg = tmp_path / "relay_b.toml"
+    cfg.write_text(cfg.read_text().replace('output = "b/objects"', 'outptu = "b/objects"'))
+    events: list[str] = []
+    with Launcher(dep, on_event=events.append) as launcher:
+        assert launcher.wait_running(30, names=["a"])
+        deadline = time.monotonic() + 20
+        while not any("Not restarted" in e for e in events) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        rows = {r.name: r for r in launcher.status()}
+        assert rows["b"].state == "failed" and rows["b"].last_exit == "exited with code 2"
+    msg = next(e for e in events if "Not restarted" in e)
+    assert "key 'relay.outptu': unknown key" in msg, msg
+
+
+def test_deployment_errors_name_key_and_line(tmp_path: Path, runtime_port: int) -> None:
+    dep = write_deployment(tmp_path, runtime_port)
+    text = dep.read_text()
+    dep.write_text(text.replace('config = "relay_b.toml"', 'config = "missing.toml"'))
+    with pytest.raises(ConfigError, match=r"deployment.toml:15: key 'component.1.config': .*does not exist"):
+        load_deployment(dep)
+    dep.write_text(text.replace('module = "mmr.relay"\nconfig = "relay_b', 'modul = "mmr.relay"\nconfig = "relay_b'))
+    with pytest.raises(ConfigError, match=r"deployment.toml:14: key 'component.1.modul': unknown key"):
+        load_deployment(dep)
+    dep.write_text(text.replace("relay_b.toml", "relay_a.toml"))
+    with pytest.raises(ConfigError, match="both report on lt/status/relay_a"):
+        load_deployment(dep)
+
+
+def test_mmr_launch_and_status_commands(tmp_path: Path, runtime_port: int) -> None:
+    dep = write_deployment(tmp_path, runtime_port + 0)
+    mmr = [sys.executable, "-m", "mmr"]
+    launch = subprocess.Popen([*mmr, "launch", str(dep), "--no-table"], cwd=ROOT, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+    try:
+        status = None
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            status = subprocess.run([*mmr, "status", str(dep), "--json", "--listen-time", "0.5"], cwd=ROOT,
+                                    capture_output=True, text=True, timeout=30)
+            if status.returncode == 0:
+                break
+            time.sleep(0.3)
+        assert status is not None and status.returncode == 0, status.stdout + status.stderr
+        rows = json.loads(status.stdout)
+        assert sorted(r["name"] for r in rows) == ["a", "b"]
+        assert all(r["state"] == "running" and r["status_pid"] > 0 for r in rows)
+        table = subprocess.run([*mmr, "status", "--port", str(runtime_port), "--listen-time", "0.3"],
+                               cwd=ROOT, capture_output=True, text=True, timeout=30)
+        assert table.returncode == 0 and "relay_a" in table.stdout and "running" in table.stdout
+    finally:
+        launch.send_signal(signal.SIGINT)
+        out, _ = launch.communicate(timeout=30)
+    assert launch.returncode == 0, out
+    assert "a: started" in out and "stopped: a exited with code 0, b exited with code 0" in out, out
