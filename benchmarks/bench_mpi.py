@@ -267,16 +267,18 @@ def make_stream(n_live: int, n_inputs: int, seed: int = 9) -> list:
         g = rng.random()
         if kind == "person" and (g < 0.5 or (name and g < 0.6)):
             if name and g >= 0.5:
-                out.append(DetectedObject(name, 1.0, "person", 0.9, (x + rng.gauss(0, 0.2), y + rng.gauss(0, 0.2),
-                                          1.0, 0, 0, 0), (0.6, 0.6, 0.6, -1, -1, -1), t, "rfid"))
+                pose = (x + rng.gauss(0, 0.2), y + rng.gauss(0, 0.2), 1.0, 0, 0, 0)
+                err = (0.6, 0.6, 0.6, -1, -1, -1)
+                out.append(DetectedObject(name, 1.0, "person", 0.9, pose, err, t, "rfid"))
             else:
                 out.append(DetectedObject(UNKNOWN, 0.0, "person", 0.4, (x + rng.gauss(0, 0.05),
                                           y + rng.gauss(0, 0.05), 0.9, 0, 0, 0), (0.2, 0.2, 0.5, -1, -1, -1),
                                           t, "lidar"))
         else:
             yaw = phase + rng.gauss(0, 0.1)
-            out.append(DetectedObject(UNKNOWN, 0.0, kind, 0.7, (x + rng.gauss(0, 0.05), y + rng.gauss(0, 0.05),
-                                      0.5, yaw, 0, 0), (0.15, 0.15, 0.3, 0.4, -1, -1), t, "vision"))
+            pose = (x + rng.gauss(0, 0.05), y + rng.gauss(0, 0.05), 0.5, yaw, 0, 0)
+            err = (0.15, 0.15, 0.3, 0.4, -1, -1)
+            out.append(DetectedObject(UNKNOWN, 0.0, kind, 0.7, pose, err, t, "vision"))
     return out
 
 

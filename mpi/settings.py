@@ -94,7 +94,7 @@ def settings_from_mapping(table: Mapping[str, Any], where: str = "fusion") -> Fu
     if unknown:
         raise InvalidSettings(f"{where}: unknown setting(s) {unknown}; known: {sorted(known)}")
     try:
-        return msgspec.convert(dict(table), FusionSettings, strict=False)
+        return msgspec.convert(dict(table), FusionSettings)
     except msgspec.ValidationError as err:
         msg = str(err).replace("$.", f"{where}.").replace("`$`", where)
         raise InvalidSettings(f"{where}: {msg}") from None
