@@ -18,7 +18,7 @@ from mmr.config import ConfigError
 from mmr.deployment import load_deployment
 from mmr.launcher import Launcher
 from mmr.messages import DetectedObjects, Header, ObjectMsg
-from mmr.transport import Transport, TransportConfig
+from mmr.transport import Transport
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -124,7 +124,8 @@ def test_deployment_errors_name_key_and_line(tmp_path: Path, runtime_port: int) 
     dep.write_text(text.replace('config = "relay_b.toml"', 'config = "missing.toml"'))
     with pytest.raises(ConfigError, match=r"deployment.toml:15: key 'component.1.config': .*does not exist"):
         load_deployment(dep)
-    dep.write_text(text.replace('module = "mmr.relay"\nconfig = "relay_b', 'modul = "mmr.relay"\nconfig = "relay_b'))
+    typo = 'modul = "mmr.relay"\nconfig = "relay_b'
+    dep.write_text(text.replace('module = "mmr.relay"\nconfig = "relay_b', typo))
     with pytest.raises(ConfigError, match=r"deployment.toml:14: key 'component.1.modul': unknown key"):
         load_deployment(dep)
     dep.write_text(text.replace("relay_b.toml", "relay_a.toml"))
