@@ -222,6 +222,6 @@ class RfidWorker:
             return []
         self._seq += 1
         stamp = max(o.t for o in objects)
-        self._count("objects", len)(objects)
+        self._count("objects", len(objects))
         return [DetectedObjects(header=Header(stamp=stamp, frame_id=self.config.output.frame, seq=self._seq),
                                 objects=objects)]
