@@ -32,7 +32,8 @@ def _random_geometry(rng: np.random.Generator) -> Geometry:
     cyl = np.column_stack([rng.uniform(-5, 5, n), rng.uniform(-5, 5, n), rng.uniform(0.02, 0.4, n),
                            np.zeros(n), rng.uniform(0.1, 2.0, n)])
     box = np.column_stack([rng.uniform(-5, 5, k), rng.uniform(-5, 5, k), rng.uniform(-3, 3, k),
-                           rng.uniform(0.05, 1, k), rng.uniform(0.05, 1, k), np.zeros(k), rng.uniform(0.1, 2, k)])
+                           rng.uniform(0.05, 1, k), rng.uniform(0.05, 1, k), np.zeros(k),
+                           rng.uniform(0.1, 2, k)])
     return Geometry(cyl=cyl, cyl_owner=np.arange(n, dtype=np.int32), box=box,
                     box_owner=np.arange(n, n + k, dtype=np.int32))
 

@@ -10,16 +10,21 @@ every raw stream the real sensors would (keys under `<robot>/`):
     odom                              Odometry
     sim/ground_truth                  GroundTruth      (for evaluation only)
 
-When the scenario is over it stays up, idle (state `finished` in its counters), until stopped.
+It starts once every component named in `[sim] wait_for` heartbeats `running` (so that nothing is
+lost while they start), after `start_delay`. When the scenario is over it stays up, idle (counter
+`sim_finished` = 1), until stopped. MMR_SIM_* environment variables replace `[sim]` keys (see
+`mmr.sim.config.ENV_OVERRIDES`).
 """
 
 from __future__ import annotations
 
+import os
 import threading
+import time
 
 from mmr import messages as m
 from mmr.component import Component, Publisher
-from mmr.sim.config import SimConfig
+from mmr.sim.config import SimConfig, apply_env
 from mmr.sim.simulator import Simulator
 
 
@@ -29,12 +34,16 @@ class SimComponent(Component[SimConfig]):
     config_type = SimConfig
 
     def setup(self) -> None:
+        self.config = apply_env(self.config, dict(os.environ))
         self.sim = Simulator(self.config)
         for note in self.sim.notes:
             self.log.warning("%s", note)
         self.pubs: dict[str, Publisher] = {
             s.key: self.publisher(self.key(*s.key.split("/")), block=True) for s in self.sim.sensors}
         self.count("sim_finished", 0)
+        self._running: set[str] = set()
+        if self.config.sim.wait_for:
+            self.transport.subscriber(self.key("status", "*"), self._on_status)  # type: ignore[union-attr]
         self._halt = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="sim-loop", daemon=True)
         self._thread.start()
@@ -42,7 +51,33 @@ class SimComponent(Component[SimConfig]):
     def _publish(self, key: str, msg: m._Message) -> None:
         self.pubs[key].put(msg)
 
+    def _on_status(self, sample: object) -> None:
+        try:
+            st = m.decode(sample.payload.to_bytes(), m.ComponentStatus)  # type: ignore[attr-defined]
+        except m.MessageError:
+            return
+        if st.state == "running":
+            self._running.add(st.component)
+
+    def _wait_for_components(self) -> bool:
+        """Waits until every `[sim] wait_for` component heartbeats `running`; False if halted."""
+        wanted = set(self.config.sim.wait_for)
+        if not wanted:
+            return True
+        deadline = time.monotonic() + self.config.sim.wait_timeout
+        while not wanted <= self._running:
+            if time.monotonic() > deadline:
+                self.log.warning("starting without %s: not running after %.0f s",
+                                 sorted(wanted - self._running), self.config.sim.wait_timeout)
+                return True
+            if self._halt.wait(0.05):
+                return False
+        self.log.info("components running: %s", sorted(wanted))
+        return not self._halt.wait(0.5)  # a moment for their subscriptions' routes to settle
+
     def _loop(self) -> None:
+        if not self._wait_for_components():
+            return
         if self.config.sim.start_delay > 0 and self._halt.wait(self.config.sim.start_delay):
             return
         self.log.info("scenario %s: %.1f s of simulation at speed %s, sensors %s",

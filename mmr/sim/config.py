@@ -107,6 +107,8 @@ class SimSection(_C):
     speed: float = 1.0  # simulation seconds per wall second (0 = as fast as possible)
     start_delay: float = 0.0  # wall seconds to wait before the first message (subscribers connecting)
     world_frame: str = "world"  # the fixed frame of odometry and ground truth
+    wait_for: list[str] = []  # components (their [component] names) to see running before starting
+    wait_timeout: float = 120.0  # wall seconds to wait for them; then start anyway, with a warning
 
 
 class SimConfig(ComponentConfig):
@@ -126,3 +128,34 @@ class SimConfig(ComponentConfig):
 def sim_config(**sim: object) -> SimConfig:
     """A default configuration with `[sim]` fields replaced (tests, offline generation)."""
     return SimConfig(sim=SimSection(**sim))  # type: ignore[arg-type]
+
+
+ENV_OVERRIDES = {
+    "MMR_SIM_SCENARIO": "scenario",
+    "MMR_SIM_DURATION": "duration",
+    "MMR_SIM_SPEED": "speed",
+    "MMR_SIM_WAIT_FOR": "wait_for",
+}
+"""Environment variables that replace `[sim]` keys (how `mmr experiment` picks the scenario of a run
+without rewriting etc/sim.toml): values as on the command line, `wait_for` comma-separated."""
+
+
+def apply_env(cfg: SimConfig, environ: dict[str, str]) -> SimConfig:
+    """`cfg` with the `[sim]` keys named by MMR_SIM_* variables replaced; a bad value is a ValueError."""
+    changes: dict[str, object] = {}
+    for var, key in ENV_OVERRIDES.items():
+        if var not in environ:
+            continue
+        raw = environ[var]
+        try:
+            if key in ("duration", "speed"):
+                changes[key] = float(raw)
+            elif key == "wait_for":
+                changes[key] = [n.strip() for n in raw.split(",") if n.strip()]
+            else:
+                changes[key] = raw
+        except ValueError:
+            raise ValueError(f"{var}={raw!r}: not a valid value for [sim] {key}") from None
+    if not changes:
+        return cfg
+    return msgspec.structs.replace(cfg, sim=msgspec.structs.replace(cfg.sim, **changes))

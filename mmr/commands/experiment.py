@@ -1,0 +1,68 @@
+"""`mmr experiment paper`: the paper's experiment (section 5) through the running system, scored."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "experiment", help="run the paper's experiment on the simulated robot and print its tables",
+        description="Launches the real components as processes over Zenoh with the simulator in place of "
+                    "the drivers, records every stream, and prints the paper's tables (per source and "
+                    "fused: id and type counts with mean confidences, position error, fps) and the fused "
+                    "output's CLEAR MOT and identity metrics.")
+    p.add_argument("which", choices=["paper"], help="the experiment (the paper's section 5)")
+    p.add_argument("--scenario", default="away", help="away | closer (etc/scenarios/), or a scenario file")
+    p.add_argument("--duration", type=float, default=None,
+                   help="seconds of simulation (default: the scenario's)")
+    p.add_argument("--sensors", default=None,
+                   help="comma-separated sensors to run (lidar, vision, faces, rfid or the paper's column "
+                        "names); default all: ablations")
+    p.add_argument("--json", type=Path, default=None, help="write the results as JSON to this file")
+    p.add_argument("--plots", type=Path, default=None, help="write the PNG plots into this folder")
+    p.add_argument("--record", type=Path, default=None, help="write every stream to this MCAP file")
+    p.add_argument("--speed", type=float, default=1.0, help="simulation seconds per wall second (default 1)")
+    p.add_argument("--port", type=int, default=None, help="Zenoh hub port (default: etc/paper.toml's)")
+    p.add_argument("--deployment", type=Path, default=None, help="deployment file (default etc/paper.toml)")
+    p.add_argument("--out", type=Path, default=None, help="folder for logs (default out/experiment)")
+    p.add_argument("--gate", type=float, default=1.0, help="attribution gate in metres (default 1.0)")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
+    from mmr.experiment.progress import run_with_progress
+    from mmr.experiment.report import print_report
+    from mmr.experiment.runner import ExperimentOptions
+
+    console = Console(width=max(Console().width, 120))
+    err = Console(stderr=True)
+    opts = ExperimentOptions(scenario=args.scenario, duration=args.duration, speed=args.speed, port=args.port,
+                             sensors=args.sensors.split(",") if args.sensors else None, gate=args.gate)
+    if args.deployment is not None:
+        opts.deployment = args.deployment
+    if args.out is not None:
+        opts.out_dir = args.out
+    result = run_with_progress(opts, err)
+    if result is None:
+        return 1
+    print_report(result.evaluation, args.scenario, result.duration, console, result.missing)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result.evaluation.to_json(), indent=2))
+        err.print(f"results: {args.json}")
+    if args.plots is not None:
+        from mmr.experiment.plots import write_plots
+
+        for path in write_plots(result.evaluation, args.plots, f"{args.scenario}"):
+            err.print(f"plot: {path}")
+    if args.record is not None:
+        from mmr.experiment.recording import write_mcap
+
+        n = write_mcap(args.record, result.records)
+        err.print(f"recording: {args.record} ({n} messages)")
+    return 0

@@ -1,0 +1,148 @@
+"""Recording every stream of a robot to MCAP, reading it back, and replaying it over Zenoh.
+
+File layout (PyPI `mcap`): one channel per key expression (`topic` = the key, `message_encoding` =
+"msgpack": the payloads are exactly the bytes that travelled, `mmr.messages` structs), no schema (the
+payloads carry their own `kind` and version). `log_time` is the arrival time at the recorder (ns since
+the epoch), `publish_time` the perception time carried by the message (`header.stamp`, ns), so a replay
+can be paced by perception time and still keep the recorded arrival order.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import msgspec
+
+from mmr import messages as m
+
+ENCODING = "msgpack"
+
+
+class _Stamp(msgspec.Struct):
+    header: m.Header | None = None
+    t: float | None = None
+
+
+_stamp_decoder = msgspec.msgpack.Decoder(_Stamp)
+
+
+def stamp_of(payload: bytes) -> float | None:
+    """The perception time of an encoded message (header.stamp), without decoding its arrays."""
+    try:
+        s = _stamp_decoder.decode(payload)
+    except msgspec.DecodeError:
+        return None
+    if s.header is not None:
+        return s.header.stamp
+    return None
+
+
+@dataclass(frozen=True)
+class Record:
+    log_ns: int  # arrival, wall clock
+    key: str
+    payload: bytes
+
+    @property
+    def stamp(self) -> float | None:
+        return stamp_of(self.payload)
+
+
+class Recorder:
+    """Keeps every sample of the subscribed keys in memory (the callback only appends), in arrival order."""
+
+    def __init__(self) -> None:
+        self.records: list[Record] = []
+        self._lock = threading.Lock()
+
+    def callback(self, sample: object) -> None:
+        rec = Record(time.time_ns(), str(sample.key_expr), sample.payload.to_bytes())  # type: ignore[attr-defined]
+        with self._lock:
+            self.records.append(rec)
+
+    def snapshot(self) -> list[Record]:
+        with self._lock:
+            return list(self.records)
+
+    def write_mcap(self, path: str | Path, records: Iterable[Record] | None = None) -> int:
+        return write_mcap(path, self.snapshot() if records is None else records)
+
+
+def write_mcap(path: str | Path, records: Iterable[Record]) -> int:
+    """Writes records to an MCAP file; returns how many."""
+    from mcap.writer import Writer
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    n = 0
+    with path.open("wb") as f:
+        w = Writer(f)
+        w.start(profile="", library="mmr")
+        channels: dict[str, int] = {}
+        for r in records:
+            ch = channels.get(r.key)
+            if ch is None:
+                ch = channels[r.key] = w.register_channel(topic=r.key, message_encoding=ENCODING, schema_id=0)
+            stamp = stamp_of(r.payload)
+            pub = int(stamp * 1e9) if stamp is not None and stamp >= 0 else r.log_ns
+            w.add_message(channel_id=ch, log_time=r.log_ns, data=r.payload, publish_time=pub)
+            n += 1
+        w.finish()
+    return n
+
+
+def read_mcap(path: str | Path) -> Iterator[Record]:
+    """The records of an MCAP file written by `write_mcap`, in recorded (arrival) order."""
+    from mcap.reader import make_reader
+
+    with Path(path).open("rb") as f:
+        reader = make_reader(f)
+        for _schema, channel, message in reader.iter_messages(log_time_order=True):
+            yield Record(message.log_time, channel.topic, bytes(message.data))
+
+
+STREAMS = {
+    # what each replay mode publishes: the raw data (components recompute everything), the generators'
+    # objects (only the MPI recomputes), or everything that was recorded
+    "raw": ("/sensors/", "/odom", "/sim/ground_truth"),
+    "objects": ("/objects/", "/sim/ground_truth"),
+    "all": ("",),
+}
+
+
+def select(records: Iterable[Record], mode: str) -> list[Record]:
+    if mode not in STREAMS:
+        raise ValueError(f"replay streams {mode!r}: expected one of {sorted(STREAMS)}")
+    parts = STREAMS[mode]
+    out = []
+    for r in records:
+        k = "/" + r.key.split("/", 1)[1] if "/" in r.key else r.key
+        if any(k.startswith(p) or (p and k == p.rstrip("/")) for p in parts):
+            out.append(r)
+    return out
+
+
+def replay(records: list[Record], publish: Callable[[str, bytes], None], *, speed: float = 1.0,
+           stop: threading.Event | None = None, progress: Callable[[int, int], None] | None = None) -> int:
+    """Publishes records in their recorded order, paced by their arrival times (`speed` x; 0 = at once).
+    Returns how many were published."""
+    stop = stop or threading.Event()
+    if not records:
+        return 0
+    t0 = records[0].log_ns
+    start = time.monotonic()
+    for i, r in enumerate(records):
+        if stop.is_set():
+            return i
+        if speed > 0:
+            wait = start + (r.log_ns - t0) / 1e9 / speed - time.monotonic()
+            if wait > 0 and stop.wait(wait):
+                return i
+        publish(r.key, r.payload)
+        if progress is not None:
+            progress(i + 1, len(records))
+    return len(records)

@@ -1,0 +1,59 @@
+"""Prints an evaluation as the paper prints its tables (rich), with the paper's figures beside it."""
+
+from __future__ import annotations
+
+from rich.console import Console
+from rich.table import Table
+
+from mmr.experiment.evaluate import Evaluation
+from mmr.experiment.paper_tables import PAPER
+
+
+def _count(n: object, c: object) -> str:
+    return f"{n} ({c * 100:.1f}%)" if isinstance(c, float) else f"{n}"
+
+
+def _num(v: object, fmt: str = "{:.2f}") -> str:
+    return fmt.format(v) if isinstance(v, (int, float)) else "-"
+
+
+def table(ev: Evaluation, row: str, title: str, paper: dict | None = None) -> Table:
+    cols = ev.tables[row]
+    t = Table(title=title, title_justify="left")
+    t.add_column(row)
+    for c in cols:
+        t.add_column(c, justify="right")
+    lines = [
+        ("id (C_id)", lambda v: _count(v["id_count"], v["id_conf_mean"])),
+        ("type (C_type)", lambda v: _count(v["type_count"], v["type_conf_mean"])),
+        ("mean err (m)", lambda v: _num(v["err_mean"])),
+        ("std err (m)", lambda v: _num(v["err_std"])),
+        ("fps", lambda v: _num(v["fps"])),
+    ]
+    for name, fn in lines:
+        t.add_row(name, *[fn(cols[c]) for c in cols])
+        if paper is not None:
+            t.add_row("[dim]  paper[/dim]",
+                      *[f"[dim]{fn(paper[c])}[/dim]" if c in paper else "" for c in cols])
+    return t
+
+
+def print_report(ev: Evaluation, scenario: str, duration: float, console: Console | None = None,
+                 missing: list[str] | None = None) -> None:
+    console = console or Console()
+    paper = PAPER.get(scenario, {})
+    for row in ev.tables:
+        title = f"{row} — scenario {scenario}, {duration:.0f} s (dim: the paper's table)"
+        console.print(table(ev, row, title, paper.get(row)))
+    mot = ev.mot
+    console.print(f"fused: MOTA {mot['MOTA']:.3f}  MOTP {mot['MOTP']:.3f} m  IDF1 {mot['IDF1']:.3f}  "
+                  f"ID switches {mot['num_switches']}  |  id kept {ev.id_kept}  |  inputs to the MPI "
+                  f"{ev.inputs}")
+    x = ev.extra
+    alive = _num(x.get("at_most_one_person"), "{:.1%}")
+    console.print(f"at most one person object alive {alive} of the time; "
+                  + "; ".join(f"{row}: {len(u)} fused object(s) over the run"
+                              for row, u in x.get("object_uids", {}).items()))
+    gaps = list(x.get("missing_columns", [])) + list(missing or [])
+    if gaps:
+        console.print(f"[yellow]missing sources: {', '.join(gaps)}[/yellow]")

@@ -1,0 +1,208 @@
+"""Runs the paper's experiment through the running system: the real components as processes over Zenoh
+(the launcher), the simulator in place of the drivers, every stream recorded, then scored.
+
+    result = run_experiment(ExperimentOptions(scenario="away", duration=60))
+    print(result.evaluation.to_json())
+
+The deployment is `etc/paper.toml` (a plain deployment file, also runnable with `mmr launch`). Entries
+whose module or config is not there (a part of the project that has not landed) are left out and named in
+`result.missing`; `--sensors` keeps only the named sensor entries (ablations). The simulator's scenario,
+duration and speed are passed to it in MMR_SIM_* variables, and it starts once every other component
+heartbeats `running`, so no input is lost while they start.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import msgspec
+import tomllib
+
+from mmr import messages as m
+from mmr.config import ComponentSection, load
+from mmr.deployment import ComponentEntry, Deployment
+from mmr.experiment.evaluate import Evaluation, RunData, evaluate
+from mmr.experiment.recording import Record, Recorder
+from mmr.sim.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[2]
+PAPER_DEPLOYMENT = ROOT / "etc" / "paper.toml"
+
+# The deployment entries that are sensors (the rest: sim, mpi, bridges) and the paper's column of each
+# generator (the last part of `<robot>/objects/<generator>`).
+SENSOR_ENTRIES = {"lidar": "LIDAR", "vision": "objDetect", "faces": "faceRecog", "rfid": "RFID"}
+COLUMNS = {"lidar": "LIDAR", "lidar_legs": "LIDAR", "vision": "objDetect", "objects": "objDetect",
+           "objdetect": "objDetect", "faces": "faceRecog", "face": "faceRecog", "facerecog": "faceRecog",
+           "rfid": "RFID", "rfid_locator": "RFID"}
+PAPER_COLUMNS = ("faceRecog", "LIDAR", "objDetect", "RFID")
+
+
+@dataclass
+class ExperimentOptions:
+    scenario: str = "away"
+    duration: float | None = None  # seconds of simulation (None: the scenario's)
+    sensors: list[str] | None = None  # deployment entry names or paper column names (None: all)
+    speed: float = 1.0  # simulation seconds per wall second
+    port: int | None = None  # Zenoh hub port (None: the deployment's)
+    deployment: Path = PAPER_DEPLOYMENT
+    out_dir: Path = ROOT / "out" / "experiment"
+    gate: float = 1.0  # metres, attribution gate
+    mot_period: float = 0.1  # seconds between MOT frames
+    drain: float = 2.0  # wall seconds after the scenario's end for the last outputs to arrive
+    start_timeout: float = 120.0  # wall seconds for the components to come up
+    include: list[str] = field(default_factory=list)  # extra non-sensor entries to run (e.g. dsr_bridge)
+
+
+@dataclass
+class ExperimentResult:
+    evaluation: Evaluation
+    records: list[Record]
+    launched: list[str]
+    missing: list[str]  # entries that could not be launched, with why
+    events: list[str]  # the launcher's events (starts, deaths, restarts)
+    duration: float
+    logs: Path
+
+
+class _Section(msgspec.Struct, kw_only=True):
+    component: ComponentSection
+
+
+def available_entries(path: Path) -> tuple[Deployment, dict[str, tuple[Path, ComponentSection]], list[str]]:
+    """The deployment, the entries that can run (module importable, config present) and why others can't."""
+    dep = load(path, Deployment)
+    where: dict[str, tuple[Path, ComponentSection]] = {}
+    missing: list[str] = []
+    for e in dep.component:
+        config = Path(e.config)
+        if not config.is_absolute() and not config.exists():
+            config = path.parent.parent / e.config if (path.parent.parent / e.config).exists() else config
+        try:
+            spec = importlib.util.find_spec(e.module)
+        except (ImportError, ValueError):
+            spec = None
+        if spec is None:
+            missing.append(f"{e.name} (module {e.module} not found)")
+            continue
+        if not config.is_file():
+            missing.append(f"{e.name} (config {e.config} not found)")
+            continue
+        try:
+            section = msgspec.convert(tomllib.loads(config.read_text()), _Section).component
+        except (tomllib.TOMLDecodeError, msgspec.ValidationError) as err:
+            missing.append(f"{e.name} (config {config}: {err})")
+            continue
+        where[e.name] = (config, section)
+    return dep, where, missing
+
+
+def _wanted(name: str, sensors: list[str] | None) -> bool:
+    if name not in SENSOR_ENTRIES or sensors is None:
+        return True
+    want = {s.strip().lower() for s in sensors}
+    return name.lower() in want or SENSOR_ENTRIES[name].lower() in want
+
+
+def run_experiment(opts: ExperimentOptions, *, progress: Callable[[float, float], None] | None = None,
+                   on_event: Callable[[str], None] | None = None) -> ExperimentResult:
+    from mmr.launcher import Launcher
+    from mmr.transport import TransportConfig
+
+    scenario = load_scenario(opts.scenario)
+    duration = opts.duration if opts.duration else scenario.duration
+    dep, where, missing = available_entries(opts.deployment)
+    if "sim" not in where:
+        raise RuntimeError(f"{opts.deployment}: no runnable 'sim' entry ({missing})")
+    if "mpi" not in where:
+        missing.append("mpi: the experiment has no fused output")
+    keep = [e for e in dep.component if e.name in where and _wanted(e.name, opts.sensors)
+            and (e.name in SENSOR_ENTRIES or e.name in ("sim", "mpi") or e.name in opts.include)]
+    others = [where[e.name][1].name for e in keep if e.name != "sim"]
+    entries: list[ComponentEntry] = []
+    for e in keep:
+        if e.name == "sim":
+            env = {**e.env, "MMR_SIM_SCENARIO": opts.scenario, "MMR_SIM_DURATION": str(duration),
+                   "MMR_SIM_SPEED": str(opts.speed), "MMR_SIM_WAIT_FOR": ",".join(others)}
+            e = msgspec.structs.replace(e, env=env)
+        entries.append(msgspec.structs.replace(e, restart=e.restart))
+    dep = msgspec.structs.replace(dep, component=entries)
+    robot = where["sim"][1].robot
+    transport = dep.transport if opts.port is None else msgspec.structs.replace(dep.transport, port=opts.port)
+    transport = msgspec.structs.replace(transport, listen=[], connect=[]) if opts.port else transport
+    assert isinstance(transport, TransportConfig)
+    logs = opts.out_dir / "logs"
+    recorder = Recorder()
+    sim_status: dict[str, int] = {}
+
+    def on_status(sample: object) -> None:
+        try:
+            st = m.decode(sample.payload.to_bytes(), m.ComponentStatus)  # type: ignore[attr-defined]
+        except m.MessageError:
+            return
+        sim_status.update(st.counters)
+
+    last_gt = [-1.0]
+
+    def on_gt(sample: object) -> None:
+        payload = sample.payload.to_bytes()  # type: ignore[attr-defined]
+        try:
+            last_gt[0] = m.decode(payload, m.GroundTruth).header.stamp
+        except m.MessageError:
+            pass
+
+    launcher = Launcher((dep, {e.name: where[e.name] for e in entries}), transport=transport, log_dir=logs,
+                        on_event=on_event)
+    launcher.start()
+    try:
+        tr = launcher.transport
+        assert tr is not None
+        tr.subscriber(f"{robot}/**", recorder.callback)
+        tr.subscriber(f"{robot}/status/{where['sim'][1].name}", on_status)
+        tr.subscriber(f"{robot}/sim/ground_truth", on_gt)
+        deadline = time.monotonic() + opts.start_timeout + duration / max(opts.speed, 1e-3) * 2 + 30
+        end_seen: float | None = None
+        while time.monotonic() < deadline:
+            if progress is not None:
+                progress(max(0.0, last_gt[0]), duration)
+            if sim_status.get("sim_finished", 0) >= 1 or last_gt[0] >= duration - 0.06:
+                end_seen = end_seen or time.monotonic()
+                if time.monotonic() - end_seen >= opts.drain:
+                    break
+            time.sleep(0.1)
+        else:
+            raise TimeoutError(f"the simulation did not finish in time (last ground truth at "
+                               f"{last_gt[0]:.1f} s of {duration:.1f} s); see the logs in {logs}")
+        events = list(launcher.events)
+    finally:
+        launcher.stop()
+    records = recorder.snapshot()
+    run = RunData()
+    for r in records:
+        if "/status/" in r.key or "/sensors/" in r.key or r.key.endswith("/odom"):
+            continue
+        try:
+            run.add(r.key, m.decode_any(r.payload))
+        except m.MessageError:
+            continue
+    tracked = tracked_objects(opts.scenario)
+    ev = evaluate(run, tracked, COLUMNS, duration=duration, gate=opts.gate, mot_period=opts.mot_period,
+                  column_order=PAPER_COLUMNS)
+    return ExperimentResult(evaluation=ev, records=records, launched=[e.name for e in entries],
+                            missing=missing, events=events, duration=duration, logs=logs)
+
+
+def tracked_objects(scenario: str) -> dict[str, str]:
+    """Table row -> ground-truth name: the scenario's evaluated (`track = true`) person and chair."""
+    s = load_scenario(scenario)
+    rows: dict[str, str] = {}
+    for p in s.people:
+        if p.track and "person" not in rows:
+            rows["person"] = p.name
+    for f in s.furniture:
+        if f.track and f.kind not in rows:
+            rows[f.kind] = f.name
+    return rows
