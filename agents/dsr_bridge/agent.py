@@ -81,12 +81,12 @@ class DsrBridge(Component[BridgeConfig]):
         g = self.dsr.graph
         self.count("restored_registers", self.dsr.restored)
         root = g.root()
-        self.root = root.id if root is not None else g.insert_node("root", cfg.root_name, {"level": 0})
+        self.root_node = root.id if root is not None else g.insert_node("root", cfg.root_name, {"level": 0})
         robot = g.id_of(cfg.robot_name)
         if robot is None:
             robot = g.insert_node(cfg.robot_type, cfg.robot_name)
-            g.insert_or_assign_rt(self.root, robot, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
-        self.robot = robot
+            g.insert_or_assign_rt(self.root_node, robot, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+        self.robot_node = robot
         self.uids: dict[int, int] = {}
         for node in g.nodes():
             uid = node.get("obj_uid")
@@ -99,9 +99,13 @@ class DsrBridge(Component[BridgeConfig]):
             v = self.config.viewer
             self.viewer = ViewerServer(g, v.host, v.port, refresh_period=v.refresh_period).start()
             self.log.info("viewer on http://%s:%d/", v.host, self.viewer.port)
-        self.subscribe(self.key(cfg.events), FusedEvents, self.on_events, overflow="block")
-        if cfg.odom:
-            self.subscribe(self.key(cfg.odom), Odometry, self.on_odom)
+        try:
+            self.subscribe(self.key(cfg.events), FusedEvents, self.on_events, overflow="block")
+            if cfg.odom:
+                self.subscribe(self.key(cfg.odom), Odometry, self.on_odom)
+        except Exception:
+            self.teardown()
+            raise
 
     def on_events(self, msg: FusedEvents, key: str) -> None:
         g = self.dsr.graph
@@ -138,7 +142,7 @@ class DsrBridge(Component[BridgeConfig]):
             else:
                 g.update_node_attrs(nid, attributes(obj))
                 self.count("nodes_updated")
-            g.insert_or_assign_rt(self.root, nid, translation, rotation)
+            g.insert_or_assign_rt(self.root_node, nid, translation, rotation)
         self.count("events", len(msg.events))
         self.iteration = max(self.iteration, msg.iteration)
         self.dsr.mark("mpi_iteration", self.iteration)
@@ -153,9 +157,9 @@ class DsrBridge(Component[BridgeConfig]):
             raise Rejected("invalid odometry", f"{key}: pose ({msg.x}, {msg.y}, {msg.yaw}) is not finite")
         g = self.dsr.graph
         try:
-            g.insert_or_assign_rt(self.root, self.robot, [msg.x * 1000.0, msg.y * 1000.0, 0.0],
+            g.insert_or_assign_rt(self.root_node, self.robot_node, [msg.x * 1000.0, msg.y * 1000.0, 0.0],
                                   [0.0, 0.0, msg.yaw])
-            g.update_node_attrs(self.robot, {"odom_timestamp": float(msg.header.stamp)})
+            g.update_node_attrs(self.robot_node, {"odom_timestamp": float(msg.header.stamp)})
         except DsrError as err:
             raise Rejected("graph", str(err)) from None
         self.count("odometry")

@@ -241,7 +241,11 @@ class Graph:
     def _tombstone(self, op: NodeOp) -> None:
         nid = op.id
         b = bucket_of(nid)
-        cur = self._nodes.pop(nid, None)
+        cur = self._nodes.get(nid)
+        for k in list(self._adj.get(nid, ())):
+            self._drop_edge(k, visible=cur is not None)
+        self._adj.pop(nid, None)
+        self._nodes.pop(nid, None)
         if cur is not None:
             ids = self._names.get(cur[2])
             if ids is not None:
@@ -251,9 +255,6 @@ class Graph:
         for name in self._nattrs.pop(nid, {}):
             self._pending.pop(("na", nid, name), None)
             self._set_reg(("na", nid, name), b, None, 0, 0, None)
-        for k in list(self._adj.get(nid, ())):
-            self._drop_edge(k, visible=cur is not None)
-        self._adj.pop(nid, None)
         self._dead[nid] = (op.t, op.a)
         self._set_reg(("n", nid), b, False, op.t, op.a, op)
         self.rt_version += 1

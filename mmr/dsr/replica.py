@@ -172,6 +172,7 @@ class Runner:
         self.flush_period = flush_period
         self.digest_period = digest_period
         self.after_flush = after_flush
+        self.errors = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"dsr-{replica.graph.name}", daemon=True)
 
@@ -189,8 +190,11 @@ class Runner:
                 if time.monotonic() >= next_digest:
                     self.replica.tick()
                     next_digest = time.monotonic() + self.digest_period
-            except Exception:  # keep replicating; the error is logged with its trace
-                log.exception("dsr %s: periodic replication failed", self.replica.graph.name)
+            except Exception:  # keep replicating; the error is counted and logged (the first few)
+                self.errors += 1
+                if self.errors <= 3 or self.errors % 1000 == 0:
+                    log.exception("dsr %s: periodic replication failed (%d so far)", self.replica.graph.name,
+                                  self.errors)
 
     def stop(self) -> None:
         self._stop.set()

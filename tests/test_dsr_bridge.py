@@ -1,0 +1,212 @@
+"""The graph-store agent over real Zenoh: MPI events and odometry into the graph; bad input rejected;
+a kill -9 loses no acknowledged change, and a restart restores the graph from SQLite."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from agents.dsr_bridge.agent import BridgeConfig, DsrBridge
+from mmr import messages
+from mmr.config import ConfigError, load
+from mmr.dsr import ops as dsr_ops
+from mmr.dsr.participant import DsrSection, Participant
+from mmr.dsr.rt import RTTree
+from mmr.messages import FusedEvent, FusedEvents, FusedObjectMsg, Header, Odometry
+from mmr.transport import Transport, TransportConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _config(tmp: Path, port: int, name: str = "bridge.toml") -> Path:
+    path = tmp / name
+    path.write_text(f"""
+[component]
+name = "dsr_bridge"
+robot = "r1"
+heartbeat_period = 0.2
+[transport]
+port = {port}
+[dsr]
+graph = "world"
+agent_id = 100
+store = "{tmp / 'graph.sqlite'}"
+digest_period = 0.2
+commit_period = 0.02
+join_timeout = 0.3
+[bridge]
+node_types = ["person", "chair"]
+stats_period = 0.1
+""")
+    return path
+
+
+def _obj(uid: int, type_: str = "person", x: float = 1.0, y: float = 2.0, c_type: float = 0.9,
+         t: float = 1.0) -> FusedObjectMsg:
+    return FusedObjectMsg(id=f"id{uid}" if type_ == "person" else "", c_id=0.5, type=type_, c_type=c_type,
+                          pose=(x, y, 0.0, 0.3, 0.0, 0.0), pose_err=(0.2, 0.1, 0.0, 0.05, 0.0, 0.0), t=t,
+                          uid=uid, sources=["lidar", "vision"])
+
+
+def _events(iteration: int, *events: FusedEvent) -> bytes:
+    return messages.encode(FusedEvents(header=Header(stamp=float(iteration), frame_id="world"),
+                                       iteration=iteration, events=list(events)))
+
+
+def _wait(cond, timeout: float = 5.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(0.01)
+    return cond()
+
+
+def test_config_typo_is_named(tmp_path: Path) -> None:
+    path = _config(tmp_path, 17510)
+    path.write_text(path.read_text().replace("commit_period", "comit_period"))
+    with pytest.raises(ConfigError, match="dsr.comit_period"):
+        load(path, BridgeConfig)
+
+
+def test_bridge_turns_events_and_odometry_into_the_graph(tmp_path: Path) -> None:
+    config = load(_config(tmp_path, 17511), BridgeConfig)
+    with Transport(TransportConfig(port=17511)) as tx:
+        bridge = DsrBridge(config)
+        with bridge:
+            events = tx.publisher("r1/mpi/events")
+            odom = tx.publisher("r1/odom")
+            g = bridge.dsr.graph
+            time.sleep(0.3)
+            events.put(_events(1, FusedEvent(kind="created", uid=7, object=_obj(7)),
+                               FusedEvent(kind="created", uid=8, object=_obj(8, "sofa", x=-1.0, y=0.5))))
+            assert _wait(lambda: "object_8" in g)
+            person = g.get_node("person_7")
+            assert person.type == "person" and person.get("obj_uid") == 7 and person.get("obj_id") == "id7"
+            assert person.get("obj_sources") == "lidar,vision" and person.get("obj_pose_err")[0] == 0.2
+            assert math.isclose(person.get("obj_c_type"), 0.9) and person.get("obj_timestamp") == 1.0
+            assert g.get_node("object_8").get("obj_type") == "sofa"  # not a configured type: `object`
+            rt = RTTree(g)
+            pos, rot = rt.pose("world", "person_7")
+            assert pos == pytest.approx([1.0, 2.0, 0.0]) and rot[2] == pytest.approx(0.3)
+            # update in place: same node, new pose and confidence
+            events.put(_events(2, FusedEvent(kind="updated", uid=7, object=_obj(7, x=3.0, c_type=0.4))))
+            assert _wait(lambda: rt.pose("world", "person_7")[0][0] == pytest.approx(3.0))
+            assert g.get_node("person_7").id == person.id
+            assert math.isclose(g.get_node("person_7").get("obj_c_type"), 0.4, rel_tol=1e-6)
+            # bad input is rejected by reason and the rest of the message goes on
+            bad = _obj(9, c_type=1.5)
+            events.put(_events(3, FusedEvent(kind="created", uid=9, object=bad),
+                               FusedEvent(kind="created", uid=10, object=_obj(10, "chair")),
+                               FusedEvent(kind="removed", uid=999)))
+            events.put(b"\x93garbage")
+            assert _wait(lambda: "chair_10" in g)
+            assert _wait(lambda: bridge._rejected.get("malformed", 0) == 1)
+            assert "person_9" not in g and bridge._rejected["invalid c_type"] == 1
+            assert bridge._rejected["unknown uid"] == 1
+            # removed: node and its RT edge go
+            events.put(_events(4, FusedEvent(kind="removed", uid=8)))
+            assert _wait(lambda: "object_8" not in g)
+            # the robot follows odometry
+            odom.put(messages.encode(Odometry(header=Header(stamp=4.0, frame_id="world"), x=0.5, y=-0.25,
+                                              yaw=1.0)))
+            assert _wait(lambda: rt.pose("world", "robot")[0][0] == pytest.approx(0.5))
+            assert rt.pose("world", "robot")[1][2] == pytest.approx(1.0)
+            odom.put(messages.encode(Odometry(header=Header(stamp=5.0, frame_id="world"), x=math.nan, y=0,
+                                              yaw=0)))
+            assert _wait(lambda: bridge._rejected.get("invalid odometry", 0) == 1)
+            # another participant joining sees the same graph
+            other = Participant(tx.session, DsrSection(graph="world", agent_id=5, join_timeout=2.0))
+            try:
+                assert other.joined >= 1
+                assert _wait(lambda: other.graph.digest() == g.digest())
+                assert "person_7" in other.graph and "object_8" not in other.graph
+            finally:
+                other.close()
+            assert bridge.status().counters["nodes_created"] == 3
+
+
+def _start_agent(config: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "agents.dsr_bridge", str(config)], cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_running(tx: Transport, timeout: float = 20.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for s in tx.get("r1/status/dsr_bridge", timeout=0.5):
+            st = messages.decode(s.payload.to_bytes(), messages.ComponentStatus)
+            if st.state == "running":
+                return True
+        time.sleep(0.1)
+    return False
+
+
+def test_kill_9_loses_no_acknowledged_change(tmp_path: Path) -> None:
+    config = _config(tmp_path, 17520)
+    acked = {"iteration": -1}
+    with Transport(TransportConfig(port=17520)) as tx:
+        def on_ack(sample) -> None:
+            msg = dsr_ops.decode(sample.payload.to_bytes())
+            if isinstance(msg, dsr_ops.Ack):
+                acked["iteration"] = max(acked["iteration"], msg.marks.get("mpi_iteration", -1))
+        tx.subscriber("dsr/world/ack/*", on_ack)
+        agent = _start_agent(config)
+        try:
+            assert _wait_running(tx), agent.stderr.read() if agent.poll() is not None else "agent not running"
+            pub = tx.publisher("r1/mpi/events")
+            stop = threading.Event()
+
+            def feed() -> None:  # iteration k creates uid k, updates uid k-1, removes uid k-10
+                k = 0
+                while not stop.is_set() and k < 20_000:
+                    k += 1
+                    evs = [FusedEvent(kind="created", uid=k, object=_obj(k, x=k * 0.01, c_type=0.9))]
+                    if k > 1:
+                        evs.append(FusedEvent(kind="updated", uid=k - 1, object=_obj(k - 1, x=(k - 1) * 0.01,
+                                                                                     c_type=0.5)))
+                    if k > 10:
+                        evs.append(FusedEvent(kind="removed", uid=k - 10))
+                    pub.put(_events(k, *evs))
+                    time.sleep(0.001)
+
+            feeder = threading.Thread(target=feed, daemon=True)
+            feeder.start()
+            assert _wait(lambda: acked["iteration"] >= 600, 30.0), "no acknowledgement"
+            os.kill(agent.pid, signal.SIGKILL)  # no clean shutdown, no last commit
+            agent.wait(10)
+            stop.set()
+            feeder.join(5)
+            k_acked = acked["iteration"]
+            print(f"acked through iteration {k_acked}")
+            # restart on the same store: it restores, and a joining participant sees everything acked
+            agent = _start_agent(config)
+            assert _wait_running(tx)
+            p = Participant(tx.session, DsrSection(graph="world", agent_id=6, join_timeout=3.0))
+            try:
+                g = p.graph
+                assert p.joined >= 1
+                for uid in range(max(1, k_acked - 9), k_acked + 1):  # created, not yet removed
+                    node = g.find_node(f"person_{uid}")
+                    assert node is not None, f"uid {uid} (acked through {k_acked}) lost"
+                    assert node.get("obj_uid") == uid
+                    if uid < k_acked:
+                        assert math.isclose(node.get("obj_c_type"), 0.5, rel_tol=1e-6), f"update of {uid} lost"
+                    pos = RTTree(g).pose("world", node.id)[0]
+                    assert pos[0] == pytest.approx(uid * 0.01)
+                for uid in range(1, k_acked - 10):
+                    assert f"person_{uid}" not in g, f"removal of {uid} lost"
+            finally:
+                p.close()
+        finally:
+            if agent.poll() is None:
+                agent.send_signal(signal.SIGTERM)
+                assert agent.wait(15) == 0
