@@ -64,7 +64,8 @@ def write_plots(ev: Evaluation, out_dir: str | Path, title: str = "") -> list[Pa
                 t, d = zip(*pts, strict=True)
                 ax.plot(t, d, "-" if s == FUSED else ".", ms=3, lw=0.8, label=s)
         ax.set_ylabel(f"{row} error (m)")
-        ax.legend(fontsize=7, ncol=5)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, ncol=5)
     axes[-1, 0].set_xlabel("time (s)")
     paths.append(out / "position_error.png")
     fig.savefig(paths[-1], dpi=110, bbox_inches="tight")
@@ -81,7 +82,8 @@ def write_plots(ev: Evaluation, out_dir: str | Path, title: str = "") -> list[Pa
     ax.set_ylim(-0.05, 1.05)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("person C_id")
-    ax.legend(fontsize=7, ncol=5)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, ncol=5)
     paths.append(out / "id_confidence.png")
     fig.savefig(paths[-1], dpi=110, bbox_inches="tight")
     plt.close(fig)

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from mmr.experiment.runner import ExperimentOptions, ExperimentResult, run_experiment
 
 
-def run_with_progress(opts: ExperimentOptions, err: Console) -> ExperimentResult | None:
+def run_with_progress(opts: ExperimentOptions, err: Console,
+                      before_stop: Callable[[int], None] | None = None) -> ExperimentResult | None:
     """Runs the experiment with a progress bar on `err`; None (with the reason printed) on failure."""
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[info]}"),
                   TimeElapsedColumn(), console=err) as progress:
@@ -22,7 +25,7 @@ def run_with_progress(opts: ExperimentOptions, err: Console) -> ExperimentResult
             progress.console.print(f"[dim]{e}[/dim]")
 
         try:
-            return run_experiment(opts, progress=on_progress, on_event=on_event)
+            return run_experiment(opts, progress=on_progress, on_event=on_event, before_stop=before_stop)
         except (RuntimeError, TimeoutError, ValueError, OSError) as exc:
             err.print(f"[red]experiment failed: {exc}[/red]")
             return None

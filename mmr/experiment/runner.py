@@ -108,7 +108,10 @@ def _wanted(name: str, sensors: list[str] | None) -> bool:
 
 
 def run_experiment(opts: ExperimentOptions, *, progress: Callable[[float, float], None] | None = None,
-                   on_event: Callable[[str], None] | None = None) -> ExperimentResult:
+                   on_event: Callable[[str], None] | None = None,
+                   before_stop: Callable[[int], None] | None = None) -> ExperimentResult:
+    """Runs one experiment; `progress(sim_time, duration)` while it runs, `on_event` with the launcher's
+    events, `before_stop(port)` once the scenario is over, while everything still runs."""
     from mmr.launcher import Launcher
     from mmr.transport import TransportConfig
 
@@ -176,6 +179,8 @@ def run_experiment(opts: ExperimentOptions, *, progress: Callable[[float, float]
         else:
             raise TimeoutError(f"the simulation did not finish in time (last ground truth at "
                                f"{last_gt[0]:.1f} s of {duration:.1f} s); see the logs in {logs}")
+        if before_stop is not None:
+            before_stop(transport.port)
         events = list(launcher.events)
     finally:
         launcher.stop()
