@@ -185,6 +185,10 @@ class Component(Generic[C]):
     def teardown(self) -> None:
         """Releases the component's own resources; runs once at stop, after the last input."""
 
+    def extra_counters(self) -> dict[str, int]:
+        """More counters for the heartbeat (e.g. a core's own counts); called from the heartbeat thread."""
+        return {}
+
     def key(self, *parts: str) -> str:
         """`<robot>/<parts...>`: a key expression of this robot."""
         return "/".join((self.robot, *parts))
@@ -232,6 +236,10 @@ class Component(Generic[C]):
         """The current `ComponentStatus` (what the heartbeat publishes)."""
         counts = dict(self._counts)
         counts["queued"] = len(self._items)
+        try:
+            counts.update(self.extra_counters())
+        except Exception as err:  # a status must never fail because of a counter
+            self.log.debug("extra_counters: %s", err)
         return ComponentStatus(
             component=self.name, state=self.state, t=time.time(), period=float(self.period),
             counters=counts, rejected=dict(self._rejected),

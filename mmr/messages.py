@@ -55,7 +55,8 @@ class Array(msgspec.Struct, kw_only=True):
         a = np.ascontiguousarray(array)
         if a.dtype.name not in _DTYPES:
             raise MessageError(f"Array: dtype {a.dtype.name} is not one of {sorted(_DTYPES)}")
-        return cls(dtype=a.dtype.name, shape=tuple(int(s) for s in a.shape), data=a.astype(a.dtype.newbyteorder("<")).tobytes())
+        data = a.astype(a.dtype.newbyteorder("<")).tobytes()
+        return cls(dtype=a.dtype.name, shape=tuple(int(s) for s in a.shape), data=data)
 
     def to_numpy(self) -> np.ndarray:
         if self.dtype not in _DTYPES:
@@ -203,6 +204,8 @@ class FusedEvent(msgspec.Struct, kw_only=True):
     kind: Literal["created", "updated", "removed"]
     uid: int
     object: FusedObjectMsg | None = None  # None for removed
+    reason: str = ""  # for removed: "forgotten" or "merged" (into the object `into`)
+    into: int = 0  # for a merge: the uid of the object that absorbed this one
 
 
 class FusedEvents(_Message, tag="fused_events"):

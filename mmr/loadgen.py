@@ -1,0 +1,101 @@
+"""An object-stream generator for tests and benchmarks: `python -m mmr.loadgen --port P --count N ...`.
+
+Publishes `DetectedObjects` (one object each) on `<robot>/objects/<source>`, as fast as BLOCK congestion
+control allows or paced at `--rate` objects/s. The objects are persons standing at `--places` spots 10 m
+apart, with a little noise, so the fused set holds one object per spot. Each object's `t` is the wall
+clock at publication (time.time()), so a subscriber can measure publication-to-arrival latency from the
+fused set's `header.stamp`. `--bad-every K` replaces every K-th message by a bad one, cycling through
+truncated bytes, an unknown schema version, a NaN pose and a confidence of 1.5. Prints one JSON line
+at the end: {"sent": messages, "valid": valid objects, "bad": {...}, "seconds": ..., "rate": ...}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import random
+import sys
+import time
+
+import msgspec
+
+from mmr import messages
+from mmr.messages import DetectedObjects, Header, ObjectMsg
+from mmr.transport import Transport, TransportConfig
+
+BAD_KINDS = ("malformed", "schema_version", "invalid pose", "invalid c_type")
+
+
+def make(seq: int, places: int, rng: random.Random, source: str, t: float) -> DetectedObjects:
+    k = seq % places
+    x, y = 10.0 * (k % 10), 10.0 * (k // 10)
+    obj = ObjectMsg(id="unknown", c_id=0.0, type="person", c_type=0.6,
+                    pose=(x + rng.gauss(0, 0.03), y + rng.gauss(0, 0.03), 0.0, 0.0, 0.0, 0.0),
+                    pose_err=(0.1, 0.1, -1.0, -1.0, -1.0, -1.0), t=t, source=source)
+    return DetectedObjects(header=Header(stamp=t, frame_id="world", seq=seq), objects=[obj])
+
+
+def bad_payload(kind: str, good: DetectedObjects) -> bytes:
+    if kind == "malformed":
+        return messages.encode(good)[:-7]
+    if kind == "schema_version":
+        return msgspec.msgpack.encode({**msgspec.to_builtins(good), "v": messages.SCHEMA_VERSION + 1})
+    o = good.objects[0]
+    if kind == "invalid pose":
+        o = msgspec.structs.replace(o, pose=(math.nan, *o.pose[1:]))
+    else:
+        o = msgspec.structs.replace(o, c_type=1.5)
+    return messages.encode(msgspec.structs.replace(good, objects=[o]))
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m mmr.loadgen", description=__doc__.splitlines()[0])
+    p.add_argument("--port", type=int, default=7447)
+    p.add_argument("--robot", default="robot")
+    p.add_argument("--source", default="loadgen")
+    p.add_argument("--count", type=int, default=1000, help="messages to send")
+    p.add_argument("--rate", type=float, default=0.0, help="objects/s (0: as fast as possible)")
+    p.add_argument("--places", type=int, default=50, help="distinct persons (spots 10 m apart)")
+    p.add_argument("--bad-every", type=int, default=0, help="every K-th message is a bad one (0: none)")
+    p.add_argument("--wait-match", type=float, default=10.0, help="seconds to wait for a subscriber")
+    p.add_argument("--seed", type=int, default=1)
+    args = p.parse_args(argv)
+
+    rng = random.Random(args.seed)
+    with Transport(TransportConfig(port=args.port), role="spoke") as tr:
+        pub = tr.publisher(f"{args.robot}/objects/{args.source}")
+        deadline = time.monotonic() + args.wait_match
+        while not pub.matching_status.matching:
+            if time.monotonic() > deadline:
+                print(f"loadgen: no subscriber on {args.robot}/objects/{args.source}", file=sys.stderr)
+                return 1
+            time.sleep(0.01)
+        time.sleep(0.2)  # the matching subscriber's other declarations settle
+        bad: dict[str, int] = dict.fromkeys(BAD_KINDS, 0)
+        valid = 0
+        start = time.perf_counter()
+        period = 1.0 / args.rate if args.rate > 0 else 0.0
+        for seq in range(args.count):
+            if period:
+                target = start + seq * period
+                while (now := time.perf_counter()) < target:
+                    if target - now > 0.0005:
+                        time.sleep(target - now - 0.0003)
+            msg = make(seq, args.places, rng, args.source, time.time())
+            if args.bad_every and seq % args.bad_every == args.bad_every - 1:
+                kind = BAD_KINDS[(seq // args.bad_every) % len(BAD_KINDS)]
+                bad[kind] += 1
+                pub.put(bad_payload(kind, msg))
+            else:
+                valid += 1
+                pub.put(messages.encode(msg))
+        seconds = time.perf_counter() - start
+        time.sleep(0.1)  # let the last samples leave before the session closes
+    print(json.dumps({"sent": args.count, "valid": valid, "bad": bad, "seconds": seconds,
+                      "rate": args.count / seconds if seconds > 0 else 0.0}), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,213 @@
+"""The MPI component: detected objects in over Zenoh, the fusion core, the fused set and its events out.
+
+    python -m mpi etc/mpi.toml
+
+Subscribes `<robot>/objects/*` (DetectedObjects; more keys, e.g. other robots' streams, in
+`[mpi] inputs`), feeds every object to `mpi.Integrator` (settings: the `[fusion]` table), and publishes
+`FusedSet` on `<robot>/mpi/objects` and `FusedEvents` on `<robot>/mpi/events`.
+
+Coalescing: every object is processed and counted one by one, but the fused set is published once per
+burst: when the inbound queue has been emptied (`on_idle`), or after `max_coalesce` inputs within one
+long burst. At a paced rate every input is its own burst, so each one gets its FusedSet at once; at
+saturation one FusedSet carries the result of many inputs (its `header.seq` is the number of inputs
+processed so far), and the FusedEvents of the burst are published together, in order, none left out.
+The whole set is also re-published every `republish_period` seconds for late joiners.
+
+Rejected inputs are counted by reason in the status (`invalid c_type`, `invalid pose`, `frame`,
+`malformed`, `schema_version`, ...); objects the core drops as too old are counted in `mpi_dropped_old`.
+Forgetting without input runs on the clock named by `[mpi] clock` (see `MpiSection`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Annotated, Literal
+
+import msgspec
+
+from mmr.component import Component
+from mmr.config import ComponentConfig
+from mmr.messages import (
+    DetectedObjects,
+    FusedEvent,
+    FusedEvents,
+    FusedObjectMsg,
+    FusedSet,
+    Header,
+    Odometry,
+)
+from mpi import Event, FusedObject, Integrator, InvalidObject
+from mpi.settings import FusionSettings
+
+__all__ = ["Mpi", "MpiConfig", "MpiSection", "fused_to_msg"]
+
+
+class MpiSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    """`[mpi]`: the component's keys, frame, clock and publishing policy."""
+
+    inputs: list[str] = msgspec.field(default_factory=lambda: ["objects/*"])
+    """Key expressions of DetectedObjects streams, relative to `<robot>/` (wildcards allowed)."""
+    extra_inputs: list[str] = msgspec.field(default_factory=list)
+    """Absolute key expressions of more streams (other robots', fixed sensors'), e.g. `other/objects/*`."""
+    objects_key: str = "mpi/objects"
+    """Where the fused set is published, relative to `<robot>/`."""
+    events_key: str = "mpi/events"
+    """Where the change events are published, relative to `<robot>/`."""
+    frame: str = "world"
+    """The fused frame: inputs in any other frame are rejected (reason `frame`)."""
+    clock: Literal["odom", "wall", "inputs"] = "odom"
+    """What drives forgetting without input: "odom" the stamps of `clock_key` messages (the robot's or
+    the simulation's clock: replays stay deterministic), "wall" time.time() every `tick_period` (for
+    sensors stamping wall-clock time), "inputs" nothing beyond the inputs' own times."""
+    clock_key: str = "odom"
+    """The Odometry stream whose stamps are the clock (clock = "odom"), relative to `<robot>/`."""
+    tick_period: Annotated[float, msgspec.Meta(gt=0.0, le=60.0)] = 0.1
+    """Seconds between the component's periodic steps (wall-clock ticks, republishing)."""
+    republish_period: Annotated[float, msgspec.Meta(ge=0.0)] = 1.0
+    """Seconds between re-publications of an unchanged fused set (late joiners); 0 turns them off."""
+    max_coalesce: Annotated[int, msgspec.Meta(ge=1)] = 1000
+    """Inputs after which a fused set is published even within a burst (bounds the latency)."""
+    queue_size: Annotated[int, msgspec.Meta(ge=1)] = 1_000_000
+    """Bound of the input queue, in messages; overflow is dropped and counted (`dropped`)."""
+
+
+class MpiConfig(ComponentConfig):
+    mpi: MpiSection = msgspec.field(default_factory=MpiSection)
+    fusion: FusionSettings = msgspec.field(default_factory=FusionSettings)
+    """The fusion core's settings (see `mpi.settings.FusionSettings`; defaults: the literal algorithm)."""
+
+
+def fused_to_msg(o: FusedObject) -> FusedObjectMsg:
+    return FusedObjectMsg(id=o.id, c_id=o.c_id, type=o.type, c_type=o.c_type, pose=tuple(o.pose),
+                          pose_err=tuple(o.pose_err), t=o.t, source=o.source, uid=o.uid,
+                          sources=list(o.sources))
+
+
+class Mpi(Component[MpiConfig]):
+    """The Multimodal Perception Integrator component."""
+
+    config_type = MpiConfig
+
+    def __init__(self, config: MpiConfig, **kwargs: object) -> None:
+        super().__init__(config, **kwargs)  # type: ignore[arg-type]
+        self.settings: FusionSettings = config.fusion
+        self.integrator = Integrator.from_settings(self.settings)
+        self.period = config.mpi.tick_period
+        self._msgs: dict[int, tuple[FusedObject, FusedObjectMsg]] = {}  # uid -> converted message
+        self._events: list[FusedEvent] = []
+        self._dirty = False
+        self._inputs = 0  # objects processed (valid or not)
+        self._since_publish = 0
+        self._stamp = -math.inf  # newest perception time seen
+        self._last_publish = 0.0
+
+    def setup(self) -> None:
+        cfg = self.config.mpi
+        self.out_set = self.publisher(self.key(cfg.objects_key))
+        self.out_events = self.publisher(self.key(cfg.events_key))
+        keys = [self.key(k) for k in cfg.inputs] + list(cfg.extra_inputs)
+        for key in keys:
+            self.subscribe(key, DetectedObjects, self.on_objects, queue_size=cfg.queue_size)
+        if cfg.clock == "odom":
+            self.subscribe(self.key(cfg.clock_key), Odometry, self.on_clock, queue_size=1000)
+        self.log.info("fusing %s in frame %s; settings %s", keys, cfg.frame, self.settings)
+
+    # --- inputs ----------------------------------------------------------------------------------
+
+    def on_objects(self, msg: DetectedObjects, key: str) -> None:
+        if msg.header.frame_id != self.config.mpi.frame:
+            self.reject("frame", f"{key}: frame {msg.header.frame_id!r}, the MPI fuses in "
+                                 f"{self.config.mpi.frame!r} ({len(msg.objects)} objects)")
+            self.count("objects", len(msg.objects))
+            return
+        integrator = self.integrator
+        for obj in msg.objects:
+            self._inputs += 1
+            try:
+                integrator.process(obj)
+            except InvalidObject as err:
+                self.reject(f"invalid {err.reason}", f"{key}: object from {obj.source!r}: {err}")
+                continue
+            if obj.t > self._stamp:
+                self._stamp = obj.t
+            self._take_events(integrator.events)
+        self.count("objects", len(msg.objects))
+        self._since_publish += len(msg.objects)
+        if self._since_publish >= self.config.mpi.max_coalesce:
+            self._publish()
+
+    def on_clock(self, msg: Odometry, key: str) -> None:
+        now = msg.header.stamp
+        if not math.isfinite(now):
+            raise ValueError(f"clock stamp {now} is not finite")
+        self._tick(now)
+
+    def _tick(self, now: float) -> None:
+        self.integrator.tick(now)
+        self.count("ticks")
+        if self.integrator.events:
+            self._take_events(self.integrator.events)
+            self._publish()
+
+    def _take_events(self, events: list[Event]) -> None:
+        if not events:
+            return
+        self._dirty = True
+        out = self._events
+        msgs = self._msgs
+        for e in events:
+            if e.kind == "removed":
+                msgs.pop(e.uid, None)
+                out.append(FusedEvent(kind="removed", uid=e.uid, reason=e.reason, into=e.into or 0))
+            else:
+                m = fused_to_msg(e.object)
+                msgs[e.uid] = (e.object, m)
+                out.append(FusedEvent(kind=e.kind, uid=e.uid, object=m))  # type: ignore[arg-type]
+
+    # --- outputs ---------------------------------------------------------------------------------
+
+    def on_idle(self) -> None:
+        if self._dirty or self._since_publish:
+            self._publish()
+
+    def step(self) -> None:
+        cfg = self.config.mpi
+        if cfg.clock == "wall":
+            self._tick(time.time())
+        if cfg.republish_period > 0 and time.monotonic() - self._last_publish >= cfg.republish_period:
+            self._publish(events=False)
+
+    def fused_set(self) -> FusedSet:
+        """The current fused set as a message (objects in set order, oldest first)."""
+        msgs = self._msgs
+        objects = []
+        for o in self.integrator.objects:
+            cached = msgs.get(o.uid)
+            if cached is None or cached[0] is not o:
+                cached = msgs[o.uid] = (o, fused_to_msg(o))
+            objects.append(cached[1])
+        stamp = self._stamp if math.isfinite(self._stamp) else 0.0
+        return FusedSet(header=Header(stamp=stamp, frame_id=self.config.mpi.frame, seq=self._inputs),
+                        iteration=self.integrator.iteration, objects=objects)
+
+    def _publish(self, events: bool = True) -> None:
+        fused = self.fused_set()
+        if events and self._events:
+            self.out_events.put(FusedEvents(header=fused.header, iteration=fused.iteration,
+                                            events=self._events))
+            self.count("events", len(self._events))
+            self._events = []
+        self.out_set.put(fused)
+        self.count("fused_sets")
+        self._dirty = False
+        self._since_publish = 0
+        self._last_publish = time.monotonic()
+
+    def extra_counters(self) -> dict[str, int]:
+        c = self.integrator.counters
+        return {"fused_objects": len(self.integrator), **{f"mpi_{k}": v for k, v in c.items()}}
+
+    def teardown(self) -> None:
+        if self._dirty or self._events:
+            self._publish()

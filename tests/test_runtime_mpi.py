@@ -1,0 +1,117 @@
+"""The MPI component end to end: generator process -> MPI process -> subscriber (this process)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from mmr import messages
+from mmr.config import ConfigError, load
+from mmr.messages import ComponentStatus, FusedEvents, FusedSet, Header, Odometry
+from mmr.transport import Transport, TransportConfig
+
+ROOT = Path(__file__).resolve().parent.parent
+
+pytest.importorskip("mpi.integrator", reason="the fusion core (issue 9) is not in this tree")
+
+
+def wait_for(predicate: Callable[[], bool], timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.02)
+
+
+def mpi_config(tmp_path: Path, port: int, clock: str = "odom") -> Path:
+    text = (ROOT / "etc" / "mpi.toml").read_text()
+    text = text.replace('robot = "robot"', 'robot = "m1"')
+    text = text.replace("heartbeat_period = 1.0", "heartbeat_period = 0.2")
+    text = text.replace("port = 7447", f"port = {port}").replace('clock = "odom"', f'clock = "{clock}"')
+    path = tmp_path / "mpi.toml"
+    path.write_text(text)
+    return path
+
+
+class Outputs:
+    def __init__(self, tr: Transport) -> None:
+        self.lock = threading.Lock()
+        self.sets: list[FusedSet] = []
+        self.events: list[FusedEvents] = []
+        self.status: ComponentStatus | None = None
+        tr.subscriber("m1/mpi/objects", lambda s: self._add(self.sets, FusedSet, s))
+        tr.subscriber("m1/mpi/events", lambda s: self._add(self.events, FusedEvents, s))
+        tr.subscriber("m1/status/mpi", self._on_status)
+
+    def _add(self, out: list, kind: type, sample) -> None:
+        with self.lock:
+            out.append(messages.decode(sample.payload.to_bytes(), kind))
+
+    def _on_status(self, sample) -> None:
+        self.status = messages.decode(sample.payload.to_bytes(), ComponentStatus)
+
+    def all_events(self) -> list:
+        with self.lock:
+            return [e for batch in self.events for e in batch.events]
+
+
+def test_mpi_fuses_a_generator_stream_and_counts_bad_inputs(tmp_path: Path, runtime_port: int, spawn) -> None:
+    with Transport(TransportConfig(port=runtime_port)) as tr:
+        out = Outputs(tr)
+        mpi = spawn("mpi", mpi_config(tmp_path, runtime_port))
+        wait_for(lambda: out.status is not None and out.status.state == "running", 30, "the MPI to run")
+        gen = subprocess.run(
+            [sys.executable, "-m", "mmr.loadgen", "--port", str(runtime_port), "--robot", "m1",
+             "--count", "400", "--rate", "2000", "--places", "5", "--bad-every", "50", "--source", "gen"],
+            cwd=ROOT, capture_output=True, text=True, timeout=60)
+        assert gen.returncode == 0, gen.stderr
+        report = json.loads(gen.stdout)
+        assert report["bad"] == {"malformed": 2, "schema_version": 2, "invalid pose": 2, "invalid c_type": 2}
+        objects_in = report["valid"] + 4  # the NaN-pose and 1.5-confidence messages decode: 4 objects
+
+        wait_for(lambda: bool(out.sets) and out.sets[-1].header.seq == objects_in, 10, "the last fused set")
+        last = out.sets[-1]
+        assert len(last.objects) == 5 and {o.type for o in last.objects} == {"person"}
+        assert sorted(round(o.pose[0]) for o in last.objects) == [0, 10, 20, 30, 40]
+        assert all(o.sources == ["gen"] and o.pose_err[0] >= 0.05 for o in last.objects)  # min_pose_err
+        seqs = [s.header.seq for s in out.sets]
+        assert seqs == sorted(seqs)  # in order
+        created = [e for e in out.all_events() if e.kind == "created"]
+        assert sorted(e.uid for e in created) == sorted(o.uid for o in last.objects)
+
+        wait_for(lambda: out.status.counters.get("objects") == objects_in, 5, "the heartbeat's counts")
+        st = out.status
+        assert st.rejected == {"malformed": 2, "schema_version": 2, "invalid pose": 2, "invalid c_type": 2}
+        assert st.counters["received"] == 400 and st.counters["dropped"] == 0
+        assert st.counters["fused_objects"] == 5 and st.counters["mpi_inputs"] == objects_in
+        assert st.parameters["fusion.merge_duplicates"] == "True"
+
+        # forgetting without input, on the odometry clock: 5 s after the last object all are obsolete
+        pub = tr.publisher("m1/odom")
+        wait_for(lambda: pub.matching_status.matching, 5, "the MPI's clock subscriber")
+        stamp = max(o.t for o in last.objects) + 5.0
+        odom = Odometry(header=Header(stamp=stamp, frame_id="world"), x=0.0, y=0.0, yaw=0.0)
+        pub.put(messages.encode(odom))
+        wait_for(lambda: not out.sets[-1].objects, 5, "an empty fused set after the tick")
+        removed = [e for e in out.all_events() if e.kind == "removed"]
+        assert sorted(e.uid for e in removed) == sorted(o.uid for o in last.objects)
+        assert all(e.reason == "forgotten" and e.object is None for e in removed)
+        assert mpi.stop() == 0, mpi.output()
+
+
+def test_mpi_config_typo_in_fusion_table_names_key_and_line(tmp_path: Path, runtime_port: int) -> None:
+    from mpi.component import MpiConfig
+
+    path = mpi_config(tmp_path, runtime_port)
+    text = path.read_text().replace("merge_duplicates = true", "merge_duplicate = true")
+    path.write_text(text)
+    line = next(i for i, ln in enumerate(text.splitlines(), 1) if ln.startswith("merge_duplicate "))
+    with pytest.raises(ConfigError, match=rf"mpi.toml:{line}: key 'fusion.merge_duplicate': unknown key"):
+        load(path, MpiConfig)
