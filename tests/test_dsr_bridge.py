@@ -73,7 +73,7 @@ def _wait(cond, timeout: float = 5.0) -> bool:
 def test_config_typo_is_named(tmp_path: Path) -> None:
     path = _config(tmp_path, 17510)
     path.write_text(path.read_text().replace("commit_period", "comit_period"))
-    with pytest.raises(ConfigError, match="dsr.comit_period"):
+    with pytest.raises(ConfigError, match=r"dsr\.comit_period"):
         load(path, BridgeConfig)
 
 
@@ -199,7 +199,8 @@ def test_kill_9_loses_no_acknowledged_change(tmp_path: Path) -> None:
                     assert node is not None, f"uid {uid} (acked through {k_acked}) lost"
                     assert node.get("obj_uid") == uid
                     if uid < k_acked:
-                        assert math.isclose(node.get("obj_c_type"), 0.5, rel_tol=1e-6), f"update of {uid} lost"
+                        c_type = node.get("obj_c_type")
+                        assert math.isclose(c_type, 0.5, rel_tol=1e-6), f"update of {uid} lost"
                     pos = RTTree(g).pose("world", node.id)[0]
                     assert pos[0] == pytest.approx(uid * 0.01)
                 for uid in range(1, k_acked - 10):

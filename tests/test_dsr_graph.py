@@ -24,7 +24,8 @@ def test_type_codes_check_values() -> None:
     assert check_value(AttrType.VEC3, [0, 0, 1]) == [0.0, 0.0, 1.0]
     for code, bad in [(AttrType.INT, 2**31), (AttrType.INT, True), (AttrType.STRING, 3), (AttrType.BOOL, 1),
                       (AttrType.FLOAT, float("nan")), (AttrType.DOUBLE, math.inf), (AttrType.UINT, -1),
-                      (AttrType.UINT64_VECTOR, [1, -2]), (AttrType.VEC3, [1.0, 2.0]), (AttrType.BYTE_VECTOR, [256])]:
+                      (AttrType.UINT64_VECTOR, [1, -2]), (AttrType.VEC3, [1.0, 2.0]),
+                      (AttrType.BYTE_VECTOR, [256])]:
         with pytest.raises(AttrTypeError):
             check_value(code, bad)
     with pytest.raises(AttrTypeError, match="unknown attribute type code 14"):
@@ -74,7 +75,7 @@ def test_bad_deltas_are_rejected_with_a_reason() -> None:
     # local writes are checked at once
     with pytest.raises(DsrError, match="no such node"):
         a.insert_or_assign_edge(root, 777, "RT")
-    with pytest.raises(DsrError, match="'parent'.*is not an integer"):
+    with pytest.raises(DsrError, match=r"'parent'.*is not an integer"):
         a.update_node_attrs(root, {"parent": "root"})
 
 

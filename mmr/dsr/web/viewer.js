@@ -76,7 +76,7 @@ function drawTop(view) {
     xmin = Math.min(xmin, x - ex); xmax = Math.max(xmax, x + ex);
     ymin = Math.min(ymin, y - ey); ymax = Math.max(ymax, y + ey);
   }
-  const pad = 0.5; xmin -= pad; xmax += pad; ymin -= pad; ymax += pad;
+  const pad = 0.5; xmin -= pad; xmax += pad; ymin -= 2.5 * pad; ymax += pad;  // labels go right (-y)
   // REP-103 seen from above: x forward drawn up, y left drawn left
   const s = Math.min(w / (ymax - ymin), h / (xmax - xmin));
   const px = (x, y) => [w / 2 - (y - (ymin + ymax) / 2) * s, h / 2 - (x - (xmin + xmax) / 2) * s];

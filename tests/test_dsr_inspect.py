@@ -1,0 +1,114 @@
+"""`mmr inspect` against a DSR JSON file and against a running graph joined over Zenoh."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from mmr.cli import main
+from mmr.dsr import dsrjson
+from mmr.dsr.graph import Graph, Typed
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _file(tmp_path: Path) -> Path:
+    g = Graph(1, "world")
+    root = g.insert_node("root", "world")
+    robot = g.insert_node("omnirobot", "robot")
+    g.insert_or_assign_rt(root, robot, [1000, 0, 0], [0, 0, 0])
+    chair = g.insert_node("chair", "chair_2", {"obj_uid": Typed(7, 2), "obj_c_type": 0.75})
+    g.insert_or_assign_rt(robot, chair, [0, 2000, 0], [0, 0, 0])
+    path = tmp_path / "g.json"
+    dsrjson.write(g, path)
+    return path
+
+
+def test_inspect_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = _file(tmp_path)
+    assert main(["inspect", "--file", str(path), "tree"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "world (root)"
+    assert out[1].startswith("  robot (omnirobot)  x=1.000 y=0.000")
+    assert out[2].startswith("    chair_2 (chair)  x=1.000 y=2.000")
+    assert main(["inspect", "--file", str(path), "--json", "nodes", "--type", "chair"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["name"] for r in rows] == ["chair_2"]
+    assert main(["inspect", "--file", str(path), "node", "chair_2"]) == 0
+    out = capsys.readouterr().out
+    assert "obj_c_type" in out and "(2) 0.75" in out and "<- RT robot" in out
+    assert main(["inspect", "--file", str(path), "node", "nothing"]) == 1
+    assert "no node 'nothing'" in capsys.readouterr().err
+    # export then import into another file
+    out_path = tmp_path / "copy.json"
+    assert main(["inspect", "--file", str(path), "export", str(out_path)]) == 0
+    other = tmp_path / "other.json"
+    g = Graph(2, "world")
+    g.insert_node("person", "alice")
+    dsrjson.write(g, other)
+    assert main(["inspect", "--file", str(other), "import", str(out_path)]) == 0
+    merged = dsrjson.read(other)
+    assert {n.name for n in merged.nodes()} == {"alice", "world", "robot", "chair_2"}
+
+
+def test_inspect_bad_file_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"DSRModel": {"symbols": {"1": {"id": 1, "type": "root", "name": "w", '
+                   '"attribute": {"level": {"type": 1, "value": 1.5}}}}}}')
+    assert main(["inspect", "--file", str(bad), "nodes"]) == 2
+    assert "symbols/1/attribute/level" in capsys.readouterr().err
+
+
+def test_inspect_a_running_graph(tmp_path: Path) -> None:
+    import zenoh
+
+    from mmr.dsr.participant import DsrSection, Participant
+    from mmr.dsr.transport import zenoh_config
+
+    port = 17540
+    session = zenoh.open(zenoh_config([f"tcp/127.0.0.1:{port}"], []))
+    holder = Participant(session, DsrSection(graph="world", agent_id=1, join_timeout=0.0))
+    g = holder.graph
+    root = g.insert_node("root", "world")
+    p = g.insert_node("person", "person_1", {"obj_c_type": 0.5})
+    g.insert_or_assign_rt(root, p, [500, 250, 0], [0, 0, 0])
+    holder.replica.flush()
+    cmd = [sys.executable, "-m", "mmr", "inspect", "--connect", f"tcp/127.0.0.1:{port}", "--agent-id", "3000"]
+    try:
+        r = subprocess.run([*cmd, "--json", "node", "person_1"], cwd=ROOT, capture_output=True, text=True,
+                           timeout=60)
+        assert r.returncode == 0, r.stderr
+        node = json.loads(r.stdout)
+        assert node["attributes"]["obj_c_type"]["value"] == 0.5 and node["attributes"]["level"]["value"] == 1
+        export = tmp_path / "live.json"
+        r = subprocess.run([*cmd, "export", str(export)], cwd=ROOT, capture_output=True, text=True,
+                           timeout=60)
+        assert r.returncode == 0, r.stderr
+        assert dsrjson.read(export).get_node("person_1").get("obj_c_type") == 0.5
+        # import writes into the running graph: the holder receives it
+        extra = Graph(9, "world")
+        extra.insert_node("chair", "chair_9", {"c": 1})
+        src = tmp_path / "extra.json"
+        dsrjson.write(extra, src)
+        r = subprocess.run([*cmd, "import", str(src)], cwd=ROOT, capture_output=True, text=True, timeout=60)
+        assert r.returncode == 0, r.stderr
+        deadline = time.monotonic() + 5
+        while g.find_node("chair_9") is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert g.find_node("chair_9") is not None and g.get_node("chair_9").get("c") == 1
+        # watch prints changes as they happen
+        proc = subprocess.Popen([*cmd, "watch", "--duration", "4"], cwd=ROOT, stdout=subprocess.PIPE,
+                                text=True)
+        first = proc.stdout.readline()  # type: ignore[union-attr]
+        assert "watching graph 'world'" in first
+        g.update_node_attrs(p, {"obj_c_type": 0.9})
+        out, _ = proc.communicate(timeout=30)
+        assert "node person_1: obj_c_type" in out
+    finally:
+        holder.close()
+        session.close()
