@@ -21,7 +21,7 @@ from mmr.transport import Transport, TransportConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 EPC = "E2801160600002084E6A4C11"
-_PORTS = iter(range(17300, 17400))  # the RFID tests' Zenoh ports
+_PORTS = iter(range(17300, 17350))  # the RFID tests' Zenoh ports (test_rfid_sources: 17350-17399)
 
 
 @pytest.fixture
@@ -33,7 +33,7 @@ def rfid_port() -> int:
             except OSError:
                 continue
         return port
-    raise RuntimeError("the RFID tests' ports 17300-17399 are all used up")
+    raise RuntimeError("the RFID component tests' ports 17300-17349 are all used up")
 
 
 def wait_for(predicate: Callable[[], bool], timeout: float, what: str) -> None:

@@ -1,11 +1,16 @@
 """`mmr rfid`: the RFID locator's tools.
 
-    mmr rfid calibrate READS.csv [--config etc/rfid_locator.toml] [--fit-beam-width] [--json FILE]
+    mmr rfid calibrate POSITIONS.csv [--config etc/rfid_locator.toml] [--fit-beam-width] [--json FILE]
     mmr rfid example-csv OUT.csv [--config ...] [--seed N]
+    mmr rfid locate READS.csv [--config ...] [--json FILE]
+    mmr rfid publish READS.csv [--config ...] [--speed X] [--port N]
 
-`calibrate` fits the path-loss parameters to reads of a tag at known positions (the CSV's columns are
-documented in `components/rfid_locator/calibration.py` and docs/rfid.md), prints the fit and a
-`[path_loss]` table to paste into the config. `example-csv` writes such a CSV from the forward model.
+`calibrate` fits the path-loss parameters to reads of a tag at known positions (columns
+x_m,y_m,antenna,rssi_dbm[,epc][,t], see docs/rfid.md), prints the fit and a `[path_loss]` table to paste
+into the config. `example-csv` writes such a CSV from the forward model. `locate` runs the locator
+offline on recorded reads (columns t,epc,antenna,rssi_dbm) and prints each window's estimate in the
+robot frame; `publish` plays them on `<robot>/sensors/rfid/<reader.name>` for a running locator (the
+driver pattern a real reader's adapter follows, see components/rfid_locator/sources.py).
 """
 
 from __future__ import annotations
@@ -34,7 +39,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ex.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
     ex.add_argument("--seed", type=int, default=0)
     ex.set_defaults(handler=example_csv)
+    loc = sub.add_parser("locate", help="run the locator offline on recorded reads (robot frame)")
+    loc.add_argument("csv", type=Path, help="reads: t,epc,antenna,rssi_dbm")
+    loc.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
+    loc.add_argument("--json", metavar="FILE", help="also write the estimates as JSON ('-' for stdout only)")
+    loc.set_defaults(handler=locate)
+    pub = sub.add_parser("publish", help="publish recorded reads on the reader's key (a driver)")
+    pub.add_argument("csv", type=Path, help="reads: t,epc,antenna,rssi_dbm")
+    pub.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
+    pub.add_argument("--speed", type=float, default=1.0, help="x the reads' own clock; 0 = at once")
+    pub.add_argument("--port", type=int, help="the deployment's Zenoh hub port (default: the config's)")
+    pub.add_argument("--wait", type=float, default=10.0, help="seconds to wait for a subscriber")
+    pub.set_defaults(handler=publish)
     parser.set_defaults(handler=lambda args: (parser.print_help(), 2)[1])
+
+
+def _config(config: Path):
+    from components.rfid_locator.settings import RfidLocatorConfig
+    from mmr.config import load
+
+    return load(config, RfidLocatorConfig)
 
 
 def _model(config: Path):
@@ -98,4 +122,72 @@ def example_csv(args: argparse.Namespace) -> int:
     rows = synthesise(model, np.random.default_rng(args.seed))
     write_csv(rows, args.out)
     print(f"wrote {len(rows)} reads to {args.out}")
+    return 0
+
+
+def locate(args: argparse.Namespace) -> int:
+    import msgspec
+
+    from components.rfid_locator.model import ModelError
+    from components.rfid_locator.sources import CsvReadSource, SourceError
+    from components.rfid_locator.worker import RfidWorker
+    from mmr.config import ConfigError
+
+    try:
+        cfg = _config(args.config)
+        cfg = msgspec.structs.replace(cfg, output=msgspec.structs.replace(
+            cfg.output, frame="base_link", require_odometry=False))
+        worker = RfidWorker(cfg)
+        source = CsvReadSource(args.csv)
+    except (ConfigError, ModelError, SourceError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    out = [m for msg in source.reads() for m in worker.on_reads(msg)] + worker.flush()
+    rows = [{"t": o.t, "id": o.id, "x": o.pose[0], "y": o.pose[1], "x_err": o.pose_err[0],
+             "y_err": o.pose_err[1]} for m in out for o in m.objects]
+    report = {"estimates": rows, "counters": dict(worker.counters), "rejected": dict(worker.rejected),
+              "unknown_epcs": worker.unknown_epcs}
+    if args.json == "-":
+        print(json.dumps(report, indent=2))
+        return 0
+    print(f"{'t (s)':>9} {'id':<12} {'x (m)':>7} {'y (m)':>7} {'+-x':>6} {'+-y':>6}   (robot frame)")
+    for r in rows:
+        print(f"{r['t']:9.2f} {r['id']:<12} {r['x']:7.2f} {r['y']:7.2f} {r['x_err']:6.2f} {r['y_err']:6.2f}")
+    print(f"{worker.counters['reads_accepted']} of {worker.counters['reads']} reads used, "
+          f"{len(rows)} estimates; rejected: {dict(worker.rejected) or 'none'}")
+    if worker.unknown_epcs:
+        print("unknown EPCs (not in [people]): " + ", ".join(sorted(worker.unknown_epcs)))
+    if args.json:
+        Path(args.json).write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+    return 0
+
+
+def publish(args: argparse.Namespace) -> int:
+    import time
+
+    import msgspec
+
+    from components.rfid_locator.sources import CsvReadSource, SourceError, pump
+    from mmr import messages
+    from mmr.config import ConfigError
+    from mmr.transport import Transport
+
+    try:
+        cfg = _config(args.config)
+        source = CsvReadSource(args.csv)
+    except (ConfigError, SourceError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    transport = cfg.transport if args.port is None else msgspec.structs.replace(cfg.transport, port=args.port)
+    key = f"{cfg.component.robot}/sensors/rfid/{cfg.reader.name}"
+    with Transport(transport, role="spoke") as tr:
+        pub = tr.publisher(key)
+        deadline = time.monotonic() + args.wait
+        while not pub.matching_status.matching and time.monotonic() < deadline:
+            time.sleep(0.05)
+        if not pub.matching_status.matching:
+            print(f"warning: nobody subscribes to {key} yet; publishing anyway", file=sys.stderr)
+        n = pump(source, lambda m: pub.put(messages.encode(m)), speed=args.speed)
+        time.sleep(0.2)  # let the last samples leave before the session closes
+    print(f"published {n} read cycles on {key}")
     return 0

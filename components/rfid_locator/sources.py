@@ -1,0 +1,114 @@
+"""Reader adapters: how a reader's own protocol gets behind the locator.
+
+The locator consumes `RfidReads` on `<robot>/sensors/rfid/<reader.name>`, whoever produces them; a source
+is anything that yields them, stamped with perception time, and a small driver publishes a source on that
+key (`mmr rfid publish` for a recording; the simulator, `mmr/sim/rfid.py`, publishes its own reads).
+A real reader is one more source:
+
+    class LlrpSource:                      # an LLRP reader (TCP 5084), see docs/rfid.md
+        def reads(self) -> Iterator[RfidReads]:
+            # ADD_ROSPEC with a TagReportContentSelector enabling AntennaID, PeakRSSI and
+            # FirstSeenTimestampUTC, ENABLE_ROSPEC, START_ROSPEC; then for each RO_ACCESS_REPORT:
+            #   yield RfidReads(header=Header(stamp=<report time>, frame_id="base_link"),
+            #                   reads=[RfidRead(epc=<EPC-96 hex>, antenna=<AntennaID>,
+            #                                   rssi_dbm=<PeakRSSI>, t=<FirstSeenTimestampUTC in s>)])
+        def close(self) -> None: ...       # STOP_ROSPEC, CLOSE_CONNECTION
+
+The paper's Keonn AdvanReader speaks Keonn's own protocol; its adapter is another class of the same shape.
+The locator needs nothing else from a source; everything about the reader's layout (antenna ports and
+poses, its read-cycle rate) is in the locator's config.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Protocol
+
+from mmr.messages import Header, RfidRead, RfidReads
+
+READ_COLUMNS = ("t", "epc", "antenna", "rssi_dbm")
+
+
+class SourceError(ValueError):
+    """A source that cannot produce reads (the message names the file or device and what is wrong)."""
+
+
+class ReadSource(Protocol):
+    """Yields a reader's reads, one `RfidReads` per read cycle, in time order."""
+
+    def reads(self) -> Iterator[RfidReads]: ...
+
+    def close(self) -> None: ...
+
+
+class CsvReadSource:
+    """Recorded reads, one row per read: `t,epc,antenna,rssi_dbm` (seconds, hex, port, dBm), time-ordered.
+    Rows with the same `t` form one read cycle. Values are passed on as they are (the locator validates
+    them and counts what it rejects), but a row that is not numbers at all is an error naming its line."""
+
+    def __init__(self, path: str | Path, frame_id: str = "base_link") -> None:
+        self.path, self.frame_id = Path(path), frame_id
+        try:
+            text = self.path.read_text(encoding="utf-8")
+        except OSError as err:
+            raise SourceError(f"{self.path}: cannot read: {err.strerror or err}") from err
+        rows = csv.DictReader(text.splitlines())
+        missing = [c for c in READ_COLUMNS if c not in (rows.fieldnames or [])]
+        if missing:
+            raise SourceError(f"{self.path}: missing column(s) {missing} "
+                              f"(expected {', '.join(READ_COLUMNS)})")
+        self._reads: list[RfidRead] = []
+        for line, row in enumerate(rows, start=2):
+            try:
+                self._reads.append(RfidRead(epc=row["epc"].strip(), antenna=int(row["antenna"]),
+                                            rssi_dbm=float(row["rssi_dbm"]), t=float(row["t"])))
+            except (TypeError, ValueError) as err:
+                raise SourceError(f"{self.path}:{line}: {err}") from None
+
+    def reads(self) -> Iterator[RfidReads]:
+        cycle: list[RfidRead] = []
+        seq = 0
+        for read in [*self._reads, None]:
+            if cycle and (read is None or read.t != cycle[0].t):
+                seq += 1
+                yield RfidReads(header=Header(stamp=_stamp(cycle), frame_id=self.frame_id, seq=seq),
+                                reads=cycle)
+                cycle = []
+            if read is not None:
+                cycle.append(read)
+
+    def close(self) -> None:
+        self._reads = []
+
+
+def _stamp(cycle: list[RfidRead]) -> float:
+    t = cycle[0].t
+    return t if math.isfinite(t) else 0.0
+
+
+def pump(source: ReadSource, put: Callable[[RfidReads], None], *, speed: float = 0.0,
+         stop: threading.Event | None = None) -> int:
+    """Passes a source's messages to `put` (a publisher's), paced at `speed` x their own clock
+    (0: as fast as possible); returns how many were passed. Stops early when `stop` is set."""
+    n = 0
+    t0_wall = t0_data = None
+    try:
+        for msg in source.reads():
+            if stop is not None and stop.is_set():
+                break
+            if speed > 0:
+                if t0_wall is None:
+                    t0_wall, t0_data = time.monotonic(), msg.header.stamp
+                delay = (msg.header.stamp - t0_data) / speed - (time.monotonic() - t0_wall)
+                if delay > 0:
+                    time.sleep(delay)
+            put(msg)
+            n += 1
+    finally:
+        source.close()
+    return n
