@@ -109,7 +109,7 @@ STREAMS = {
     # what each replay mode publishes: the raw data (components recompute everything), the generators'
     # objects (only the MPI recomputes), or everything that was recorded
     "raw": ("/sensors/", "/odom", "/sim/ground_truth"),
-    "objects": ("/objects/", "/sim/ground_truth"),
+    "objects": ("/objects/", "/odom", "/sim/ground_truth"),  # odometry: the MPI's clock
     "all": ("",),
 }
 

@@ -52,7 +52,8 @@ class ExperimentOptions:
     out_dir: Path = ROOT / "out" / "experiment"
     gate: float = 1.0  # metres, attribution gate
     mot_period: float = 0.1  # seconds between MOT frames
-    drain: float = 2.0  # wall seconds after the scenario's end for the last outputs to arrive
+    drain: float = 3.0  # wall seconds after the scenario's end for the last outputs to arrive (the RFID
+    #                     locator closes its last window 2 s after its input stops)
     start_timeout: float = 120.0  # wall seconds for the components to come up
     include: list[str] = field(default_factory=list)  # extra non-sensor entries to run (e.g. dsr_bridge)
 

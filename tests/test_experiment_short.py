@@ -1,0 +1,112 @@
+"""A short run of the paper's experiment through the launched system (sim, sensor components, MPI over
+Zenoh), scored against ground truth; then its recording replayed into a lone MPI gives the same output
+as the fusion core fed the same inputs offline. Ports 17620-17629."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import pytest
+
+from mmr.experiment.offline import events_of, fuse_offline
+from mmr.experiment.recording import Recorder, read_mcap, replay, select, write_mcap
+from mmr.experiment.runner import ROOT, ExperimentOptions, ExperimentResult, available_entries, run_experiment
+
+DURATION = 6.0
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> ExperimentResult:
+    _, where, _ = available_entries(ROOT / "etc" / "paper.toml")
+    if "mpi" not in where:
+        pytest.skip("the MPI component is not available")
+    out = tmp_path_factory.mktemp("experiment")
+    return run_experiment(ExperimentOptions(scenario="away", duration=DURATION, port=17620, out_dir=out))
+
+
+def _person(run: ExperimentResult) -> dict[str, dict[str, object]]:
+    return run.evaluation.tables["person"]
+
+
+def test_the_fused_person_exists_near_the_truth(run: ExperimentResult) -> None:
+    fused = _person(run)["Fused"]
+    assert fused["type_count"] > 0, run.missing
+    assert fused["err_mean"] is not None and fused["err_mean"] < 0.4
+    assert run.evaluation.extra["at_most_one_person"] >= 0.95
+
+
+def test_fused_rate_is_about_the_sum_of_the_sensors(run: ExperimentResult) -> None:
+    person = _person(run)
+    sensors = sum(v["fps"] for k, v in person.items() if k != "Fused")
+    assert sensors > 0
+    assert person["Fused"]["fps"] >= 0.9 * sensors
+    assert person["Fused"]["fps"] <= 1.05 * sensors  # one fused output per input, not more
+
+
+def test_the_person_keeps_the_id_the_rfid_gave(run: ExperimentResult) -> None:
+    if "RFID" in run.evaluation.extra["missing_columns"]:
+        pytest.skip("no RFID component")
+    assert _person(run)["RFID"]["id_count"] > 0
+    assert run.evaluation.id_kept is not None and run.evaluation.id_kept >= 0.99
+
+
+def test_the_chair_is_one_fused_object(run: ExperimentResult) -> None:
+    if "objDetect" in run.evaluation.extra["missing_columns"]:
+        pytest.skip("no object detection component: nothing sees the chair")
+    chair = run.evaluation.tables["chair"]
+    assert chair["Fused"]["type_count"] > 0
+    assert chair["Fused"]["err_mean"] < 0.8
+    assert len(run.evaluation.extra["object_uids"]["chair"]) == 1
+
+
+def test_mot_metrics_are_reported(run: ExperimentResult) -> None:
+    mot = run.evaluation.mot
+    assert set(mot) == {"MOTA", "MOTP", "IDF1", "num_switches"}
+    assert 0.0 < mot["IDF1"] <= 1.0
+    assert set(run.evaluation.to_json()) == {"tables", "id_kept", "mot", "inputs"}
+    from mmr import messages as m
+
+    sent = sum(len(m.decode(r.payload, m.DetectedObjects).objects)
+               for r in run.records if "/objects/" in r.key)
+    assert run.evaluation.inputs == sent > 0
+
+
+def test_replaying_the_objects_gives_the_same_fused_output(run: ExperimentResult, tmp_path: Path) -> None:
+    from mmr.deployment import ComponentEntry, Deployment, DeploymentSection
+    from mmr.launcher import Launcher
+    from mmr.transport import TransportConfig
+
+    path = tmp_path / "run.mcap"
+    write_mcap(path, run.records)
+    records = select(read_mcap(path), "objects")
+    assert len(records) == len(select(run.records, "objects"))
+    mpi_config = ROOT / "etc" / "mpi.toml"
+    expected = fuse_offline(records, mpi_config)
+    assert expected
+    _, where, _ = available_entries(ROOT / "etc" / "paper.toml")
+    dep = Deployment(deployment=DeploymentSection(name="replay", log_dir=str(tmp_path)),
+                     component=[ComponentEntry(name="mpi", module="mpi", config=str(mpi_config))])
+    recorder = Recorder()
+    lone = (dep, {"mpi": where["mpi"]})
+    with Launcher(lone, transport=TransportConfig(port=17621), log_dir=tmp_path) as la:
+        assert la.wait_running(30)
+        tr = la.transport
+        tr.subscriber("robot/mpi/events", recorder.callback)
+        pubs = {}
+
+        def publish(key: str, payload: bytes) -> None:
+            if key not in pubs:
+                pubs[key] = tr.publisher(key, block=True)
+            pubs[key].put(payload)
+
+        time.sleep(0.5)
+        replay(records, publish, speed=4.0)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and len(events_of(recorder.snapshot())) < len(expected):
+            time.sleep(0.1)
+    assert events_of(recorder.snapshot()) == expected
+    # and the live MPI saw the same inputs: its output has the same events, up to the order in which
+    # inputs of different processes arrived
+    live = events_of(run.records)
+    assert abs(len(live) - len(expected)) <= 0.05 * len(expected)
