@@ -104,9 +104,10 @@ PYBIND11_MODULE(_lidar_legs, m) {
         auto f = feats.mutable_unchecked<2>();
         auto c = centroids.mutable_unchecked<2>();
         auto b = beams.mutable_unchecked<2>();
+        const std::vector<FeatureVector> all = compute_features(segs);
         for (py::ssize_t i = 0; i < n; ++i) {
           const Segment& s = segs[static_cast<std::size_t>(i)];
-          const FeatureVector v = compute_features(s);
+          const FeatureVector& v = all[static_cast<std::size_t>(i)];
           for (std::size_t k = 0; k < kFeatureCount; ++k) f(i, static_cast<py::ssize_t>(k)) = v[k];
           const SegmentGeometry g = segment_geometry(s);
           c(i, 0) = g.cx;
@@ -127,7 +128,7 @@ PYBIND11_MODULE(_lidar_legs, m) {
           "train",
           [](const FloatArray& features, py::array_t<int, py::array::c_style | py::array::forcecast> labels,
              const std::string& boost_type, int weak_count, int max_depth, double weight_trim_rate,
-             double positive_weight) {
+             double positive_weight, const std::vector<std::string>& ignored_features) {
             if (labels.ndim() != 1) throw std::invalid_argument("labels must be a 1-D array");
             std::vector<FeatureVector> x = features_from_numpy(features);
             std::vector<int> y(labels.data(), labels.data() + labels.shape(0));
@@ -137,11 +138,13 @@ PYBIND11_MODULE(_lidar_legs, m) {
             p.max_depth = max_depth;
             p.weight_trim_rate = weight_trim_rate;
             p.positive_weight = positive_weight;
+            p.ignored_features = ignored_features;
             py::gil_scoped_release release;
             return LegClassifier::train(x, y, p);
           },
           py::arg("features"), py::arg("labels"), py::arg("boost_type") = "gentle", py::arg("weak_count") = 100,
           py::arg("max_depth") = 2, py::arg("weight_trim_rate") = 0.95, py::arg("positive_weight") = 1.0,
+          py::arg("ignored_features") = std::vector<std::string>{},
           "Trains cv::ml::Boost on (n, F) features and 0/1 labels (1 = leg).")
       .def_static("load", &LegClassifier::load, py::arg("path"),
                   "Loads a model file; raises ModelError naming the file and what is wrong.")
@@ -162,6 +165,7 @@ PYBIND11_MODULE(_lidar_legs, m) {
         d["max_depth"] = p.max_depth;
         d["weight_trim_rate"] = p.weight_trim_rate;
         d["positive_weight"] = p.positive_weight;
+        d["ignored_features"] = p.ignored_features;
         return d;
       });
 

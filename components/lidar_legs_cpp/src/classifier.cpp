@@ -1,5 +1,6 @@
 #include "lidar_legs/classifier.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <utility>
@@ -25,10 +26,23 @@ cv::Mat to_mat(const std::vector<FeatureVector>& features) {
   return m;
 }
 
+std::array<bool, kFeatureCount> used_mask(const std::vector<std::string>& ignored) {
+  std::array<bool, kFeatureCount> used{};
+  used.fill(true);
+  for (const std::string& name : ignored) {
+    const auto it = std::find(kFeatureNames.begin(), kFeatureNames.end(), name);
+    if (it == kFeatureNames.end()) {
+      throw std::invalid_argument("classifier: ignored feature '" + name + "' is not a feature name");
+    }
+    used[static_cast<std::size_t>(it - kFeatureNames.begin())] = false;
+  }
+  return used;
+}
+
 }  // namespace
 
 LegClassifier::LegClassifier(cv::Ptr<cv::ml::Boost> boost, BoostParams params)
-    : boost_(std::move(boost)), params_(std::move(params)) {}
+    : boost_(std::move(boost)), params_(std::move(params)), used_(used_mask(params_.ignored_features)) {}
 
 LegClassifier LegClassifier::train(const std::vector<FeatureVector>& features, const std::vector<int>& labels,
                                    const BoostParams& params) {
@@ -67,7 +81,11 @@ LegClassifier LegClassifier::train(const std::vector<FeatureVector>& features, c
   boost->setMinSampleCount(2);
   boost->setCVFolds(0);  // no pruning of the weak trees: they are shallow already
 
+  const std::array<bool, kFeatureCount> used = used_mask(params.ignored_features);
   cv::Mat samples = to_mat(features);
+  for (std::size_t k = 0; k < kFeatureCount; ++k) {
+    if (!used[k]) samples.col(static_cast<int>(k)).setTo(0.0f);
+  }
   cv::Mat responses(static_cast<int>(labels.size()), 1, CV_32S);
   cv::Mat weights(static_cast<int>(labels.size()), 1, CV_32F);
   for (std::size_t i = 0; i < labels.size(); ++i) {
@@ -113,6 +131,7 @@ LegClassifier LegClassifier::load(const std::string& path) {
   params.max_depth = static_cast<int>(meta["max_depth"]);
   params.weight_trim_rate = static_cast<double>(meta["weight_trim_rate"]);
   params.positive_weight = static_cast<double>(meta["positive_weight"]);
+  meta["ignored_features"] >> params.ignored_features;
   cv::Ptr<cv::ml::Boost> boost = cv::ml::Boost::create();
   try {
     const cv::FileNode node = fs["boost"];
@@ -125,7 +144,11 @@ LegClassifier LegClassifier::load(const std::string& path) {
     throw ModelError("leg model '" + path + "': the boost section holds no trained model for " +
                      std::to_string(kFeatureCount) + " features");
   }
-  return LegClassifier(boost, params);
+  try {
+    return LegClassifier(boost, params);
+  } catch (const std::invalid_argument& e) {
+    throw ModelError("leg model '" + path + "': " + e.what());
+  }
 }
 
 void LegClassifier::save(const std::string& path) const {
@@ -139,6 +162,9 @@ void LegClassifier::save(const std::string& path) const {
     fs << "]";
     fs << "type" << params_.type << "weak_count" << params_.weak_count << "max_depth" << params_.max_depth
        << "weight_trim_rate" << params_.weight_trim_rate << "positive_weight" << params_.positive_weight;
+    fs << "ignored_features" << "[";
+    for (const std::string& name : params_.ignored_features) fs << name;
+    fs << "]";
     fs << "}";
     fs << "boost" << "{";
     boost_->write(fs);
@@ -150,8 +176,14 @@ void LegClassifier::save(const std::string& path) const {
 }
 
 double LegClassifier::margin(const FeatureVector& features) const {
-  const cv::Mat row(1, static_cast<int>(kFeatureCount), CV_32F, const_cast<float*>(features.data()));
-  return static_cast<double>(boost_->predict(row, cv::noArray(), cv::ml::StatModel::RAW_OUTPUT));
+  FeatureVector x = features;
+  for (std::size_t k = 0; k < kFeatureCount; ++k) {
+    if (!used_[k]) x[k] = 0.0f;
+  }
+  const cv::Mat row(1, static_cast<int>(kFeatureCount), CV_32F, x.data());
+  // PREDICT_SUM as well as RAW_OUTPUT: with RAW_OUTPUT alone OpenCV returns the class index, not the sum.
+  return static_cast<double>(
+      boost_->predict(row, cv::noArray(), cv::ml::StatModel::RAW_OUTPUT | cv::ml::DTrees::PREDICT_SUM));
 }
 
 std::vector<double> LegClassifier::margins(const std::vector<FeatureVector>& features) const {

@@ -16,8 +16,9 @@ Detection Detector::detect(const Scan& scan) const {
   Detection out;
   const std::vector<Segment> segments = segment_scan(scan, params_.segmentation);
   out.segments = segments.size();
+  const std::vector<FeatureVector> features = compute_features(segments);
   for (std::size_t i = 0; i < segments.size(); ++i) {
-    const FeatureVector f = compute_features(segments[i]);
+    const FeatureVector& f = features[i];
     if (params_.max_leg_distance > 0.0 && f[kDistance] > params_.max_leg_distance) continue;
     const double m = classifier_.margin(f);
     if (!(m > params_.margin_threshold)) continue;

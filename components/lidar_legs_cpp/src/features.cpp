@@ -11,6 +11,7 @@ const std::array<const char*, kFeatureCount> kFeatureNames = {
     "jump_after",      "width",           "linearity",            "line_residual",
     "circularity",     "circle_radius",   "boundary_length",      "boundary_regularity",
     "mean_curvature",  "mean_angular_difference",                 "distance",
+    "nearest_segment", "nearest_similar_segment",                 "segments_nearby",
 };
 
 namespace {
@@ -162,13 +163,36 @@ FeatureVector compute_features(const Segment& segment) {
   f[kMeanCurvature] = static_cast<float>(curvature);
   f[kMeanAngularDifference] = static_cast<float>(turning);
   f[kDistance] = static_cast<float>(std::hypot(g.cx, g.cy));
+  f[kNearestSegment] = static_cast<float>(kFarJump);
+  f[kNearestSimilarSegment] = static_cast<float>(kFarJump);
+  f[kSegmentsNearby] = 0.0f;
   return f;
 }
 
 std::vector<FeatureVector> compute_features(const std::vector<Segment>& segments) {
   std::vector<FeatureVector> out;
   out.reserve(segments.size());
-  for (const Segment& s : segments) out.push_back(compute_features(s));
+  std::vector<std::array<double, 2>> centre;
+  centre.reserve(segments.size());
+  for (const Segment& s : segments) {
+    out.push_back(compute_features(s));
+    const SegmentGeometry g = segment_geometry(s);
+    centre.push_back({g.cx, g.cy});
+  }
+  for (std::size_t i = 0; i < out.size(); ++i) {
+    double nearest = kFarJump, similar = kFarJump;
+    int nearby = 0;
+    for (std::size_t j = 0; j < out.size(); ++j) {
+      if (j == i) continue;
+      const double d = std::hypot(centre[i][0] - centre[j][0], centre[i][1] - centre[j][1]);
+      nearest = std::min(nearest, d);
+      if (std::fabs(out[i][kWidth] - out[j][kWidth]) < kSimilarWidth) similar = std::min(similar, d);
+      if (d <= kNeighbourhood) ++nearby;
+    }
+    out[i][kNearestSegment] = static_cast<float>(nearest);
+    out[i][kNearestSimilarSegment] = static_cast<float>(similar);
+    out[i][kSegmentsNearby] = static_cast<float>(nearby);
+  }
   return out;
 }
 

@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <random>
@@ -183,4 +184,19 @@ TEST(Persons, ClosestPairsFirst) {
   PersonParams p;
   p.max_pair_distance = -1.0;
   EXPECT_THROW(pair_legs(legs, p), std::invalid_argument);
+}
+
+TEST(Classifier, MarginIsTheBoostedSumNotTheClass) {
+  std::vector<FeatureVector> x;
+  std::vector<int> y;
+  toy_set(x, y);
+  BoostParams p;
+  p.weak_count = 10;
+  const LegClassifier c = LegClassifier::train(x, y, p);
+  std::vector<double> m = c.margins(x);
+  std::sort(m.begin(), m.end());
+  const auto distinct = std::unique(m.begin(), m.end()) - m.begin();
+  EXPECT_GT(distinct, 5);  // a sum of 10 trees takes many values; a class index only 0 and 1
+  EXPECT_LT(m.front(), 0.0);
+  EXPECT_GT(m.back(), 0.0);
 }

@@ -14,6 +14,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/ml.hpp>
 
+#include <array>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -43,6 +44,10 @@ struct BoostParams {
   // Weight of each positive (leg) sample relative to a negative one, to balance the classes: background
   // segments outnumber legs many times over. 1 = no reweighting.
   double positive_weight = 1.0;
+  // Names of features the classifier must not use (held at 0 in training and prediction). Empty =
+  // all. The jump distances are worth ignoring on leg_tracker's data: its positive bags were cut out
+  // of their surroundings, so their jumps describe how the data were made, not legs.
+  std::vector<std::string> ignored_features;
 };
 
 class LegClassifier {
@@ -72,6 +77,7 @@ class LegClassifier {
   LegClassifier(cv::Ptr<cv::ml::Boost> boost, BoostParams params);
   cv::Ptr<cv::ml::Boost> boost_;
   BoostParams params_;
+  std::array<bool, kFeatureCount> used_{};  // false for ignored features
 };
 
 }  // namespace lidar_legs

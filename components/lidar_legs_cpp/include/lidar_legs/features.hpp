@@ -36,6 +36,11 @@ enum Feature : std::size_t {
   kMeanAngularDifference, // mean turning angle between consecutive chords, radians; > 0 when the
                           // boundary bulges towards the sensor (a leg), < 0 for a concave corner
   kDistance,              // distance from the sensor to the centroid, metres
+  // Context: where the segment stands among the scan's other segments. A leg usually has its partner
+  // within a stride and little else around it; a chair leg has three more, clutter has many.
+  kNearestSegment,        // centroid distance to the nearest other segment, metres (<= kFarJump)
+  kNearestSimilarSegment, // same, among segments whose width differs by < kSimilarWidth
+  kSegmentsNearby,        // number of other segments whose centroid is within kNeighbourhood
   kFeatureCount
 };
 
@@ -51,6 +56,12 @@ inline constexpr double kFarJump = 10.0;
 // fitted radii (metres).
 inline constexpr double kMaxRadius = 10.0;
 
+// Two segments are "similar" for kNearestSimilarSegment when their widths differ by less than this
+// (metres): two legs of one person differ little, a leg and a wall piece a lot.
+inline constexpr double kSimilarWidth = 0.08;
+// Radius (metres) of the neighbourhood counted by kSegmentsNearby: about a person's footprint.
+inline constexpr double kNeighbourhood = 1.0;
+
 // Where a segment is and how spread out it is, for the pose of a detection.
 struct SegmentGeometry {
   double cx = 0.0, cy = 0.0;  // centroid (laser frame, metres)
@@ -60,11 +71,12 @@ struct SegmentGeometry {
 
 SegmentGeometry segment_geometry(const Segment& segment);
 
-// The features of one segment. Throws std::invalid_argument for a segment of fewer than 3 points
-// (segmentation's min_points should be at least 3).
+// The features of one segment on its own: the context features say "alone" (kFarJump, kFarJump, 0).
+// Throws std::invalid_argument for a segment of fewer than 3 points (segmentation's min_points should
+// be at least 3).
 FeatureVector compute_features(const Segment& segment);
 
-// compute_features of each segment, in order.
+// The features of each segment of one scan, in order, context features included.
 std::vector<FeatureVector> compute_features(const std::vector<Segment>& segments);
 
 }  // namespace lidar_legs

@@ -1,0 +1,105 @@
+"""Laser scans (and leg labels) out of ROS1 and ROS2 bags, through PyPI `rosbags` (no ROS install)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+class BagError(RuntimeError):
+    """A bag that cannot be read as asked: missing, unreadable, or without the topic."""
+
+
+@dataclass(frozen=True)
+class ScanRecord:
+    """One sensor_msgs/LaserScan: perception time (header stamp, seconds) and geometry."""
+
+    t: float
+    frame_id: str
+    ranges: np.ndarray  # float32, (n,)
+    angle_min: float
+    angle_increment: float
+    range_min: float
+    range_max: float
+
+
+def scan_from_ros(msg: object, bag_time_ns: int | None = None) -> ScanRecord:
+    """A ScanRecord from a deserialised sensor_msgs/LaserScan (ROS1 or ROS2 typestore).
+
+    The time is the header stamp; a zero stamp (a driver that does not stamp) falls back to the bag's
+    record time when given.
+    """
+    stamp = msg.header.stamp  # type: ignore[attr-defined]
+    t = float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+    if t == 0.0 and bag_time_ns is not None:
+        t = bag_time_ns * 1e-9
+    return ScanRecord(
+        t=t,
+        frame_id=str(msg.header.frame_id),  # type: ignore[attr-defined]
+        ranges=np.asarray(msg.ranges, dtype=np.float32),  # type: ignore[attr-defined]
+        angle_min=float(msg.angle_min),  # type: ignore[attr-defined]
+        angle_increment=float(msg.angle_increment),  # type: ignore[attr-defined]
+        range_min=float(msg.range_min),  # type: ignore[attr-defined]
+        range_max=float(msg.range_max),  # type: ignore[attr-defined]
+    )
+
+
+def _open(path: Path):  # noqa: ANN202 (rosbags' reader type)
+    from rosbags.highlevel import AnyReader
+
+    if not path.exists():
+        raise BagError(f"bag {path}: not found")
+    try:
+        reader = AnyReader([path])
+        reader.open()
+    except Exception as err:  # rosbags raises several types; name the file whatever it was
+        raise BagError(f"bag {path}: cannot read ({err})") from err
+    return reader
+
+
+def topics(path: Path) -> dict[str, str]:
+    """Topic -> message type of a bag."""
+    reader = _open(Path(path))
+    try:
+        return {c.topic: c.msgtype for c in reader.connections}
+    finally:
+        reader.close()
+
+
+def iter_scans(path: Path, topic: str) -> Iterator[ScanRecord]:
+    """The LaserScans of `topic`, in bag order. Raises BagError if the topic is absent or not a scan."""
+    for kind, record in iter_scans_and_labels(path, topic, label_topic=None):
+        if kind == "scan":
+            yield record  # type: ignore[misc]
+
+
+def iter_scans_and_labels(
+    path: Path, topic: str, label_topic: str | None = "/leg_cluster_positions"
+) -> Iterator[tuple[str, ScanRecord | np.ndarray]]:
+    """("scan", ScanRecord) and ("labels", (k, 2) array of x, y) items in bag order.
+
+    leg_tracker's labelled bags write each scan's PoseArray of leg centroids (laser frame) just before
+    the scan.
+    """
+    path = Path(path)
+    reader = _open(path)
+    try:
+        by_topic = {c.topic: c for c in reader.connections}
+        if topic not in by_topic:
+            raise BagError(f"bag {path}: no topic {topic!r} (topics: {sorted(by_topic)})")
+        if not by_topic[topic].msgtype.endswith("LaserScan"):
+            raise BagError(f"bag {path}: topic {topic!r} is {by_topic[topic].msgtype}, not a LaserScan")
+        conns = [by_topic[topic]]
+        if label_topic is not None and label_topic in by_topic:
+            conns.append(by_topic[label_topic])
+        for conn, t_ns, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == topic:
+                yield "scan", scan_from_ros(msg, t_ns)
+            else:
+                yield "labels", np.array([(p.position.x, p.position.y) for p in msg.poses], dtype=float).reshape(-1, 2)
+    finally:
+        reader.close()

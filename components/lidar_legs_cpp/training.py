@@ -1,0 +1,227 @@
+"""`mmr lidar train`: the leg classifier from leg_tracker's labelled real scans, with a held-out report.
+
+Reproducible: the bags are read in order, the synthetic augmentation uses a seeded generator and
+cv::ml::Boost training is deterministic, so the same data and parameters give the same model.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from components.lidar_legs_cpp import _lidar_legs
+from components.lidar_legs_cpp import dataset as ds
+from components.lidar_legs_cpp.synthetic import add_leg_pair
+
+PACKAGE = Path(__file__).resolve().parent
+DEFAULT_MODEL = PACKAGE / "model" / "leg_boost.yml.gz"
+DEFAULT_DATA = PACKAGE.parents[1].parent / "shared" / "data" / "laser" / "leg_tracker"
+
+
+@dataclass
+class TrainParams:
+    """Everything that decides the model; written into the report."""
+
+    train_bags: list[str] = field(default_factory=lambda: [f"positive_{i}_extracted.bag" for i in (1, 2, 3, 4)])
+    holdout_bags: list[str] = field(default_factory=lambda: ["positive_6_extracted.bag", "positive_7_extracted.bag"])
+    negative_bag: str = "negative_2.bag"
+    negative_holdout_fraction: float = 0.3  # the last 30 % of each negative topic's time span
+    match_radius: float = 0.03  # metres: segment centroid to label, for positives
+    jump_distance: float = 0.13  # metres (segmentation)
+    min_points: int = 3
+    boost_type: str = "gentle"
+    weak_count: int = 100
+    max_depth: int = 2
+    weight_trim_rate: float = 0.95
+    positive_weight: float = 3.0
+    ignored_features: list[str] = field(default_factory=lambda: ["jump_before", "jump_after"])
+    synthetic_per_scan: float = 0.0  # synthetic leg pairs drawn into each training negative scan
+    seed: int = 0
+    eval_gate: float = 0.10  # metres: a label counts as found if a detected leg is this close
+
+
+@dataclass
+class Split:
+    positives: ds.SegmentSet
+    negatives: ds.SegmentSet
+    labels_matched: int = 0
+    labels_total: int = 0
+
+
+def _data_dir(data: Path) -> Path:
+    sub = Path(data) / "training_scans_res_0.33"
+    return sub if sub.is_dir() else Path(data)
+
+
+def build_sets(data: Path, p: TrainParams) -> tuple[Split, Split, list, list]:
+    """(training split, held-out split, held-out labelled scans, held-out negative scans)."""
+    d = _data_dir(data)
+    missing = [n for n in [*p.train_bags, *p.holdout_bags, p.negative_bag] if not (d / n).exists()]
+    if missing:
+        raise FileNotFoundError(f"training data: {missing} not found in {d}")
+    tr_pos, tr_m, tr_t = ds.positive_segments([d / b for b in p.train_bags], p.match_radius,
+                                              p.jump_distance, p.min_points)
+    ho_pos, ho_m, ho_t = ds.positive_segments([d / b for b in p.holdout_bags], p.match_radius,
+                                              p.jump_distance, p.min_points)
+    neg_train, neg_held = ds.negative_scans(d / p.negative_bag, p.negative_holdout_fraction)
+    tr_neg = ds.negative_segments(neg_train, p.jump_distance, p.min_points, p.negative_bag)
+    ho_neg = ds.negative_segments(neg_held, p.jump_distance, p.min_points, p.negative_bag)
+    if p.synthetic_per_scan > 0:
+        rng = np.random.default_rng(p.seed)
+        rows = []
+        for scan in neg_train:
+            for _ in range(rng.poisson(p.synthetic_per_scan)):
+                s2, centres = add_leg_pair(scan, rng)
+                feats, cents = ds.scan_features(s2, p.jump_distance, p.min_points)
+                rows.extend(feats[i] for i in ds.match_segments(cents, centres, 0.10) if i >= 0)
+        if rows:
+            tr_pos.extend(np.stack(rows), np.ones(len(rows)), "synthetic")
+    held_scans = [ls for b in p.holdout_bags for ls in ds.labelled_scans(d / b)]
+    return (Split(tr_pos, tr_neg, tr_m, tr_t), Split(ho_pos, ho_neg, ho_m, ho_t), held_scans, neg_held)
+
+
+def train(split: Split, p: TrainParams) -> _lidar_legs.LegClassifier:
+    x = np.concatenate([split.positives.features, split.negatives.features])
+    y = np.concatenate([split.positives.labels, split.negatives.labels]).astype(np.int32)
+    return _lidar_legs.LegClassifier.train(x, y, p.boost_type, p.weak_count, p.max_depth, p.weight_trim_rate,
+                                           p.positive_weight, p.ignored_features)
+
+
+def segment_metrics(clf: _lidar_legs.LegClassifier, split: Split, negative_scans: int) -> dict:
+    mp = clf.margins(split.positives.features)
+    mn = clf.margins(split.negatives.features)
+    tp, fn = int((mp > 0).sum()), int((mp <= 0).sum())
+    fp, tn = int((mn > 0).sum()), int((mn <= 0).sum())
+    precision = tp / (tp + fp) if tp + fp else 0.0
+    recall = tp / (tp + fn) if tp + fn else 0.0
+    f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
+    at = {}
+    for fps in (0.1, 0.25, 0.5):
+        k = int(fps * negative_scans)
+        thr = np.sort(mn)[::-1][k] if k < len(mn) else -np.inf
+        at[f"{fps}"] = {"threshold": float(thr), "recall": float((mp > thr).mean())}
+    return {"tp": tp, "fn": fn, "fp": fp, "tn": tn, "precision": precision, "recall": recall, "f1": f1,
+            "false_per_negative_scan": fp / negative_scans if negative_scans else 0.0,
+            "recall_at_false_per_scan": at}
+
+
+def detection_metrics(clf: _lidar_legs.LegClassifier, p: TrainParams, labelled: list, negatives: list) -> dict:
+    """What the outside check measures: labels with a detected leg within eval_gate; false legs/scan."""
+    det = _lidar_legs.Detector(clf, p.jump_distance, p.min_points)
+    hit = total = 0
+    for ls in labelled:
+        s = ls.scan
+        legs, _persons, _n = det.detect(s.ranges, s.angle_min, s.angle_increment, s.range_min, s.range_max)
+        for x, y in ls.labels:
+            total += 1
+            hit += bool(len(legs)) and bool((np.hypot(legs[:, 0] - x, legs[:, 1] - y) <= p.eval_gate).any())
+    false = sum(len(det.detect(s.ranges, s.angle_min, s.angle_increment, s.range_min, s.range_max)[0])
+                for s in negatives)
+    return {"label_recall": hit / total if total else 0.0, "labels": total,
+            "false_legs_per_negative_scan": false / len(negatives) if negatives else 0.0,
+            "negative_scans": len(negatives)}
+
+
+def run(data: Path, out: Path, p: TrainParams, ablations: bool = True) -> dict:
+    """Builds the sets, trains, evaluates on the held-out data, writes the model and its report."""
+    t0 = time.time()
+    train_split, held_split, labelled, neg_held = build_sets(data, p)
+    t_sets = time.time() - t0
+    clf = train(train_split, p)
+    t_train = time.time() - t0 - t_sets
+    out.parent.mkdir(parents=True, exist_ok=True)
+    clf.save(str(out))
+    reloaded = _lidar_legs.LegClassifier.load(str(out))
+    report = {
+        "model": out.name,
+        "model_bytes": out.stat().st_size,
+        "params": asdict(p),
+        "features": _lidar_legs.feature_names(),
+        "training": {"positives": len(train_split.positives.labels),
+                     "synthetic_positives": int(sum(s == "synthetic" for s in train_split.positives.source)),
+                     "negatives": len(train_split.negatives.labels),
+                     "labels_matched": train_split.labels_matched, "labels_total": train_split.labels_total},
+        "held_out": {"positives": len(held_split.positives.labels), "negatives": len(held_split.negatives.labels),
+                     "labels_matched": held_split.labels_matched, "labels_total": held_split.labels_total,
+                     "segments": segment_metrics(reloaded, held_split, len(neg_held)),
+                     "detections": detection_metrics(reloaded, p, labelled, neg_held)},
+        "seconds": {"sets": round(t_sets, 1), "train": round(t_train, 1)},
+        "platform": f"{platform.python_version()} {platform.machine()}",
+    }
+    if ablations:
+        rows = []
+        variants = {
+            "jump features used": {"ignored_features": []},
+            "synthetic legs in real rooms (1 pair per scan)": {"synthetic_per_scan": 1.0},
+            "real AdaBoost": {"boost_type": "real"},
+            "discrete AdaBoost": {"boost_type": "discrete"},
+        }
+        for name, change in variants.items():
+            q = TrainParams(**{**asdict(p), **change})
+            tr = build_sets(data, q)[0] if "synthetic_per_scan" in change else train_split
+            c = train(tr, q)
+            rows.append({"variant": name, **segment_metrics(c, held_split, len(neg_held))})
+        report["ablations"] = rows
+    report_path = out.with_name(out.name.split(".")[0] + "_report")
+    report_path.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
+    report_path.with_suffix(".md").write_text(markdown(report))
+    return report
+
+
+def markdown(r: dict) -> str:
+    s = r["held_out"]["segments"]
+    d = r["held_out"]["detections"]
+    p = r["params"]
+    lines = [
+        f"# Leg classifier training report ({r['model']})",
+        "",
+        "Written by `mmr lidar train`; the numbers are on data the model never saw: the whole bags "
+        f"{', '.join(p['holdout_bags'])} and the last {p['negative_holdout_fraction']:.0%} (by time) of each "
+        f"topic of {p['negative_bag']}.",
+        "",
+        "## Per segment, held out (margin > 0 is a leg)",
+        "",
+        "| | predicted leg | predicted not leg |",
+        "|---|---|---|",
+        f"| leg (segment matched to a label within {p['match_radius']} m) | {s['tp']} | {s['fn']} |",
+        f"| not a leg (people-free bag) | {s['fp']} | {s['tn']} |",
+        "",
+        f"precision **{s['precision']:.3f}**, recall **{s['recall']:.3f}**, F1 **{s['f1']:.3f}**; "
+        f"{s['false_per_negative_scan']:.3f} false legs per people-free scan.",
+        "",
+        "Recall when the threshold is moved to allow a given number of false legs per people-free scan: "
+        + ", ".join(f"{k}/scan: {v['recall']:.3f} (margin > {v['threshold']:.3f})"
+                    for k, v in s["recall_at_false_per_scan"].items()) + ".",
+        "",
+        "## Detections, held out (as `../shared/checks/lidar_legs_check.py` measures them)",
+        "",
+        f"leg labels with a detected leg within {p['eval_gate']} m: **{d['label_recall']:.3f}** of {d['labels']}; "
+        f"false legs per people-free scan: **{d['false_legs_per_negative_scan']:.3f}** "
+        f"({d['negative_scans']} scans).",
+        "",
+        "## Data and parameters",
+        "",
+        f"- training: {r['training']['positives']} leg segments ({r['training']['synthetic_positives']} synthetic), "
+        f"{r['training']['negatives']} background segments; labels matched {r['training']['labels_matched']} of "
+        f"{r['training']['labels_total']}; held out: {r['held_out']['positives']} legs "
+        f"({r['held_out']['labels_matched']} of {r['held_out']['labels_total']} labels matched), "
+        f"{r['held_out']['negatives']} background segments",
+        f"- features ({len(r['features'])}): {', '.join(r['features'])}; ignored by the classifier: "
+        f"{', '.join(p['ignored_features']) or 'none'}",
+        "- " + ", ".join(f"{k} = {v}" for k, v in p.items() if k not in ("train_bags", "holdout_bags")),
+        f"- training bags: {', '.join(p['train_bags'])}",
+        f"- model file {r['model_bytes']} bytes; set-up {r['seconds']['sets']} s, training {r['seconds']['train']} s",
+    ]
+    if r.get("ablations"):
+        lines += ["", "## Variants (same held-out data, margin > 0)", "",
+                  "| variant | precision | recall | F1 | false legs / scan | recall at 0.5 false / scan |",
+                  "|---|---|---|---|---|---|"]
+        for a in r["ablations"]:
+            lines.append(f"| {a['variant']} | {a['precision']:.3f} | {a['recall']:.3f} | {a['f1']:.3f} | "
+                         f"{a['false_per_negative_scan']:.3f} | {a['recall_at_false_per_scan']['0.5']['recall']:.3f} |")
+    return "\n".join(lines) + "\n"
