@@ -95,4 +95,6 @@ class FusionRules:
 
 
 def _grown(err: Vec6, inc: Vec6) -> Vec6:
-    return tuple(e if e < 0.0 else e + i for e, i in zip(err, inc, strict=True))  # type: ignore[return-value]
+    a, b, c, d, e, f = err
+    return (a if a < 0.0 else a + inc[0], b if b < 0.0 else b + inc[1], c if c < 0.0 else c + inc[2],
+            d if d < 0.0 else d + inc[3], e if e < 0.0 else e + inc[4], f if f < 0.0 else f + inc[5])

@@ -58,6 +58,11 @@ def _label(value: Any, conf: Any, field: str, cfield: str) -> tuple[str, float]:
 
 
 def _vec6(value: Any, field: str) -> list[float]:
+    if type(value) is tuple or type(value) is list:  # fast path: plain finite numbers
+        if len(value) == 6 and all(type(v) is float or type(v) is int for v in value):
+            out = [float(v) for v in value]
+            if all(map(_isfinite, out)):
+                return out
     if isinstance(value, (str, bytes)) or (not isinstance(value, Sequence) and not hasattr(value, "__len__")):
         raise InvalidObject(field, "must be a sequence of 6 numbers", value)
     try:
