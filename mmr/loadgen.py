@@ -6,7 +6,8 @@ apart, with a little noise, so the fused set holds one object per spot. Each obj
 clock at publication (time.time()), so a subscriber can measure publication-to-arrival latency from the
 fused set's `header.stamp`. `--bad-every K` replaces every K-th message by a bad one, cycling through
 truncated bytes, an unknown schema version, a NaN pose and a confidence of 1.5. Prints one JSON line
-at the end: {"sent": messages, "valid": valid objects, "bad": {...}, "seconds": ..., "rate": ...}.
+at the end: {"sent": messages, "valid": valid objects, "bad": {...}, "seconds": ..., "rate": ...,
+"t_start": wall time of the first message, "t_end": of the last}.
 """
 
 from __future__ import annotations
@@ -74,6 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         time.sleep(0.2)  # the matching subscriber's other declarations settle
         bad: dict[str, int] = dict.fromkeys(BAD_KINDS, 0)
         valid = 0
+        t_start = time.time()
         start = time.perf_counter()
         period = 1.0 / args.rate if args.rate > 0 else 0.0
         for seq in range(args.count):
@@ -91,9 +93,11 @@ def main(argv: list[str] | None = None) -> int:
                 valid += 1
                 pub.put(messages.encode(msg))
         seconds = time.perf_counter() - start
+        t_end = time.time()
         time.sleep(0.1)  # let the last samples leave before the session closes
     print(json.dumps({"sent": args.count, "valid": valid, "bad": bad, "seconds": seconds,
-                      "rate": args.count / seconds if seconds > 0 else 0.0}), flush=True)
+                      "rate": args.count / seconds if seconds > 0 else 0.0, "t_start": t_start,
+                      "t_end": t_end}), flush=True)
     return 0
 
 

@@ -10,7 +10,8 @@ Coalescing: every object is processed and counted one by one, but the fused set 
 burst: when the inbound queue has been emptied (`on_idle`), or after `max_coalesce` inputs within one
 long burst. At a paced rate every input is its own burst, so each one gets its FusedSet at once; at
 saturation one FusedSet carries the result of many inputs (its `header.seq` is the number of inputs
-processed so far), and the FusedEvents of the burst are published together, in order, none left out.
+processed so far). The burst's events go out together in one FusedEvents: every creation and removal,
+and each object's latest state (repeated updates of one object within a burst are folded into one).
 The whole set is also re-published every `republish_period` seconds for late joiners.
 
 Rejected inputs are counted by reason in the status (`invalid c_type`, `invalid pose`, `frame`,
@@ -95,7 +96,8 @@ class Mpi(Component[MpiConfig]):
         self.integrator = Integrator.from_settings(self.settings)
         self.period = config.mpi.tick_period
         self._msgs: dict[int, tuple[FusedObject, FusedObjectMsg]] = {}  # uid -> converted message
-        self._events: list[FusedEvent] = []
+        self._events: list[FusedEvent | tuple[str, int, FusedObject]] = []  # until the next publication
+        self._open_events: dict[int, int] = {}  # uid -> index in _events of its created/updated event
         self._dirty = False
         self._inputs = 0  # objects processed (valid or not)
         self._since_publish = 0
@@ -151,19 +153,43 @@ class Mpi(Component[MpiConfig]):
             self._publish()
 
     def _take_events(self, events: list[Event]) -> None:
+        """Collects the core's events until the next publication. Within one burst, an object's later
+        states replace its earlier ones in place ("created" then "updated" stays one "created" with the
+        latest state; "updated" twice, one "updated"): a consumer sees every object that was created,
+        its latest state, and every removal, in the order they first happened."""
         if not events:
             return
         self._dirty = True
-        out = self._events
-        msgs = self._msgs
+        pending = self._events
+        open_ = self._open_events
         for e in events:
             if e.kind == "removed":
-                msgs.pop(e.uid, None)
-                out.append(FusedEvent(kind="removed", uid=e.uid, reason=e.reason, into=e.into or 0))
+                open_.pop(e.uid, None)
+                self._msgs.pop(e.uid, None)
+                pending.append(FusedEvent(kind="removed", uid=e.uid, reason=e.reason, into=e.into or 0))
+                continue
+            index = open_.get(e.uid)
+            if index is None:
+                open_[e.uid] = len(pending)
+                pending.append((e.kind, e.uid, e.object))  # type: ignore[arg-type]
             else:
-                m = fused_to_msg(e.object)
-                msgs[e.uid] = (e.object, m)
-                out.append(FusedEvent(kind=e.kind, uid=e.uid, object=m))  # type: ignore[arg-type]
+                kind = pending[index][0]  # type: ignore[index]
+                pending[index] = (kind, e.uid, e.object)  # type: ignore[call-overload]
+
+    def _event_messages(self) -> list[FusedEvent]:
+        out = []
+        for e in self._events:
+            if isinstance(e, FusedEvent):
+                out.append(e)
+            else:
+                kind, uid, obj = e
+                cached = self._msgs.get(uid)
+                if cached is None or cached[0] is not obj:
+                    cached = self._msgs[uid] = (obj, fused_to_msg(obj))
+                out.append(FusedEvent(kind=kind, uid=uid, object=cached[1]))
+        self._events = []
+        self._open_events.clear()
+        return out
 
     # --- outputs ---------------------------------------------------------------------------------
 
@@ -194,10 +220,9 @@ class Mpi(Component[MpiConfig]):
     def _publish(self, events: bool = True) -> None:
         fused = self.fused_set()
         if events and self._events:
-            self.out_events.put(FusedEvents(header=fused.header, iteration=fused.iteration,
-                                            events=self._events))
-            self.count("events", len(self._events))
-            self._events = []
+            batch = self._event_messages()
+            self.out_events.put(FusedEvents(header=fused.header, iteration=fused.iteration, events=batch))
+            self.count("events", len(batch))
         self.out_set.put(fused)
         self.count("fused_sets")
         self._dirty = False
