@@ -136,7 +136,7 @@ class Integrator:
         if t < self._max_t:
             measure = self.growth.forget_measure
             if measure(r.type, self._max_t - t) > self.theta:
-                newest = max(o.t for o in index.by_uid.values())
+                newest = max((o.t for o in index.by_uid.values()), default=-math.inf)
                 self._max_t = newest
                 if newest > t and measure(r.type, newest - t) > self.theta:
                     counters["dropped_old"] += 1

@@ -67,7 +67,7 @@ def run(m, stream):
         yield out, m.events
 
 
-@PROFILE
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(streams(), integrator_settings)
 def test_integrator_equals_the_reference_implementation(stream, kw):
     fast = Integrator(**kw)

@@ -217,6 +217,13 @@ def test_an_input_older_than_theta_allows_is_dropped():
     assert m.events[0].kind == "created"
 
 
+def test_an_old_input_into_a_set_emptied_by_forgetting_is_kept():
+    m = Integrator()
+    m.process(obj(t=5.0))
+    m.tick(7.0)                                              # empties the set
+    assert len(m.process(obj(t=3.0))) == 1                   # nothing newer is left to compare with
+
+
 def test_stale_objects_are_removed_before_fusion():
     m = Integrator()
     m.process(obj(x=0.0, t=0.0))
