@@ -130,3 +130,18 @@ def test_transport_overrides_env_then_options(tmp_path: Path) -> None:
     assert load_config(path, LegsConfig, environ={}).transport.port == 17111
     with pytest.raises(ValueError, match=f"{ENV_VAR}: .*unknown field `prot`"):
         transport_from_env({ENV_VAR: '{"prot": 1}'})
+
+
+def test_shipped_runtime_configs_load() -> None:
+    from mmr.deployment import load_deployment
+
+    root = Path(__file__).resolve().parent.parent
+    dep, where = load_deployment(root / "etc" / "robot.toml")
+    assert [c.name for c in dep.component] == ["lidar", "rfid", "mpi", "dsr_bridge"]
+    assert where["mpi"][1].name == "mpi" and dep.transport.port == 7447
+    pytest.importorskip("mpi.integrator", reason="the fusion core (issue 9) is not in this tree")
+    from mpi.component import MpiConfig
+
+    cfg = load(root / "etc" / "mpi.toml", MpiConfig)
+    assert cfg.fusion.merge_duplicates and cfg.fusion.min_pose_err > 0  # the remedies are on
+    assert cfg.mpi.inputs == ["objects/*"] and cfg.mpi.frame == "world"
