@@ -17,11 +17,12 @@ state whatever the order, duplication or delay of the ops (see `ops.py` for the 
 Local writes (`insert_node`, `update_node_attrs`, `insert_or_assign_edge`, `delete_node`, ...) go through
 the same `apply` as remote ops and are queued in an outbox that the replicator sends. Every applied
 change fires signals after the replica's lock is released. A 256-bucket digest (XOR of register hashes)
-is kept up to date incrementally for anti-entropy.
+is recomputed, for the buckets that changed, when it is asked for.
 """
 
 from __future__ import annotations
 
+import gc
 import hashlib
 import threading
 import time
@@ -104,8 +105,33 @@ class Signal:
                 self.errors += 1
 
 
-def _h(*parts: Any) -> int:
-    return int.from_bytes(hashlib.blake2b(repr(parts).encode(), digest_size=8).digest(), "little")
+_STR_HASH: dict[str, int] = {}
+
+
+def _sh(s: str) -> int:
+    """A process-independent 64-bit hash of a string (Python's own str hash is salted per process)."""
+    h = _STR_HASH.get(s)
+    if h is None:
+        if len(_STR_HASH) > 100_000:
+            _STR_HASH.clear()
+        h = _STR_HASH[s] = int.from_bytes(hashlib.blake2b(s.encode(), digest_size=8).digest(), "little")
+    return h
+
+
+def _h(key: tuple[Any, ...], t: int, a: int, flag: Any) -> int:
+    """The digest hash of one register state. Ints hash alike in every CPython process (only str and
+    bytes hashes are salted), so the key's strings are replaced by their blake2b hashes and the tuple is
+    hashed by CPython's tuple hash (unchanged since 3.8)."""
+    k = key[0]
+    if k == "na":
+        parts: tuple[int, ...] = (1, key[1], _sh(key[2]))
+    elif k == "n":
+        parts = (0, key[1])
+    elif k == "e":
+        parts = (2, key[1], key[2], _sh(key[3]))
+    else:
+        parts = (3, key[1], key[2], _sh(key[3]), _sh(key[4]))
+    return hash((parts, t, a, flag)) & 0xFFFFFFFFFFFFFFFF
 
 
 def bucket_of(node_id: int) -> int:
@@ -131,7 +157,7 @@ class Graph:
         self._pending: dict[tuple[Any, ...], tuple[float, Op]] = {}
         self.buckets = [0] * N_BUCKETS
         self._bucket_keys: list[set[tuple[Any, ...]]] = [set() for _ in range(N_BUCKETS)]
-        self._reg_hash: dict[tuple[Any, ...], int] = {}
+        self._dirty_buckets: set[int] = set()
         self._outbox: list[Op] = []
         self.rt_version = 0
         self.version = 0  # bumped on every applied change
@@ -144,22 +170,49 @@ class Graph:
         self.edge_attrs_updated = Signal("edge_attrs_updated")  # (src, dst, type, [names])
         self.edge_deleted = Signal("edge_deleted")  # (src, dst, type)
         self._events: list[tuple[Signal, tuple[Any, ...]]] = []
+        self._attr_events: dict[int, list[str]] = {}
 
     # ---- digest bookkeeping ----------------------------------------------------------------------
 
     def _set_reg(self, key: tuple[Any, ...], bucket: int, flag: Any, t: int, a: int, op: Op | None) -> None:
-        old = self._reg_hash.pop(key, None)
-        if old is not None:
-            self.buckets[bucket] ^= old
+        """Notes that register `key` changed (op) or went away (None): its bucket's digest is stale."""
         if op is None:
             self._bucket_keys[bucket].discard(key)
         else:
-            h = _h(key, t, a, flag)
-            self._reg_hash[key] = h
-            self.buckets[bucket] ^= h
             self._bucket_keys[bucket].add(key)
+        self._dirty_buckets.add(bucket)
         for obs in self.observers:
             obs(key, op)
+
+    def _reg_state(self, key: tuple[Any, ...]) -> tuple[int, int, Any] | None:
+        """(t, a, flag) of a register, as its digest hash covers it."""
+        kind = key[0]
+        if kind == "na":
+            r = self._nattrs.get(key[1], {}).get(key[2])
+            return None if r is None else (r[0], r[1], r[4])
+        if kind == "n":
+            dead = self._dead.get(key[1])
+            if dead is not None:
+                return dead[0], dead[1], False
+            cur = self._nodes.get(key[1])
+            return None if cur is None else (cur[0], cur[1], True)
+        if kind == "e":
+            e = self._edges.get(key[1:])
+            return None if e is None else (e[0], e[1], e[2])
+        r = self._eattrs.get(key[1:4], {}).get(key[4])
+        return None if r is None else (r[0], r[1], r[4])
+
+    def _refresh_digest(self) -> None:
+        """Recomputes the digest of the buckets changed since the last call (the digest is lazy: hashing
+        every register on every change would cost more than the change itself)."""
+        for b in self._dirty_buckets:
+            acc = 0
+            for key in self._bucket_keys[b]:
+                st = self._reg_state(key)
+                if st is not None:
+                    acc ^= _h(key, *st)
+            self.buckets[b] = acc
+        self._dirty_buckets.clear()
 
     # ---- applying ops ------------------------------------------------------------------------------
 
@@ -167,14 +220,25 @@ class Graph:
         """Applies remote ops (any order, duplicates fine); returns the rejected ones with reasons."""
         rejected: list[Rejection] = []
         now = time.monotonic() if now is None else now
-        with self.lock:
-            for op in ops:
-                reason = self._apply(op, now)
-                if reason is not None:
-                    rejected.append(Rejection(op, reason))
-                    kind = reason.split(":", 1)[0]
-                    self.rejected[kind] = self.rejected.get(kind, 0) + 1
-            events, self._events = self._events, []
+        ops = ops if isinstance(ops, list) else list(ops)
+        # a big batch (a join, a restore) allocates many small containers; Python's cyclic collector
+        # would rescan the whole heap several times meanwhile (3x the cost): pause it
+        pause = len(ops) > 2000 and gc.isenabled()
+        if pause:
+            gc.disable()
+        try:
+            with self.lock:
+                for op in ops:
+                    reason = self._apply(op, now)
+                    if reason is not None:
+                        rejected.append(Rejection(op, reason))
+                        kind = reason.split(":", 1)[0]
+                        self.rejected[kind] = self.rejected.get(kind, 0) + 1
+                events, self._events = self._events, []
+                self._attr_events = {}
+        finally:
+            if pause:
+                gc.enable()
         self._emit(events)
         return rejected
 
@@ -183,18 +247,29 @@ class Graph:
             sig.emit(*args)
 
     def _apply(self, op: Op, now: float) -> str | None:
-        if not isinstance(op.t, int) or not isinstance(op.a, int) or op.t < 0 or not 0 <= op.a <= 4095:
-            return f"bad stamp: ({op.t!r}, {op.a!r})"
-        self.clock.observe(op.t)
-        if isinstance(op, NodeAttrOp):
-            return self._apply_nattr(op, now)
-        if isinstance(op, NodeOp):
-            return self._apply_node(op)
-        if isinstance(op, EdgeAttrOp):
-            return self._apply_eattr(op, now)
-        if isinstance(op, EdgeOp):
-            return self._apply_edge(op, now)
-        return f"unknown op: {type(op).__name__}"
+        t, a = op.t, op.a
+        if type(t) is not int or type(a) is not int or t < 0 or not 0 <= a <= 4095:
+            return f"bad stamp: ({t!r}, {a!r})"
+        if t > self.clock._last:
+            self.clock.observe(t)
+        kind = type(op)
+        if kind is NodeAttrOp:
+            return self._apply_nattr(op, now)  # type: ignore[arg-type]
+        if kind is NodeOp:
+            return self._apply_node(op)  # type: ignore[arg-type]
+        if kind is EdgeAttrOp:
+            return self._apply_eattr(op, now)  # type: ignore[arg-type]
+        if kind is EdgeOp:
+            return self._apply_edge(op, now)  # type: ignore[arg-type]
+        return f"unknown op: {kind.__name__}"
+
+    def _note_attr(self, nid: int, name: str) -> None:
+        """Queues node_attrs_updated, one signal per node and batch listing every attribute changed."""
+        names = self._attr_events.get(nid)
+        if names is None:
+            names = self._attr_events[nid] = []
+            self._events.append((self.node_attrs_updated, (nid, names)))
+        names.append(name)
 
     def _apply_node(self, op: NodeOp) -> str | None:
         nid = op.id
@@ -228,7 +303,7 @@ class Graph:
             if attrs:
                 for name in attrs:
                     self._pending.pop(("na", nid, name), None)
-                self._events.append((self.node_attrs_updated, (nid, list(attrs))))
+                    self._note_attr(nid, name)
             for k in self._adj.get(nid, ()):
                 self._pending.pop(("e", *k), None)
                 e = self._edges.get(k)
@@ -297,12 +372,17 @@ class Graph:
         if cur is not None and (cur[0], cur[1]) >= (op.t, op.a):
             return None
         attrs[op.name] = (op.t, op.a, op.code, op.value, op.present)
-        self._set_reg(("na", nid, op.name), bucket_of(nid), op.present, op.t, op.a, op)
+        b = ((nid * 0x9E3779B97F4A7C15) & 0xFFFFFFFFFFFFFFFF) >> 56  # bucket_of, inlined: the hot path
+        key = ("na", nid, op.name)
+        self._bucket_keys[b].add(key)
+        self._dirty_buckets.add(b)
+        for obs in self.observers:
+            obs(key, op)
         self.version += 1
         if nid in self._nodes:
             if op.name in ("parent", "level"):
                 self.rt_version += 1
-            self._events.append((self.node_attrs_updated, (nid, [op.name])))
+            self._note_attr(nid, op.name)
         else:
             self._pending[("na", nid, op.name)] = (now, op)
         return None
@@ -414,6 +494,7 @@ class Graph:
                     raise DsrError(reason)
             self._outbox.extend(ops)
             events, self._events = self._events, []
+            self._attr_events = {}
         self._emit(events)
 
     def take_outbox(self) -> list[Op]:
@@ -676,11 +757,13 @@ class Graph:
 
     def digest(self) -> list[int]:
         with self.lock:
+            self._refresh_digest()
             return list(self.buckets)
 
     @property
     def registers(self) -> int:
-        return len(self._reg_hash)
+        with self.lock:
+            return sum(len(k) for k in self._bucket_keys)
 
     def iter_live_ids(self) -> Iterator[int]:
         with self.lock:

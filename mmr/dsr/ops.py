@@ -16,6 +16,7 @@ MessagePack (msgspec) with a schema version, like every other stream of the proj
 
 from __future__ import annotations
 
+import gc
 from typing import Any, Union
 
 import msgspec
@@ -23,7 +24,7 @@ import msgspec
 DSR_SCHEMA_VERSION = 1
 
 
-class NodeOp(msgspec.Struct, array_like=True, tag_field="op", tag=0):
+class NodeOp(msgspec.Struct, array_like=True, gc=False, tag_field="op", tag=0):
     id: int
     t: int
     a: int
@@ -33,7 +34,7 @@ class NodeOp(msgspec.Struct, array_like=True, tag_field="op", tag=0):
     creator: int
 
 
-class NodeAttrOp(msgspec.Struct, array_like=True, tag_field="op", tag=1):
+class NodeAttrOp(msgspec.Struct, array_like=True, gc=False, tag_field="op", tag=1):
     id: int
     name: str
     t: int
@@ -43,7 +44,7 @@ class NodeAttrOp(msgspec.Struct, array_like=True, tag_field="op", tag=1):
     present: bool = True
 
 
-class EdgeOp(msgspec.Struct, array_like=True, tag_field="op", tag=2):
+class EdgeOp(msgspec.Struct, array_like=True, gc=False, tag_field="op", tag=2):
     src: int
     dst: int
     type: str
@@ -52,7 +53,7 @@ class EdgeOp(msgspec.Struct, array_like=True, tag_field="op", tag=2):
     alive: bool
 
 
-class EdgeAttrOp(msgspec.Struct, array_like=True, tag_field="op", tag=3):
+class EdgeAttrOp(msgspec.Struct, array_like=True, gc=False, tag_field="op", tag=3):
     src: int
     dst: int
     type: str
@@ -117,10 +118,16 @@ def decode_op(payload: bytes) -> Op:
 
 
 def decode(payload: bytes | bytearray | memoryview) -> DeltaBatch | Digest | Ack:
+    pause = len(payload) > 100_000 and gc.isenabled()  # see Graph.apply
+    if pause:
+        gc.disable()
     try:
         msg = _dec.decode(payload)
     except msgspec.DecodeError as err:
         raise DeltaError(f"DSR message: {err}") from err
+    finally:
+        if pause:
+            gc.enable()
     if msg.v != DSR_SCHEMA_VERSION:
         raise DeltaError(f"DSR message: unknown schema version {msg.v} (this build reads "
                          f"{DSR_SCHEMA_VERSION})")

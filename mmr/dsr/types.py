@@ -83,36 +83,79 @@ def _integer(x: Any, code: AttrType, what: str) -> int:
     return x
 
 
-def check_value(code: int, value: Any) -> Any:
-    """Validates `value` against type `code`; returns it in canonical form or raises AttrTypeError."""
-    c = type_code(code)
-    what = f"{c.name.lower()} (type {int(c)})"
-    if c == AttrType.STRING:
-        if not isinstance(value, str):
-            raise AttrTypeError(f"{what}: {value!r} is not a string")
+def _c_string(value: Any, what: str) -> Any:
+    if type(value) is not str:
+        raise AttrTypeError(f"{what}: {value!r} is not a string")
+    return value
+
+
+def _c_bool(value: Any, what: str) -> Any:
+    if type(value) is not bool:
+        raise AttrTypeError(f"{what}: {value!r} is not a bool")
+    return value
+
+
+def _c_int(code: AttrType) -> Any:
+    lo, hi = _INT_RANGE[code]
+
+    def check(value: Any, what: str) -> Any:
+        if type(value) is int and lo <= value <= hi:
+            return value
+        return _integer(value, code, what)
+    return check
+
+
+def _c_real(value: Any, what: str) -> Any:
+    if type(value) is float and math.isfinite(value):
         return value
-    if c == AttrType.BOOL:
-        if not isinstance(value, bool):
-            raise AttrTypeError(f"{what}: {value!r} is not a bool")
-        return value
-    if c in _INT_RANGE:
-        return _integer(value, c, what)
-    if c in (AttrType.FLOAT, AttrType.DOUBLE):
-        return _finite(value, what)
-    if c == AttrType.BYTE_VECTOR:
-        if isinstance(value, (bytes, bytearray, memoryview)):
-            return bytes(value)
-        if isinstance(value, list) and all(isinstance(b, int) and not isinstance(b, bool) and 0 <= b <= 255
-                                           for b in value):
-            return bytes(value)
-        raise AttrTypeError(f"{what}: {type(value).__name__} is not a byte vector")
+    return _finite(value, what)
+
+
+def _c_bytes(value: Any, what: str) -> Any:
+    if isinstance(value, (bytes, bytearray, memoryview)):
+        return bytes(value)
+    if isinstance(value, list) and all(isinstance(b, int) and not isinstance(b, bool) and 0 <= b <= 255
+                                       for b in value):
+        return bytes(value)
+    raise AttrTypeError(f"{what}: {type(value).__name__} is not a byte vector")
+
+
+def _c_floats(length: int | None) -> Any:
+    def check(value: Any, what: str) -> Any:
+        if not isinstance(value, (list, tuple)):
+            raise AttrTypeError(f"{what}: {type(value).__name__} is not a vector")
+        if length is not None and len(value) != length:
+            raise AttrTypeError(f"{what}: {len(value)} elements, expected {length}")
+        if all(type(x) is float for x in value) and all(map(math.isfinite, value)):
+            return value if type(value) is list else list(value)
+        return [_finite(x, what + " element") for x in value]
+    return check
+
+
+def _c_uints(value: Any, what: str) -> Any:
     if not isinstance(value, (list, tuple)):
         raise AttrTypeError(f"{what}: {type(value).__name__} is not a vector")
-    if c == AttrType.UINT64_VECTOR:
-        return [_integer(x, AttrType.UINT64, what + " element") for x in value]
-    if c in _FIXED_LEN and len(value) != _FIXED_LEN[c]:
-        raise AttrTypeError(f"{what}: {len(value)} elements, expected {_FIXED_LEN[c]}")
-    return [_finite(x, what + " element") for x in value]
+    return [_integer(x, AttrType.UINT64, what + " element") for x in value]
+
+
+_CHECKS: dict[int, Any] = {
+    AttrType.STRING: _c_string, AttrType.INT: _c_int(AttrType.INT), AttrType.FLOAT: _c_real,
+    AttrType.FLOAT_VECTOR: _c_floats(None), AttrType.BOOL: _c_bool, AttrType.BYTE_VECTOR: _c_bytes,
+    AttrType.UINT: _c_int(AttrType.UINT), AttrType.UINT64: _c_int(AttrType.UINT64), AttrType.DOUBLE: _c_real,
+    AttrType.UINT64_VECTOR: _c_uints, AttrType.VEC2: _c_floats(2), AttrType.VEC3: _c_floats(3),
+    AttrType.VEC4: _c_floats(4), AttrType.VEC6: _c_floats(6),
+}
+_CHECKS = {int(k): v for k, v in _CHECKS.items()}
+_WHAT = {int(c): f"{c.name.lower()} (type {int(c)})" for c in AttrType}
+
+
+def check_value(code: int, value: Any) -> Any:
+    """Validates `value` against type `code`; returns it in canonical form or raises AttrTypeError."""
+    check = _CHECKS.get(code) if type(code) is int else None
+    if check is None:
+        type_code(code)  # raises with the reason
+        check = _CHECKS[int(code)]
+    return check(value, _WHAT[int(code)])
 
 
 def check_attr(name: str, code: int, value: Any) -> Any:
