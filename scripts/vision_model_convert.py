@@ -50,7 +50,7 @@ def cut(package: Path, name: str, ranges: dict[str, tuple[int, int]]) -> bytes:
     return data[start:end]
 
 
-def clip_to_opset10(model) -> int:  # noqa: ANN001 (onnx.ModelProto; onnx is only in the throw-away venv)
+def clip_to_opset10(model) -> int:
     """Rewrites Clip(x, min, max) into Clip(x) with min/max attributes, drops unused initialisers and orders
     the rest by name. Returns the number of Clip nodes changed."""
     import numpy as np
@@ -116,7 +116,10 @@ def main(argv: list[str]) -> int:
     tflite_path.unlink()
     raw_onnx.unlink()
     n_labels = len([line for line in labels.splitlines() if line.strip()])
-    print(f"converted {TFLITE} -> {out_onnx} ({changed} Clip nodes rewritten), {n_labels} labels -> {out_labels}")
+    print(
+        f"converted {TFLITE} -> {out_onnx} ({changed} Clip nodes rewritten),"
+        f" {n_labels} labels -> {out_labels}"
+    )
     return 0
 
 

@@ -1,0 +1,200 @@
+"""The face component: identified faces + depth in, identified persons out.
+
+    python -m components.vision.faces etc/faces.toml
+
+Subscribes to (keys under `<robot>/`):
+    sensors/faceid/<name>   FaceIdResult   face boxes with identity and faceprint score (what a RealSense ID
+                                           device gives), with the depth image registered to its camera
+    sensors/rgbd/<camera>   RGBDFrame      only with `[recogniser] enabled`: colour frames in which dlib's
+                                           encoder finds and identifies faces against the enrolment gallery
+    odom                    Odometry       the robot's pose ([output] require_odometry)
+Publishes DetectedObjects on `objects/<generator>`: type `person`, id = the identity (`unknown`: C_id 0),
+C_id = score x `id_confidence`, C_type = score x `type_confidence`; pose = the face's 3D position from the
+depth inside its box (the same C++ box extraction as objects, with the `[box]` table of faces.toml).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from components.vision import _vision
+from components.vision.objects import UNKNOWN, array, intrinsics_tuple, mount_pose, world_objects
+from components.vision.odometry import OdometryError, Poses
+from components.vision.pipeline import (
+    Object3D,
+    VisionInputError,
+    box_params,
+    camera_up,
+    check_box,
+    check_depth,
+    check_intrinsics,
+)
+from components.vision.settings import FacesConfig, Mount, resolve
+from mmr.component import Component, Rejected
+from mmr.messages import CameraIntrinsics, DetectedObjects, FaceIdResult, Header, Odometry, RGBDFrame
+
+
+class FaceLocator:
+    """Faces (box, identity, score) + depth -> Object3D of type person, with the identity kept beside."""
+
+    def __init__(self, config: FacesConfig, mount: Mount) -> None:
+        self.config = config
+        self.params = box_params(config.box, None, camera_up(mount.pitch, mount.roll))
+
+    def locate(
+        self,
+        faces: Sequence[tuple[tuple[float, float, float, float], str, float]],
+        depth: object,
+        depth_scale: float,
+        intrinsics: CameraIntrinsics | None,
+    ) -> tuple[list[tuple[Object3D, str]], dict[str, int]]:
+        """[(object, identity)] and the count of faces dropped by reason."""
+        if intrinsics is None:
+            raise VisionInputError("no_intrinsics", "faces without camera intrinsics cannot be located")
+        k = check_intrinsics(intrinsics_tuple(intrinsics))
+        d = check_depth(depth, depth_scale)  # type: ignore[arg-type]
+        out: list[tuple[Object3D, str]] = []
+        dropped: dict[str, int] = {}
+        for box, identity, score in faces:
+            try:
+                b, s = check_box(box, score)
+            except VisionInputError as err:
+                dropped[err.reason] = dropped.get(err.reason, 0) + 1
+                continue
+            if not identity:
+                dropped["no_identity"] = dropped.get("no_identity", 0) + 1
+                continue
+            if s < self.config.output.min_score:
+                dropped["low_score"] = dropped.get("low_score", 0) + 1
+                continue
+            found = _vision.extract_box(d, float(depth_scale), k, b, self.params)
+            if found is None:
+                dropped["no_depth_object"] = dropped.get("no_depth_object", 0) + 1
+                continue
+            obj = Object3D(
+                label="face",
+                type=self.config.output.type,
+                score=s,
+                box=b,
+                center=tuple(found.center),
+                extent=tuple(found.extent),
+                error=tuple(found.error),
+                median_depth=found.median_depth,
+                points=found.points,
+                box3d=found,
+            )
+            out.append((obj, identity))
+        return out, dropped
+
+
+class FaceComponent(Component[FacesConfig]):
+    """Faces: face-ID results (or dlib on colour frames) + depth -> identified persons in the fixed frame."""
+
+    config_type = FacesConfig
+
+    def setup(self) -> None:
+        cfg = self.config
+        self.device = (FaceLocator(cfg, cfg.camera.mount), mount_pose(cfg.camera.mount))
+        self.poses = Poses(cfg.output.frame, cfg.output.odom_max_age)
+        self.recogniser = None
+        if cfg.recogniser.enabled:
+            from components.vision.facerec import FaceRecogniser
+
+            r = cfg.recogniser
+            self.recogniser = FaceRecogniser.from_gallery(
+                resolve(r.gallery), threshold=r.threshold, upsample=r.upsample, jitters=r.jitters
+            )
+            self.camera = (FaceLocator(cfg, r.mount), mount_pose(r.mount))
+            self.subscribe(self.key("sensors", "rgbd", r.camera), RGBDFrame, self.on_frame, queue_size=2)
+        self.out = self.publisher(self.key("objects", cfg.output.generator), block=True)
+        self.subscribe(self.key("sensors", "faceid", cfg.camera.name), FaceIdResult, self.on_faces)
+        if cfg.output.require_odometry:
+            self.subscribe(self.key("odom"), Odometry, self.on_odometry)
+
+    def on_odometry(self, msg: Odometry, key: str) -> None:
+        try:
+            self.poses.add(msg)
+        except OdometryError as err:
+            raise Rejected(err.reason, str(err)) from err
+
+    def on_faces(self, msg: FaceIdResult, key: str) -> None:
+        faces = [(f.box, f.identity, f.score) for f in msg.faces]
+        self._handle(
+            self.device, msg.header, faces, array(msg.depth, "depth"), msg.depth_scale, msg.intrinsics
+        )
+
+    def on_frame(self, msg: RGBDFrame, key: str) -> None:
+        color = array(msg.color, "color")
+        if color is None:
+            raise Rejected("no_color", "an RGBDFrame without a colour image")
+        assert self.recogniser is not None
+        faces = [
+            (f.box, f.identity, f.score if f.identity != UNKNOWN else 1.0)
+            for f in self.recogniser.recognise(color)
+        ]
+        self.count("frames")
+        if faces:
+            self._handle(
+                self.camera, msg.header, faces, array(msg.depth, "depth"), msg.depth_scale, msg.intrinsics
+            )
+
+    def _handle(
+        self,
+        where: tuple[FaceLocator, _vision.Pose6],
+        header: Header,
+        faces: list,
+        depth: object,
+        depth_scale: float,
+        intrinsics: CameraIntrinsics | None,
+    ) -> None:
+        locator, mount = where
+        try:
+            found, dropped = locator.locate(faces, depth, depth_scale, intrinsics)
+        except VisionInputError as err:
+            raise Rejected(err.reason, str(err)) from err
+        for reason, n in dropped.items():
+            self.count(f"dropped_{reason}", n)
+        if not found:
+            return
+        out = self.config.output
+        pose = (0.0, 0.0, 0.0)
+        if out.require_odometry:
+            p = self.poses.at(header.stamp)
+            if p is None:
+                raise Rejected(
+                    "no_odometry", f"no odometry within {self.poses.max_age} s of t={header.stamp}"
+                )
+            pose = p
+        ids = {id(o): identity for o, identity in found}
+
+        def ident(o: Object3D) -> tuple[str, float]:
+            identity = ids[id(o)]
+            if identity == UNKNOWN:
+                return UNKNOWN, 0.0
+            return identity, min(1.0, o.score * out.id_confidence)
+
+        objs = world_objects(
+            [o for o, _ in found],
+            header.stamp,
+            pose,
+            mount,
+            out.generator,
+            lambda o: o.score * out.type_confidence,
+            ident,
+        )
+        objs = [o for o in objs if all(math.isfinite(v) for v in o.pose)]
+        self.count("objects", len(objs))
+        self.out.put(
+            DetectedObjects(
+                header=Header(stamp=header.stamp, frame_id=out.frame, seq=header.seq), objects=objs
+            )
+        )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return FaceComponent.main(argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,182 @@
+"""The vision object component: RGB-D frames or upstream 2D detections + depth in, 3D objects out.
+
+    python -m components.vision etc/vision.toml        (or python -m components.vision.objects ...)
+
+Subscribes to (keys under `<robot>/`, `<name>` = `[camera] name`):
+    sensors/rgbd/<name>              RGBDFrame      colour + depth: runs the SSD detector   ([camera] frames)
+    sensors/rgbd/<name>/detections   Detections2D   upstream boxes + depth ([camera] detections)
+    odom                             Odometry       the robot's pose ([output] require_odometry)
+Publishes DetectedObjects on `objects/<generator>` (BLOCK): type from `[types]`, C_type = score x the type's
+configured confidence, id unknown, pose = the 3D box centre in the fixed frame, pose error = half extents plus
+depth noise (orientation unknown: -1).
+
+Bad input (no depth, NaN intrinsics, a colour image of another size, no odometry) is rejected by reason and
+counted in the heartbeat; detections that give no object are counted under `dropped_<reason>`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+
+import numpy as np
+
+from components.vision import _vision
+from components.vision.odometry import OdometryError, Poses
+from components.vision.pipeline import Located, Object3D, ObjectPipeline, VisionInputError
+from components.vision.settings import Mount, VisionConfig
+from mmr.component import Component, Rejected
+from mmr.messages import (
+    CameraIntrinsics,
+    DetectedObjects,
+    Detections2D,
+    Header,
+    MessageError,
+    ObjectMsg,
+    Odometry,
+    RGBDFrame,
+)
+
+UNKNOWN = "unknown"
+
+
+def mount_pose(m: Mount) -> _vision.Pose6:
+    return _vision.Pose6(m.x, m.y, m.z, m.yaw, m.pitch, m.roll)
+
+
+def intrinsics_tuple(k: CameraIntrinsics) -> tuple[float, float, float, float]:
+    return (k.fx, k.fy, k.cx, k.cy)
+
+
+def array(a: object, what: str) -> np.ndarray | None:
+    """A message's Array as numpy (None stays None); a malformed one is rejected as `bad_<what>`."""
+    if a is None:
+        return None
+    try:
+        return a.to_numpy()  # type: ignore[attr-defined]
+    except MessageError as err:
+        raise Rejected(f"bad_{what}", str(err)) from err
+
+
+def world_objects(
+    found: Iterable[Object3D],
+    stamp: float,
+    pose: tuple[float, float, float],
+    mount: _vision.Pose6,
+    generator: str,
+    c_type: Callable[[Object3D], float],
+    ident: Callable[[Object3D], tuple[str, float]] | None = None,
+) -> list[ObjectMsg]:
+    """ObjectMsgs in the fixed frame: each camera-frame box through the mount and the robot's pose (x, y,
+    yaw). `c_type(obj)` gives C_type, `ident(obj)` (id, C_id), by default unknown and 0."""
+    msgs = []
+    for o in found:
+        w = _vision.to_world(o.box3d, mount, pose[0], pose[1], pose[2])
+        oid, c_id = ident(o) if ident else (UNKNOWN, 0.0)
+        msgs.append(
+            ObjectMsg(
+                id=oid,
+                c_id=float(c_id),
+                type=o.type,
+                c_type=float(np.clip(c_type(o), 0.0, 1.0)),
+                pose=(*(float(v) for v in w.center), 0.0, 0.0, 0.0),
+                pose_err=(*(float(v) for v in w.error), -1.0, -1.0, -1.0),
+                t=stamp,
+                source=generator,
+            )
+        )
+    return msgs
+
+
+class VisionObjects(Component[VisionConfig]):
+    """Vision: SSD detections (or upstream ones) + depth -> 3D boxes -> typed objects in the fixed frame."""
+
+    config_type = VisionConfig
+
+    def setup(self) -> None:
+        cfg = self.config
+        # The network is loaded only when frames are to be detected; a missing model fails here, by name.
+        self.pipeline = ObjectPipeline(cfg, with_detector=cfg.camera.frames)
+        self.mount = mount_pose(cfg.camera.mount)
+        self.poses = Poses(cfg.output.frame, cfg.output.odom_max_age)
+        self.out = self.publisher(self.key("objects", cfg.output.generator), block=True)
+        cam = cfg.camera.name
+        if cfg.camera.frames:
+            self.subscribe(self.key("sensors", "rgbd", cam), RGBDFrame, self.on_frame, queue_size=4)
+        if cfg.camera.detections:
+            self.subscribe(
+                self.key("sensors", "rgbd", cam, "detections"),
+                Detections2D,
+                self.on_detections,
+                queue_size=16,
+            )
+        if cfg.output.require_odometry:
+            self.subscribe(self.key("odom"), Odometry, self.on_odometry)
+
+    def on_odometry(self, msg: Odometry, key: str) -> None:
+        try:
+            self.poses.add(msg)
+        except OdometryError as err:
+            raise Rejected(err.reason, str(err)) from err
+
+    def on_frame(self, msg: RGBDFrame, key: str) -> None:
+        color = array(msg.color, "color")
+        if color is None:
+            raise Rejected("no_color", "an RGBDFrame without a colour image")
+        depth = array(msg.depth, "depth")
+        try:
+            found = self.pipeline.detect_and_locate(
+                color, depth, msg.depth_scale, intrinsics_tuple(msg.intrinsics)
+            )
+        except VisionInputError as err:
+            raise Rejected(err.reason, str(err)) from err
+        self.count("frames")
+        self._publish(msg.header, found)
+
+    def on_detections(self, msg: Detections2D, key: str) -> None:
+        depth = array(msg.depth, "depth")
+        dets = [(d.label, d.score, d.box) for d in msg.detections]
+        try:
+            found = self.pipeline.locate(dets, depth, msg.depth_scale, intrinsics_tuple(msg.intrinsics))
+        except VisionInputError as err:
+            raise Rejected(err.reason, str(err)) from err
+        self.count("detection_sets")
+        self._publish(msg.header, found)
+
+    def _robot_pose(self, stamp: float) -> tuple[float, float, float]:
+        if not self.config.output.require_odometry:
+            return (0.0, 0.0, 0.0)
+        pose = self.poses.at(stamp)
+        if pose is None:
+            raise Rejected("no_odometry", f"no odometry within {self.poses.max_age} s of t={stamp}")
+        return pose
+
+    def _publish(self, header: Header, found: Located) -> None:
+        for reason, n in found.dropped.items():
+            self.count(f"dropped_{reason}", n)
+        if not found.objects:
+            return
+        pose = self._robot_pose(header.stamp)
+        out = self.config.output
+        objs = world_objects(
+            found.objects,
+            header.stamp,
+            pose,
+            self.mount,
+            out.generator,
+            lambda o: o.score * out.confidence.get(o.type, out.default_confidence),
+        )
+        self.count("objects", len(objs))
+        self.out.put(
+            DetectedObjects(
+                header=Header(stamp=header.stamp, frame_id=self.config.output.frame, seq=header.seq),
+                objects=objs,
+            )
+        )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return VisionObjects.main(argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
