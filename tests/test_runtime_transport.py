@@ -1,0 +1,128 @@
+"""mmr.transport: loopback hub/spoke sessions, surviving the hub's death, roles, TLS links."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from mmr.transport import PortInUse, TlsConfig, Transport, TransportConfig
+
+
+def wait_for(predicate: Callable[[], bool], timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.02)
+
+
+class Inbox:
+    def __init__(self, tr: Transport, key: str) -> None:
+        self.items: list[bytes] = []
+        self.lock = threading.Lock()
+        tr.subscriber(key, self._on)
+
+    def _on(self, sample) -> None:
+        with self.lock:
+            self.items.append(sample.payload.to_bytes())
+
+    def has(self, payload: bytes) -> bool:
+        with self.lock:
+            return payload in self.items
+
+
+def keeps_arriving(pub, inbox: Inbox, tag: bytes, timeout: float = 10.0) -> bool:
+    """Publishes `tag` repeatedly until it arrives (links may still be forming)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        pub.put(tag)
+        time.sleep(0.05)
+        if inbox.has(tag):
+            return True
+    return False
+
+
+def test_spokes_survive_the_hub_and_a_new_process_takes_the_port(runtime_port: int) -> None:
+    cfg = TransportConfig(port=runtime_port)
+    hub = Transport(cfg)
+    b, c = Transport(cfg), Transport(cfg)
+    try:
+        assert (hub.role, b.role, c.role) == ("hub", "spoke", "spoke")
+        inbox_c = Inbox(c, "t/x")
+        pub = b.publisher("t/x")
+        assert keeps_arriving(pub, inbox_c, b"before"), "spoke to spoke (through gossip) failed"
+        links = list(b.session.info.links())
+        assert len(list(b.session.info.peers_zid())) == 2  # the hub, and straight to the other spoke
+        assert all(str(x.src).startswith("tcp/127.0.0.1:") and str(x.dst).startswith("tcp/127.0.0.1:")
+                   for x in links), links  # loopback only
+        hub.close()
+        assert keeps_arriving(pub, inbox_c, b"after"), "the spokes lost each other with the hub"
+        d = Transport(cfg)
+        try:
+            assert d.role == "hub"  # the port was free again
+            inbox_d = Inbox(d, "t/x")
+            assert keeps_arriving(pub, inbox_d, b"new hub", timeout=15.0), "the old spokes did not find it"
+        finally:
+            d.close()
+    finally:
+        for t in (b, c, hub):
+            t.close()
+
+
+def test_roles_hub_must_hold_the_port_and_spoke_never_takes_it(runtime_port: int) -> None:
+    cfg = TransportConfig(port=runtime_port)
+    with Transport(cfg, role="spoke") as lone:
+        assert lone.role == "spoke"  # nobody listens on the port: the spoke still opens, and waits
+        with Transport(cfg, role="hub") as hub:
+            assert hub.role == "hub"
+            start = time.monotonic()
+            with pytest.raises(PortInUse, match=f"tcp/127.0.0.1:{runtime_port} is in use"):
+                Transport(cfg, role="hub", hub_wait=0.3)
+            assert time.monotonic() - start < 3.0
+            inbox = Inbox(hub, "t/y")
+            assert keeps_arriving(lone.publisher("t/y"), inbox, b"late hub", timeout=15.0)
+
+
+def test_explicit_endpoints_replace_the_automatic_ones(runtime_port: int) -> None:
+    listen = TransportConfig(listen=[f"tcp/127.0.0.1:{runtime_port}"])
+    connect = TransportConfig(connect=[f"tcp/127.0.0.1:{runtime_port}"])
+    with Transport(listen) as a, Transport(connect) as b:
+        assert a.role == b.role == "explicit"
+        inbox = Inbox(a, "t/z")
+        assert keeps_arriving(b.publisher("t/z"), inbox, b"explicit")
+
+
+def _certificates(folder: Path) -> TlsConfig:
+    def run(*args: str) -> None:
+        subprocess.run(["openssl", *args], cwd=folder, check=True, capture_output=True)
+
+    run("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca.key", "-out", "ca.pem", "-days", "2",
+        "-subj", "/CN=mmr test CA")
+    run("req", "-newkey", "rsa:2048", "-nodes", "-keyout", "peer.key", "-out", "peer.csr",
+        "-subj", "/CN=localhost")
+    (folder / "ext.cnf").write_text("subjectAltName=DNS:localhost,IP:127.0.0.1\n")
+    run("x509", "-req", "-in", "peer.csr", "-CA", "ca.pem", "-CAkey", "ca.key", "-CAcreateserial", "-out",
+        "peer.pem", "-days", "2", "-extfile", "ext.cnf")
+    cert, key = str(folder / "peer.pem"), str(folder / "peer.key")
+    return TlsConfig(root_ca_certificate=str(folder / "ca.pem"), listen_certificate=cert,
+                     listen_private_key=key, connect_certificate=cert, connect_private_key=key)
+
+
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="openssl is needed to make test certificates")
+def test_tls_links_carry_messages(tmp_path: Path, runtime_port: int) -> None:
+    cfg = TransportConfig(port=runtime_port, tls=_certificates(tmp_path))
+    with Transport(cfg) as a, Transport(cfg) as b:
+        assert (a.role, b.role) == ("hub", "spoke")
+        inbox = Inbox(a, "t/tls")
+        assert keeps_arriving(b.publisher("t/tls"), inbox, b"secret")
+    # a peer without the CA cannot join: nothing arrives
+    plain = TransportConfig(port=runtime_port + 0, tls=None)
+    with Transport(cfg) as a, Transport(plain, role="spoke") as intruder:
+        inbox = Inbox(a, "t/tls")
+        assert not keeps_arriving(intruder.publisher("t/tls"), inbox, b"intruder", timeout=1.5)
