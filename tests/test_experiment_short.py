@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from mmr.experiment.offline import events_of, fuse_offline
+from mmr.experiment.offline import consistent, events_of, fuse_offline
 from mmr.experiment.recording import Recorder, read_mcap, replay, select, write_mcap
 from mmr.experiment.runner import ROOT, ExperimentOptions, ExperimentResult, available_entries, run_experiment
 
@@ -103,10 +103,12 @@ def test_replaying_the_objects_gives_the_same_fused_output(run: ExperimentResult
         time.sleep(0.5)
         replay(records, publish, speed=4.0)
         deadline = time.monotonic() + 10
-        while time.monotonic() < deadline and len(events_of(recorder.snapshot())) < len(expected):
+        final = expected[-1][1:]
+        while time.monotonic() < deadline and all(e[1:] != final for e in events_of(recorder.snapshot())):
             time.sleep(0.1)
-    assert events_of(recorder.snapshot()) == expected
-    # and the live MPI saw the same inputs: its output has the same events, up to the order in which
-    # inputs of different processes arrived
+    replayed = events_of(recorder.snapshot())
+    assert consistent(replayed, expected) is None, consistent(replayed, expected)
+    # and the live MPI saw the same inputs: about as many events (the order in which inputs of different
+    # processes arrive, and so the folding within bursts, may differ)
     live = events_of(run.records)
     assert abs(len(live) - len(expected)) <= 0.05 * len(expected)

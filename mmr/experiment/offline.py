@@ -63,3 +63,33 @@ def fuse_offline(records: Iterable[Record], mpi_config: str | Path) -> list[tupl
             integrator.tick(m.decode(r.payload, m.Odometry).header.stamp)
             take()
     return out
+
+
+def consistent(replayed: list[tuple], offline: list[tuple]) -> str | None:
+    """None when the events of an MPI component are those of the core fed the same inputs, allowing
+    for the component's folding of repeated updates within a burst (an object's latest state replaces
+    its earlier ones: a "created" then "updated" is published as one "created" with the latest state);
+    otherwise what differs. Checks: the same removals, and every published state is a state the core
+    produced for that object, in the core's order."""
+    removed_r = [e for e in replayed if e[0] == "removed"]
+    removed_o = [e for e in offline if e[0] == "removed"]
+    if sorted(removed_r) != sorted(removed_o):
+        return f"removals differ: {sorted(removed_r)[:5]} vs {sorted(removed_o)[:5]}"
+    positions: dict[tuple, list[int]] = {}
+    for i, e in enumerate(offline):
+        if e[0] != "removed":
+            positions.setdefault(e[1:], []).append(i)
+    last = -1
+    for e in replayed:
+        if e[0] == "removed":
+            continue
+        after = [i for i in positions.get(e[1:], []) if i > last]
+        if not after:
+            return f"state {e} was never produced by the core after event {last}"
+        last = after[0]
+    final_r = {e[1]: e[1:] for e in replayed if e[0] != "removed"}
+    final_o = {e[1]: e[1:] for e in offline if e[0] != "removed"}
+    if final_r != final_o:
+        diff = [u for u in final_o if final_r.get(u) != final_o[u]]
+        return f"final states differ for uids {diff[:5]}"
+    return None
