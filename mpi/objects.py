@@ -74,6 +74,42 @@ def _vec6(value: Any, field: str) -> list[float]:
     return [_number(v, f"{field}[{k}]") for k, v in enumerate(value)]
 
 
+_NUM = frozenset((float, int))
+_SEQ = frozenset((tuple, list))
+
+
+def _validate_plain(id: Any, c_id: Any, type_: Any, c_type: Any, pose: Any, pose_err: Any, t: Any,
+                    source: Any) -> tuple[str, float, str, float, Vec6, Vec6, float, str] | None:
+    """The common case (plain str, float and tuple values, all valid) quickly; None sends the object to
+    the full checks, which name what is wrong."""
+    tp = type
+    if not (tp(id) is str and tp(type_) is str and tp(source) is str and id and type_
+            and tp(c_id) in _NUM and tp(c_type) in _NUM and tp(t) in _NUM
+            and tp(pose) in _SEQ and tp(pose_err) in _SEQ and len(pose) == 6 and len(pose_err) == 6):
+        return None
+    c_id = float(c_id)
+    c_type = float(c_type)
+    t = float(t)
+    if not (0.0 <= c_id <= 1.0 and 0.0 <= c_type <= 1.0 and _isfinite(t)):
+        return None
+    if (id == UNKNOWN and c_id != 0.0) or (type_ == UNKNOWN and c_type != 0.0):
+        return None
+    for v in pose:
+        if tp(v) not in _NUM:
+            return None
+    for v in pose_err:
+        if tp(v) not in _NUM or (v < 0.0 and v != -1.0):
+            return None
+    p = [float(v) for v in pose]
+    e = [float(v) for v in pose_err]
+    if not (all(map(_isfinite, p)) and all(map(_isfinite, e))):
+        return None
+    a, b, c = p[3], p[4], p[5]
+    if not (-_PI < a <= _PI and -_PI < b <= _PI and -_PI < c <= _PI):
+        return None
+    return id, c_id, type_, c_type, tuple(p), tuple(e), t, source  # type: ignore[return-value]
+
+
 def validate(id: Any, c_id: Any, type: Any, c_type: Any, pose: Any, pose_err: Any, t: Any,
              source: Any = "") -> tuple[str, float, str, float, Vec6, Vec6, float, str]:
     """Checks every rule of MPI.md section 1 and returns the normalised fields.
@@ -83,6 +119,14 @@ def validate(id: Any, c_id: Any, type: Any, c_type: Any, pose: Any, pose_err: An
     Raises:
         InvalidObject: naming the first field that breaks a rule.
     """
+    fast = _validate_plain(id, c_id, type, c_type, pose, pose_err, t, source)
+    if fast is not None:
+        return fast
+    return _validate_full(id, c_id, type, c_type, pose, pose_err, t, source)
+
+
+def _validate_full(id: Any, c_id: Any, type: Any, c_type: Any, pose: Any, pose_err: Any, t: Any,
+                   source: Any) -> tuple[str, float, str, float, Vec6, Vec6, float, str]:
     id, c_id = _label(id, c_id, "id", "c_id")
     type, c_type = _label(type, c_type, "type", "c_type")
     p = _vec6(pose, "pose")
@@ -132,9 +176,15 @@ class DetectedObject:
 
     def __init__(self, id: str, c_id: float, type: str, c_type: float, pose: Sequence[float],
                  pose_err: Sequence[float], t: float, source: str = "") -> None:
-        values = validate(id, c_id, type, c_type, pose, pose_err, t, source)
-        for name, value in zip(FIELDS, values, strict=True):
-            _set(self, name, value)
+        v = validate(id, c_id, type, c_type, pose, pose_err, t, source)
+        _set(self, "id", v[0])
+        _set(self, "c_id", v[1])
+        _set(self, "type", v[2])
+        _set(self, "c_type", v[3])
+        _set(self, "pose", v[4])
+        _set(self, "pose_err", v[5])
+        _set(self, "t", v[6])
+        _set(self, "source", v[7])
 
     def __setattr__(self, name: str, value: object) -> None:
         raise AttributeError(f"{type(self).__name__} is immutable (tried to set {name!r})")

@@ -129,6 +129,26 @@ def test_the_same_input_sequence_gives_the_same_output(stream, kw):
     assert one == two
 
 
+values = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-2, 2), st.just(-1.0),
+                   st.booleans(), st.text(max_size=2), st.none())
+
+
+@PROFILE
+@given(st.one_of(ids, st.text(max_size=2), st.none()), values, st.one_of(types, st.integers()), values,
+       st.lists(values, min_size=5, max_size=7) | st.tuples(*[coord] * 6) | st.tuples(*[angle] * 6),
+       st.lists(values, min_size=6, max_size=6) | st.tuples(*[error] * 6), values,
+       st.one_of(st.just("a"), st.integers()))
+def test_the_fast_validation_path_agrees_with_the_full_checks(id_, c_id, type_, c_type, pose, err, t, src):
+    from mpi.objects import _validate_full, validate
+
+    def outcome(fn):
+        try:
+            return fn(id_, c_id, type_, c_type, pose, err, t, src)
+        except InvalidObject as e:
+            return e.field
+    assert outcome(validate) == outcome(_validate_full)
+
+
 bad_fields = st.sampled_from([
     {"c_id": 1.5}, {"c_type": math.nan}, {"id": ""}, {"pose": (0, 0, 0)},
     {"pose_err": (0.1, -0.2, 0, 0, 0, 0)},
