@@ -43,8 +43,11 @@ def test_segments_a_real_bag():
         for i, (conn, _t, raw) in enumerate(reader.messages(connections=conns)):
             scan = typestore.deserialize_ros1(raw, conn.msgtype)
             _points, beams = segment_scan(
-                np.asarray(scan.ranges, dtype=np.float32), scan.angle_min, scan.angle_increment,
-                scan.range_min, scan.range_max,
+                np.asarray(scan.ranges, dtype=np.float32),
+                scan.angle_min,
+                scan.angle_increment,
+                scan.range_min,
+                scan.range_max,
             )
             assert all(len(b) >= 3 for b in beams)
             counts.append(len(beams))

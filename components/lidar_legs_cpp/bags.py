@@ -47,7 +47,7 @@ def scan_from_ros(msg: object, bag_time_ns: int | None = None) -> ScanRecord:
     )
 
 
-def _open(path: Path):  # noqa: ANN202 (rosbags' reader type)
+def _open(path: Path):
     from rosbags.highlevel import AnyReader
 
     if not path.exists():
@@ -100,6 +100,9 @@ def iter_scans_and_labels(
             if conn.topic == topic:
                 yield "scan", scan_from_ros(msg, t_ns)
             else:
-                yield "labels", np.array([(p.position.x, p.position.y) for p in msg.poses], dtype=float).reshape(-1, 2)
+                yield (
+                    "labels",
+                    np.array([(p.position.x, p.position.y) for p in msg.poses], dtype=float).reshape(-1, 2),
+                )
     finally:
         reader.close()

@@ -26,7 +26,9 @@ NEGATIVE_TOPICS = ("/left_scan", "/rear_scan", "/right_scan")
 class SegmentSet:
     """Segments' features with their labels and where they came from."""
 
-    features: np.ndarray = field(default_factory=lambda: np.zeros((0, len(_lidar_legs.feature_names())), np.float32))
+    features: np.ndarray = field(
+        default_factory=lambda: np.zeros((0, len(_lidar_legs.feature_names())), np.float32)
+    )
     labels: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
     source: list[str] = field(default_factory=list)  # "bag:topic" of each row
 
@@ -36,8 +38,11 @@ class SegmentSet:
         self.source.extend([source] * len(labels))
 
     def __add__(self, other: SegmentSet) -> SegmentSet:
-        out = SegmentSet(np.concatenate([self.features, other.features]),
-                         np.concatenate([self.labels, other.labels]), self.source + other.source)
+        out = SegmentSet(
+            np.concatenate([self.features, other.features]),
+            np.concatenate([self.labels, other.labels]),
+            self.source + other.source,
+        )
         return out
 
 
@@ -50,8 +55,14 @@ class LabelledScan:
 def scan_features(scan: ScanRecord, jump_distance: float, min_points: int) -> tuple[np.ndarray, np.ndarray]:
     """(features (m, F), centroids (m, 2)) of a scan's segments, from the C++ core."""
     feats, centroids, _beams = _lidar_legs.scan_features(
-        scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min, scan.range_max,
-        jump_distance, min_points)
+        scan.ranges,
+        scan.angle_min,
+        scan.angle_increment,
+        scan.range_min,
+        scan.range_max,
+        jump_distance,
+        min_points,
+    )
     return feats, centroids
 
 
@@ -85,8 +96,9 @@ def match_segments(centroids: np.ndarray, labels: np.ndarray, radius: float) -> 
     return match
 
 
-def positive_segments(bags: Iterable[Path], match_radius: float, jump_distance: float,
-                      min_points: int) -> tuple[SegmentSet, int, int]:
+def positive_segments(
+    bags: Iterable[Path], match_radius: float, jump_distance: float, min_points: int
+) -> tuple[SegmentSet, int, int]:
     """Matched leg segments of positive bags. Returns (set, labels matched, labels in all)."""
     out = SegmentSet()
     matched = total = 0
@@ -119,8 +131,9 @@ def negative_scans(bag: Path, holdout_fraction: float) -> tuple[list[ScanRecord]
     return train, held
 
 
-def negative_segments(scans: Iterable[ScanRecord], jump_distance: float, min_points: int,
-                      source: str) -> SegmentSet:
+def negative_segments(
+    scans: Iterable[ScanRecord], jump_distance: float, min_points: int, source: str
+) -> SegmentSet:
     out = SegmentSet()
     feats = [scan_features(s, jump_distance, min_points)[0] for s in scans]
     if feats:

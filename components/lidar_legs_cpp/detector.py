@@ -27,10 +27,14 @@ class Detection:
         """The `mmr lidar detect-bag` line: {"t", "legs": [{"x","y","score"}], "persons": [...]}."""
         return {
             "t": t,
-            "legs": [{"x": round(float(r[0]), 4), "y": round(float(r[1]), 4), "score": round(float(r[2]), 4)}
-                     for r in self.legs],
-            "persons": [{"x": round(float(r[0]), 4), "y": round(float(r[1]), 4), "score": round(float(r[2]), 4)}
-                        for r in self.persons],
+            "legs": [
+                {"x": round(float(r[0]), 4), "y": round(float(r[1]), 4), "score": round(float(r[2]), 4)}
+                for r in self.legs
+            ],
+            "persons": [
+                {"x": round(float(r[0]), 4), "y": round(float(r[1]), 4), "score": round(float(r[2]), 4)}
+                for r in self.persons
+            ],
         }
 
 
@@ -47,18 +51,38 @@ class LegDetector:
         max_pair_distance, lone_leg_error, min_error: pairing into persons (metres), see persons.hpp.
     """
 
-    def __init__(self, model: Path | str = DEFAULT_MODEL, *, jump_distance: float = 0.13, min_points: int = 3,
-                 margin_threshold: float = 0.0, max_leg_distance: float = 0.0, use_median: bool = False,
-                 max_pair_distance: float = 0.8, lone_leg_error: float = 0.25, min_error: float = 0.05) -> None:
+    def __init__(
+        self,
+        model: Path | str = DEFAULT_MODEL,
+        *,
+        jump_distance: float = 0.13,
+        min_points: int = 3,
+        margin_threshold: float = 0.0,
+        max_leg_distance: float = 0.0,
+        use_median: bool = False,
+        max_pair_distance: float = 0.8,
+        lone_leg_error: float = 0.25,
+        min_error: float = 0.05,
+    ) -> None:
         self.model_path = Path(model)
         self.classifier = _lidar_legs.LegClassifier.load(str(self.model_path))
-        self._det = _lidar_legs.Detector(self.classifier, jump_distance, min_points, margin_threshold,
-                                         max_leg_distance, use_median, max_pair_distance, lone_leg_error,
-                                         min_error)
+        self._det = _lidar_legs.Detector(
+            self.classifier,
+            jump_distance,
+            min_points,
+            margin_threshold,
+            max_leg_distance,
+            use_median,
+            max_pair_distance,
+            lone_leg_error,
+            min_error,
+        )
 
-    def detect(self, ranges: np.ndarray, angle_min: float, angle_increment: float, range_min: float,
-               range_max: float) -> Detection:
+    def detect(
+        self, ranges: np.ndarray, angle_min: float, angle_increment: float, range_min: float, range_max: float
+    ) -> Detection:
         """Raises ValueError for a scan with unusable geometry (non-finite angles, range_max <= range_min)."""
-        legs, persons, segments = self._det.detect(np.asarray(ranges, dtype=np.float32), angle_min,
-                                                   angle_increment, range_min, range_max)
+        legs, persons, segments = self._det.detect(
+            np.asarray(ranges, dtype=np.float32), angle_min, angle_increment, range_min, range_max
+        )
         return Detection(legs, persons, int(segments))

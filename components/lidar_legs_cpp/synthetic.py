@@ -29,8 +29,9 @@ def cast_circle(scan: ScanRecord, cx: float, cy: float, r: float) -> np.ndarray:
     return ranges
 
 
-def add_leg_pair(scan: ScanRecord, rng: np.random.Generator, max_distance: float = 5.0,
-                 noise: float = 0.01) -> tuple[ScanRecord, np.ndarray]:
+def add_leg_pair(
+    scan: ScanRecord, rng: np.random.Generator, max_distance: float = 5.0, noise: float = 0.01
+) -> tuple[ScanRecord, np.ndarray]:
     """A copy of `scan` with one person's two legs drawn in front of what it saw, and the legs' centres.
 
     The person stands in the scanner's field of view between 0.5 m and `max_distance`; each leg is a
@@ -44,8 +45,12 @@ def add_leg_pair(scan: ScanRecord, rng: np.random.Generator, max_distance: float
     sep = rng.uniform(0.10, 0.45)
     heading = rng.uniform(0, np.pi)
     px, py = dist * np.cos(bearing), dist * np.sin(bearing)
-    centres = np.array([[px + 0.5 * sep * np.cos(heading), py + 0.5 * sep * np.sin(heading)],
-                        [px - 0.5 * sep * np.cos(heading), py - 0.5 * sep * np.sin(heading)]])
+    centres = np.array(
+        [
+            [px + 0.5 * sep * np.cos(heading), py + 0.5 * sep * np.sin(heading)],
+            [px - 0.5 * sep * np.cos(heading), py - 0.5 * sep * np.sin(heading)],
+        ]
+    )
     ranges = scan.ranges.astype(np.float64)
     before = ranges.copy()
     for cx, cy in centres:

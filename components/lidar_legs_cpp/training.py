@@ -27,8 +27,12 @@ DEFAULT_DATA = PACKAGE.parents[1].parent / "shared" / "data" / "laser" / "leg_tr
 class TrainParams:
     """Everything that decides the model; written into the report."""
 
-    train_bags: list[str] = field(default_factory=lambda: [f"positive_{i}_extracted.bag" for i in (1, 2, 3, 4)])
-    holdout_bags: list[str] = field(default_factory=lambda: ["positive_6_extracted.bag", "positive_7_extracted.bag"])
+    train_bags: list[str] = field(
+        default_factory=lambda: [f"positive_{i}_extracted.bag" for i in (1, 2, 3, 4)]
+    )
+    holdout_bags: list[str] = field(
+        default_factory=lambda: ["positive_6_extracted.bag", "positive_7_extracted.bag"]
+    )
     negative_bag: str = "negative_2.bag"
     negative_holdout_fraction: float = 0.3  # the last 30 % of each negative topic's time span
     match_radius: float = 0.03  # metres: segment centroid to label, for positives
@@ -64,10 +68,12 @@ def build_sets(data: Path, p: TrainParams) -> tuple[Split, Split, list, list]:
     missing = [n for n in [*p.train_bags, *p.holdout_bags, p.negative_bag] if not (d / n).exists()]
     if missing:
         raise FileNotFoundError(f"training data: {missing} not found in {d}")
-    tr_pos, tr_m, tr_t = ds.positive_segments([d / b for b in p.train_bags], p.match_radius,
-                                              p.jump_distance, p.min_points)
-    ho_pos, ho_m, ho_t = ds.positive_segments([d / b for b in p.holdout_bags], p.match_radius,
-                                              p.jump_distance, p.min_points)
+    tr_pos, tr_m, tr_t = ds.positive_segments(
+        [d / b for b in p.train_bags], p.match_radius, p.jump_distance, p.min_points
+    )
+    ho_pos, ho_m, ho_t = ds.positive_segments(
+        [d / b for b in p.holdout_bags], p.match_radius, p.jump_distance, p.min_points
+    )
     neg_train, neg_held = ds.negative_scans(d / p.negative_bag, p.negative_holdout_fraction)
     tr_neg = ds.negative_segments(neg_train, p.jump_distance, p.min_points, p.negative_bag)
     ho_neg = ds.negative_segments(neg_held, p.jump_distance, p.min_points, p.negative_bag)
@@ -88,8 +94,16 @@ def build_sets(data: Path, p: TrainParams) -> tuple[Split, Split, list, list]:
 def train(split: Split, p: TrainParams) -> _lidar_legs.LegClassifier:
     x = np.concatenate([split.positives.features, split.negatives.features])
     y = np.concatenate([split.positives.labels, split.negatives.labels]).astype(np.int32)
-    return _lidar_legs.LegClassifier.train(x, y, p.boost_type, p.weak_count, p.max_depth, p.weight_trim_rate,
-                                           p.positive_weight, p.ignored_features)
+    return _lidar_legs.LegClassifier.train(
+        x,
+        y,
+        p.boost_type,
+        p.weak_count,
+        p.max_depth,
+        p.weight_trim_rate,
+        p.positive_weight,
+        p.ignored_features,
+    )
 
 
 def segment_metrics(clf: _lidar_legs.LegClassifier, split: Split, negative_scans: int) -> dict:
@@ -105,12 +119,22 @@ def segment_metrics(clf: _lidar_legs.LegClassifier, split: Split, negative_scans
         k = int(fps * negative_scans)
         thr = np.sort(mn)[::-1][k] if k < len(mn) else -np.inf
         at[f"{fps}"] = {"threshold": float(thr), "recall": float((mp > thr).mean())}
-    return {"tp": tp, "fn": fn, "fp": fp, "tn": tn, "precision": precision, "recall": recall, "f1": f1,
-            "false_per_negative_scan": fp / negative_scans if negative_scans else 0.0,
-            "recall_at_false_per_scan": at}
+    return {
+        "tp": tp,
+        "fn": fn,
+        "fp": fp,
+        "tn": tn,
+        "precision": precision,
+        "recall": recall,
+        "f1": f1,
+        "false_per_negative_scan": fp / negative_scans if negative_scans else 0.0,
+        "recall_at_false_per_scan": at,
+    }
 
 
-def detection_metrics(clf: _lidar_legs.LegClassifier, p: TrainParams, labelled: list, negatives: list) -> dict:
+def detection_metrics(
+    clf: _lidar_legs.LegClassifier, p: TrainParams, labelled: list, negatives: list
+) -> dict:
     """What the outside check measures: labels with a detected leg within eval_gate; false legs/scan."""
     det = _lidar_legs.Detector(clf, p.jump_distance, p.min_points)
     hit = total = 0
@@ -120,11 +144,16 @@ def detection_metrics(clf: _lidar_legs.LegClassifier, p: TrainParams, labelled: 
         for x, y in ls.labels:
             total += 1
             hit += bool(len(legs)) and bool((np.hypot(legs[:, 0] - x, legs[:, 1] - y) <= p.eval_gate).any())
-    false = sum(len(det.detect(s.ranges, s.angle_min, s.angle_increment, s.range_min, s.range_max)[0])
-                for s in negatives)
-    return {"label_recall": hit / total if total else 0.0, "labels": total,
-            "false_legs_per_negative_scan": false / len(negatives) if negatives else 0.0,
-            "negative_scans": len(negatives)}
+    false = sum(
+        len(det.detect(s.ranges, s.angle_min, s.angle_increment, s.range_min, s.range_max)[0])
+        for s in negatives
+    )
+    return {
+        "label_recall": hit / total if total else 0.0,
+        "labels": total,
+        "false_legs_per_negative_scan": false / len(negatives) if negatives else 0.0,
+        "negative_scans": len(negatives),
+    }
 
 
 def run(data: Path, out: Path, p: TrainParams, ablations: bool = True) -> dict:
@@ -142,14 +171,21 @@ def run(data: Path, out: Path, p: TrainParams, ablations: bool = True) -> dict:
         "model_bytes": out.stat().st_size,
         "params": asdict(p),
         "features": _lidar_legs.feature_names(),
-        "training": {"positives": len(train_split.positives.labels),
-                     "synthetic_positives": int(sum(s == "synthetic" for s in train_split.positives.source)),
-                     "negatives": len(train_split.negatives.labels),
-                     "labels_matched": train_split.labels_matched, "labels_total": train_split.labels_total},
-        "held_out": {"positives": len(held_split.positives.labels), "negatives": len(held_split.negatives.labels),
-                     "labels_matched": held_split.labels_matched, "labels_total": held_split.labels_total,
-                     "segments": segment_metrics(reloaded, held_split, len(neg_held)),
-                     "detections": detection_metrics(reloaded, p, labelled, neg_held)},
+        "training": {
+            "positives": len(train_split.positives.labels),
+            "synthetic_positives": int(sum(s == "synthetic" for s in train_split.positives.source)),
+            "negatives": len(train_split.negatives.labels),
+            "labels_matched": train_split.labels_matched,
+            "labels_total": train_split.labels_total,
+        },
+        "held_out": {
+            "positives": len(held_split.positives.labels),
+            "negatives": len(held_split.negatives.labels),
+            "labels_matched": held_split.labels_matched,
+            "labels_total": held_split.labels_total,
+            "segments": segment_metrics(reloaded, held_split, len(neg_held)),
+            "detections": detection_metrics(reloaded, p, labelled, neg_held),
+        },
         "seconds": {"sets": round(t_sets, 1), "train": round(t_train, 1)},
         "platform": f"{platform.python_version()} {platform.machine()}",
     }
@@ -177,6 +213,7 @@ def markdown(r: dict) -> str:
     s = r["held_out"]["segments"]
     d = r["held_out"]["detections"]
     p = r["params"]
+    tr = r["training"]
     lines = [
         f"# Leg classifier training report ({r['model']})",
         "",
@@ -195,33 +232,44 @@ def markdown(r: dict) -> str:
         f"{s['false_per_negative_scan']:.3f} false legs per people-free scan.",
         "",
         "Recall when the threshold is moved to allow a given number of false legs per people-free scan: "
-        + ", ".join(f"{k}/scan: {v['recall']:.3f} (margin > {v['threshold']:.3f})"
-                    for k, v in s["recall_at_false_per_scan"].items()) + ".",
+        + ", ".join(
+            f"{k}/scan: {v['recall']:.3f} (margin > {v['threshold']:.3f})"
+            for k, v in s["recall_at_false_per_scan"].items()
+        )
+        + ".",
         "",
         "## Detections, held out (as `../shared/checks/lidar_legs_check.py` measures them)",
         "",
-        f"leg labels with a detected leg within {p['eval_gate']} m: **{d['label_recall']:.3f}** of {d['labels']}; "
+        f"leg labels with a detected leg within {p['eval_gate']} m: **{d['label_recall']:.3f}** "
+        f"of {d['labels']}; "
         f"false legs per people-free scan: **{d['false_legs_per_negative_scan']:.3f}** "
         f"({d['negative_scans']} scans).",
         "",
         "## Data and parameters",
         "",
-        f"- training: {r['training']['positives']} leg segments ({r['training']['synthetic_positives']} synthetic), "
-        f"{r['training']['negatives']} background segments; labels matched {r['training']['labels_matched']} of "
-        f"{r['training']['labels_total']}; held out: {r['held_out']['positives']} legs "
+        f"- training: {tr['positives']} leg segments ({tr['synthetic_positives']} synthetic), "
+        f"{tr['negatives']} background segments; labels matched {tr['labels_matched']} of "
+        f"{tr['labels_total']}; held out: {r['held_out']['positives']} legs "
         f"({r['held_out']['labels_matched']} of {r['held_out']['labels_total']} labels matched), "
         f"{r['held_out']['negatives']} background segments",
         f"- features ({len(r['features'])}): {', '.join(r['features'])}; ignored by the classifier: "
         f"{', '.join(p['ignored_features']) or 'none'}",
         "- " + ", ".join(f"{k} = {v}" for k, v in p.items() if k not in ("train_bags", "holdout_bags")),
         f"- training bags: {', '.join(p['train_bags'])}",
-        f"- model file {r['model_bytes']} bytes; set-up {r['seconds']['sets']} s, training {r['seconds']['train']} s",
+        f"- model file {r['model_bytes']} bytes; set-up {r['seconds']['sets']} s, "
+        f"training {r['seconds']['train']} s",
     ]
     if r.get("ablations"):
-        lines += ["", "## Variants (same held-out data, margin > 0)", "",
-                  "| variant | precision | recall | F1 | false legs / scan | recall at 0.5 false / scan |",
-                  "|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            "## Variants (same held-out data, margin > 0)",
+            "",
+            "| variant | precision | recall | F1 | false legs / scan | recall at 0.5 false / scan |",
+            "|---|---|---|---|---|---|",
+        ]
         for a in r["ablations"]:
-            lines.append(f"| {a['variant']} | {a['precision']:.3f} | {a['recall']:.3f} | {a['f1']:.3f} | "
-                         f"{a['false_per_negative_scan']:.3f} | {a['recall_at_false_per_scan']['0.5']['recall']:.3f} |")
+            lines.append(
+                f"| {a['variant']} | {a['precision']:.3f} | {a['recall']:.3f} | {a['f1']:.3f} | "
+                f"{a['false_per_negative_scan']:.3f} | {a['recall_at_false_per_scan']['0.5']['recall']:.3f} |"
+            )
     return "\n".join(lines) + "\n"

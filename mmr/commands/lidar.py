@@ -14,28 +14,54 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     # defaults are TrainParams' (components/lidar_legs_cpp/training.py), resolved in the handler so that
     # building the parser imports nothing heavy
-    t = sub.add_parser("train", help="train the AdaBoost leg classifier on leg_tracker's labelled real scans",
-                       description="Builds the training set (segments matched to leg labels; background from "
-                       "the people-free bag), holds out whole bags, trains cv::ml::Boost, writes the model and "
-                       "a report (<model>_report.md/.json) beside it.")
-    t.add_argument("--data", type=Path, default=None,
-                   help="leg_tracker data folder (default ../shared/data/laser/leg_tracker beside the project)")
-    t.add_argument("--out", type=Path, default=None,
-                   help="model file (default components/lidar_legs_cpp/model/leg_boost.yml.gz)")
-    t.add_argument("--boost-type", choices=["gentle", "real", "discrete"], default=None, help="default gentle")
+    t = sub.add_parser(
+        "train",
+        help="train the AdaBoost leg classifier on leg_tracker's labelled real scans",
+        description="Builds the training set (segments matched to leg labels; background from "
+        "the people-free bag), holds out whole bags, trains cv::ml::Boost, writes the model and "
+        "a report (<model>_report.md/.json) beside it.",
+    )
+    t.add_argument(
+        "--data",
+        type=Path,
+        default=None,
+        help="leg_tracker data folder (default ../shared/data/laser/leg_tracker beside the project)",
+    )
+    t.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="model file (default components/lidar_legs_cpp/model/leg_boost.yml.gz)",
+    )
+    t.add_argument(
+        "--boost-type", choices=["gentle", "real", "discrete"], default=None, help="default gentle"
+    )
     t.add_argument("--weak-count", type=int, default=None, help="boosting rounds (default 100)")
     t.add_argument("--max-depth", type=int, default=None, help="depth of each weak tree (default 2)")
-    t.add_argument("--positive-weight", type=float, default=None,
-                   help="weight of a leg sample relative to a background one (default 3)")
-    t.add_argument("--synthetic-per-scan", type=float, default=None,
-                   help="synthetic leg pairs drawn into each training background scan (default 0)")
-    t.add_argument("--use-jumps", action="store_true", help="let the classifier use the jump-distance features")
+    t.add_argument(
+        "--positive-weight",
+        type=float,
+        default=None,
+        help="weight of a leg sample relative to a background one (default 3)",
+    )
+    t.add_argument(
+        "--synthetic-per-scan",
+        type=float,
+        default=None,
+        help="synthetic leg pairs drawn into each training background scan (default 0)",
+    )
+    t.add_argument(
+        "--use-jumps", action="store_true", help="let the classifier use the jump-distance features"
+    )
     t.add_argument("--no-ablations", action="store_true", help="skip the variants table of the report")
     t.set_defaults(handler=_train)
 
-    b = sub.add_parser("detect-bag", help="detect legs and persons in every scan of a ROS1/ROS2 bag (JSON lines)",
-                       description='One line per scan: {"t": stamp, "legs": [{"x","y","score"}], '
-                       '"persons": [{"x","y","score"}]}, laser frame, metres.')
+    b = sub.add_parser(
+        "detect-bag",
+        help="detect legs and persons in every scan of a ROS1/ROS2 bag (JSON lines)",
+        description='One line per scan: {"t": stamp, "legs": [{"x","y","score"}], '
+        '"persons": [{"x","y","score"}]}, laser frame, metres.',
+    )
     b.add_argument("bag", type=Path, help="ROS1 .bag file or ROS2 bag folder")
     b.add_argument("--topic", default="/scan", help="sensor_msgs/LaserScan topic (default /scan)")
     b.add_argument("--out", type=Path, default=None, help="output file (default: standard output)")
@@ -63,10 +89,14 @@ def _train(args: argparse.Namespace) -> int:
     s = report["held_out"]["segments"]
     d = report["held_out"]["detections"]
     print(f"model {args.out} ({report['model_bytes']} bytes)")
-    print(f"held out, per segment: precision {s['precision']:.3f} recall {s['recall']:.3f} F1 {s['f1']:.3f} "
-          f"(TP {s['tp']} FP {s['fp']} FN {s['fn']} TN {s['tn']})")
-    print(f"held out, detections: label recall {d['label_recall']:.3f} at 0.10 m, "
-          f"{d['false_legs_per_negative_scan']:.3f} false legs per people-free scan")
+    print(
+        f"held out, per segment: precision {s['precision']:.3f} recall {s['recall']:.3f} F1 {s['f1']:.3f} "
+        f"(TP {s['tp']} FP {s['fp']} FN {s['fn']} TN {s['tn']})"
+    )
+    print(
+        f"held out, detections: label recall {d['label_recall']:.3f} at 0.10 m, "
+        f"{d['false_legs_per_negative_scan']:.3f} false legs per people-free scan"
+    )
     return 0
 
 
@@ -79,12 +109,14 @@ def _detect_bag(args: argparse.Namespace) -> int:
     except ModelError as err:
         print(f"mmr lidar detect-bag: {err}", file=sys.stderr)
         return 1
-    out = open(args.out, "w") if args.out else sys.stdout  # noqa: SIM115 (closed below)
+    out = open(args.out, "w") if args.out else sys.stdout
     n = bad = 0
     try:
         for scan in iter_scans(args.bag, args.topic):
             try:
-                d = det.detect(scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min, scan.range_max)
+                d = det.detect(
+                    scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min, scan.range_max
+                )
                 line = d.to_json(scan.t)
             except ValueError as err:  # a scan with unusable geometry: an empty line of detections
                 bad += 1

@@ -91,7 +91,7 @@ TEST(Classifier, TrainsSavesLoadsAndSeparatesToyLegs) {
   add_circle(s, 2.0, 0.5, 0.07);
   const Detection d = det.detect(s);
   ASSERT_EQ(d.legs.size(), 1u);
-  EXPECT_NEAR(d.legs[0].x, 2.0 - 0.07 * 0.64, 0.05);
+  EXPECT_NEAR(d.legs[0].x, 2.0 - 0.07 * 2.0 / M_PI, 0.03);  // the centroid of the near half
   EXPECT_NEAR(d.legs[0].y, 0.5, 0.05);
   ASSERT_EQ(d.persons.size(), 1u);
   EXPECT_EQ(d.persons[0].leg_b, -1);

@@ -1,0 +1,198 @@
+"""Scans and odometry in, persons in the fused frame out: the component's work, without Zenoh.
+
+`LidarWorker.on_scan` validates a scan (mmr LaserScan, or a ROS 2 LaserScan decoded from CDR), runs the
+C++ detector, and turns each person from the laser frame into the fused frame with the laser's mount
+and the robot's latest pose at or before the scan. Bad input raises `Rejected` with a reason the
+component counts; nothing here crashes on data.
+"""
+
+from __future__ import annotations
+
+import bisect
+import functools
+import math
+from pathlib import Path
+
+import numpy as np
+
+from components.lidar_legs_cpp.detector import DEFAULT_MODEL, LegDetector
+from components.lidar_legs_cpp.settings import LidarLegsConfig
+from mmr.component import Rejected
+from mmr.messages import Array, DetectedObjects, Header, LaserScan, MessageError, ObjectMsg, Odometry
+
+UNKNOWN_ID = "unknown"
+
+
+class PoseHistory:
+    """The robot's poses (t, x, y, yaw) in the fused frame, time-ordered, the last `horizon` s kept."""
+
+    def __init__(self, frame: str, horizon: float = 10.0) -> None:
+        self.frame, self.horizon = frame, horizon
+        self._t: list[float] = []
+        self._p: list[tuple[float, float, float]] = []
+
+    def add(self, odom: Odometry) -> None:
+        values = (odom.header.stamp, odom.x, odom.y, odom.yaw)
+        if not all(math.isfinite(v) for v in values):
+            raise Rejected("odom_not_finite", f"odometry at t={odom.header.stamp}: a non-finite value")
+        if odom.header.frame_id != self.frame:
+            raise Rejected(
+                "odom_wrong_frame", f"odometry in frame {odom.header.frame_id!r}, expected {self.frame!r}"
+            )
+        t = odom.header.stamp
+        if self._t and t < self._t[-1]:
+            raise Rejected("odom_time_backwards", f"odometry at t={t} after t={self._t[-1]}")
+        self._t.append(t)
+        self._p.append((odom.x, odom.y, odom.yaw))
+        cut = bisect.bisect_left(self._t, t - self.horizon)
+        if cut > 0:
+            del self._t[:cut], self._p[:cut]
+
+    @property
+    def empty(self) -> bool:
+        return not self._t
+
+    def latest_at(self, t: float, max_age: float) -> tuple[float, float, float] | None:
+        """The latest pose at or before t, if it is at most max_age seconds older than t."""
+        i = bisect.bisect_right(self._t, t) - 1
+        if i < 0 or t - self._t[i] > max_age:
+            return None
+        return self._p[i]
+
+
+@functools.lru_cache(maxsize=1)
+def _ros2_typestore():
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_HUMBLE)
+
+
+def ros2_scan_to_message(payload: bytes) -> LaserScan:
+    """A ROS 2 sensor_msgs/msg/LaserScan in CDR (what zenoh-bridge-ros2dds publishes) as an mmr LaserScan.
+
+    Raises:
+        MessageError: the payload is not a CDR LaserScan.
+    """
+    try:
+        msg = _ros2_typestore().deserialize_cdr(bytes(payload), "sensor_msgs/msg/LaserScan")
+    except Exception as err:  # rosbags raises assorted errors on truncated or foreign payloads
+        raise MessageError(f"ROS 2 LaserScan (CDR): {type(err).__name__}: {err}") from err
+    stamp = float(msg.header.stamp.sec) + 1e-9 * float(msg.header.stamp.nanosec)
+    return LaserScan(
+        header=Header(stamp=stamp, frame_id=str(msg.header.frame_id)),
+        angle_min=float(msg.angle_min),
+        angle_increment=float(msg.angle_increment),
+        range_min=float(msg.range_min),
+        range_max=float(msg.range_max),
+        ranges=Array.from_numpy(np.asarray(msg.ranges, dtype=np.float32)),
+    )
+
+
+class LidarWorker:
+    """The detector with its frames: `on_scan` gives the DetectedObjects to publish (or None)."""
+
+    def __init__(self, config: LidarLegsConfig) -> None:
+        self.config = config
+        d = config.detector
+        self.detector = LegDetector(
+            Path(d.model) if d.model else DEFAULT_MODEL,
+            jump_distance=d.jump_distance,
+            min_points=d.min_points,
+            margin_threshold=d.margin_threshold,
+            max_leg_distance=d.max_leg_distance,
+            use_median=d.use_median,
+            max_pair_distance=d.max_pair_distance,
+            lone_leg_error=d.lone_leg_error,
+            min_error=d.min_error,
+        )
+        self.poses = PoseHistory(config.output.frame)
+        self.counts = {"scans": 0, "empty_scans": 0, "legs": 0, "persons": 0}
+        self._seq = 0
+
+    def on_odometry(self, odom: Odometry) -> None:
+        self.poses.add(odom)
+
+    def _ranges(self, scan: LaserScan) -> np.ndarray:
+        try:
+            ranges = scan.ranges.to_numpy()
+        except MessageError as err:
+            raise Rejected("malformed", str(err)) from err
+        if ranges.ndim != 1 or ranges.dtype.kind != "f":
+            raise Rejected(
+                "bad_ranges", f"ranges of shape {ranges.shape} and dtype {ranges.dtype}: need 1-D floats"
+            )
+        return ranges
+
+    def on_scan(self, scan: LaserScan) -> DetectedObjects | None:
+        cfg = self.config
+        t = scan.header.stamp
+        if not math.isfinite(t):
+            raise Rejected("bad_stamp", f"scan stamp {t}")
+        if cfg.laser.frame_id and scan.header.frame_id != cfg.laser.frame_id:
+            raise Rejected(
+                "wrong_frame", f"scan in frame {scan.header.frame_id!r}, expected {cfg.laser.frame_id!r}"
+            )
+        geometry = (scan.angle_min, scan.angle_increment, scan.range_min, scan.range_max)
+        if not all(math.isfinite(v) for v in geometry) or scan.angle_increment == 0.0:
+            raise Rejected("bad_geometry", f"angle_min, angle_increment, range_min, range_max = {geometry}")
+        if not scan.range_max > scan.range_min:
+            raise Rejected("bad_geometry", f"range_max {scan.range_max} <= range_min {scan.range_min}")
+        ranges = self._ranges(scan)
+        if ranges.size == 0:
+            raise Rejected("empty_scan", f"scan at t={t} has no beams")
+        pose = self.poses.latest_at(t, cfg.output.odom_max_age)
+        if pose is None:
+            if cfg.output.require_odometry or not self.poses.empty:
+                raise Rejected(
+                    "no_odometry", f"no robot pose at or up to {cfg.output.odom_max_age} s before t={t}"
+                )
+            pose = (0.0, 0.0, 0.0)
+        self.counts["scans"] += 1
+        try:
+            det = self.detector.detect(ranges, *geometry)
+        except ValueError as err:
+            raise Rejected("bad_geometry", str(err)) from err
+        if det.segments == 0:
+            self.counts["empty_scans"] += 1
+        self.counts["legs"] += len(det.legs)
+        self.counts["persons"] += len(det.persons)
+        if len(det.persons) == 0 and not cfg.output.publish_empty:
+            return None
+        return DetectedObjects(
+            header=Header(stamp=t, frame_id=cfg.output.frame, seq=self._next_seq()),
+            objects=self.to_world(det.persons, pose, t),
+        )
+
+    def _next_seq(self) -> int:
+        self._seq += 1
+        return self._seq
+
+    def to_world(self, persons: np.ndarray, pose: tuple[float, float, float], t: float) -> list[ObjectMsg]:
+        """Persons (p, 5: x, y, score, ex, ey in the laser frame) as objects of the fused frame."""
+        cfg = self.config
+        mx, my, _mz, myaw = cfg.laser.mount  # z: the laser height, not a person coordinate
+        rx, ry, ryaw = pose
+        cr, sr = math.cos(ryaw), math.sin(ryaw)
+        ox, oy = rx + cr * mx - sr * my, ry + sr * mx + cr * my  # the laser's origin in the fused frame
+        yaw = ryaw + myaw
+        c, s = math.cos(yaw), math.sin(yaw)
+        out = []
+        for x, y, score, ex, ey in persons.tolist():  # Python floats: msgspec does not encode numpy's
+            wx, wy = ox + c * x - s * y, oy + s * x + c * y
+            # the error ellipse's axes rotate with the laser: the diagonal of R diag(ex^2, ey^2) R^T
+            wex = math.sqrt((c * ex) ** 2 + (s * ey) ** 2)
+            wey = math.sqrt((s * ex) ** 2 + (c * ey) ** 2)
+            c_type = cfg.output.c_type * (score if cfg.output.scale_by_score else 1.0)
+            out.append(
+                ObjectMsg(
+                    id=UNKNOWN_ID,
+                    c_id=0.0,
+                    type=cfg.output.type,
+                    c_type=c_type,
+                    pose=(wx, wy, 0.0, 0.0, 0.0, 0.0),
+                    pose_err=(wex, wey, -1.0, -1.0, -1.0, -1.0),
+                    t=t,
+                    source=cfg.output.generator,
+                )
+            )
+        return out

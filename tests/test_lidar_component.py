@@ -1,0 +1,158 @@
+"""The LIDAR component as its own process over real Zenoh: mmr and ROS 2 (CDR) scans and odometry in,
+persons in the world frame out; malformed and bad scans rejected by reason while good ones still flow;
+a clean stop on SIGINT."""
+
+from __future__ import annotations
+
+import signal
+import socket
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mmr import messages
+from mmr.messages import ComponentStatus, DetectedObjects, Header, Odometry
+from mmr.transport import Transport, TransportConfig
+from tests.test_lidar_worker import person_scan
+
+ROOT = Path(__file__).resolve().parents[1]
+_PORTS = iter(range(17200, 17300))  # the LIDAR tests' Zenoh ports
+
+
+@pytest.fixture
+def lidar_port() -> int:
+    for port in _PORTS:
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+        return port
+    raise RuntimeError("the LIDAR tests' ports 17200-17299 are all used up")
+
+
+def wait_for(predicate: Callable[[], bool], timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.02)
+
+
+def cdr_scan(person_x: float, t: float) -> bytes:
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    scan = person_scan(person_x, 0.0, t=t)
+    sec = int(t)
+    msg = T["sensor_msgs/msg/LaserScan"](
+        header=T["std_msgs/msg/Header"](
+            stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=int((t - sec) * 1e9)), frame_id="laser"
+        ),
+        angle_min=scan.angle_min,
+        angle_max=scan.angle_min + 767 * scan.angle_increment,
+        angle_increment=scan.angle_increment,
+        time_increment=0.0,
+        scan_time=0.05,
+        range_min=scan.range_min,
+        range_max=scan.range_max,
+        ranges=scan.ranges.to_numpy().copy(),
+        intensities=np.zeros(0, np.float32),
+    )
+    return bytes(ts.serialize_cdr(msg, "sensor_msgs/msg/LaserScan"))
+
+
+def test_component_detects_persons_from_both_inputs_and_counts_bad_ones(
+    tmp_path: Path, lidar_port: int, spawn
+) -> None:
+    text = (ROOT / "etc" / "lidar_legs.toml").read_text()
+    text = text.replace(
+        'robot = "robot"', f'robot = "rl"\nheartbeat_period = 0.2\n\n[transport]\nport = {lidar_port}'
+    )
+    text = text.replace('ros2_key = ""', 'ros2_key = "rl_bridge/scan"')
+    config = tmp_path / "lidar_legs.toml"
+    config.write_text(text)
+    lock = threading.Lock()
+    objects: list[DetectedObjects] = []
+    status: list[ComponentStatus] = []
+
+    def on_objects(sample) -> None:
+        with lock:
+            objects.append(messages.decode(sample.payload.to_bytes(), DetectedObjects))
+
+    def on_status(sample) -> None:
+        status.append(messages.decode(sample.payload.to_bytes(), ComponentStatus))
+
+    with Transport(TransportConfig(port=lidar_port), role="spoke") as tr:
+        tr.subscriber("rl/objects/lidar", on_objects)
+        tr.subscriber("rl/status/lidar", on_status)
+        proc = spawn("components.lidar_legs_cpp", config)
+        wait_for(lambda: status and status[-1].state == "running", 30, "the component to run")
+        odom_pub, scan_pub, cdr_pub = (
+            tr.publisher("rl/odom"),
+            tr.publisher("rl/sensors/laser/front"),
+            tr.publisher("rl_bridge/scan"),
+        )
+        wait_for(
+            lambda: all(p.matching_status.matching for p in (odom_pub, scan_pub, cdr_pub)), 5, "matching"
+        )
+
+        good = person_scan(1.5, 0.0, t=1.0)
+        for i in range(10):  # the robot at (2, 1) facing +x; odometry at 20 Hz
+            odom_pub.put(
+                messages.encode(
+                    Odometry(header=Header(stamp=0.5 + 0.05 * i, frame_id="world"), x=2.0, y=1.0, yaw=0.0)
+                )
+            )
+        time.sleep(0.2)
+        scan_pub.put(b"\x93\x01\x02")  # not a message
+        scan_pub.put(messages.encode(person_scan(1.5, 0.0, t=1.0, frame="camera")))  # wrong frame
+        scan_pub.put(messages.encode(person_scan(1.5, 0.0, t=9.0)))  # no odometry that late
+        nan = good.ranges.to_numpy().copy()
+        nan[:] = np.nan
+        scan_pub.put(
+            messages.encode(
+                type(good)(
+                    header=good.header,
+                    angle_min=good.angle_min,
+                    angle_increment=good.angle_increment,
+                    range_min=good.range_min,
+                    range_max=good.range_max,
+                    ranges=messages.Array.from_numpy(nan),
+                )
+            )
+        )
+        cdr_pub.put(b"\x00\x01\x00\x00truncated")
+        scan_pub.put(messages.encode(good))
+        cdr_pub.put(cdr_scan(2.5, 0.9))
+        wait_for(lambda: len(objects) >= 2, 10, "persons from both inputs")
+        wait_for(
+            lambda: (
+                status
+                and status[-1].counters.get("received_ros2", 0) >= 2
+                and status[-1].counters["rejected"] >= 4
+            ),
+            5,
+            "the counters",
+        )
+        with lock:
+            xs = sorted(o.objects[0].pose[0] for o in objects)
+        assert len(xs) == 2
+        # persons 1.5 m and 2.5 m ahead of a robot at x = 2 (the legs are seen at their near side)
+        assert xs[0] == pytest.approx(2.0 + 1.5 - 0.045, abs=0.04)
+        assert xs[1] == pytest.approx(2.0 + 2.5 - 0.045, abs=0.04)
+        assert all(o.objects[0].pose[1] == pytest.approx(1.0, abs=0.03) for o in objects)
+        assert all(o.header.frame_id == "world" and o.objects[0].type == "person" for o in objects)
+        s = status[-1]
+        assert s.rejected == {"malformed": 1, "wrong_frame": 1, "no_odometry": 1, "malformed_ros2": 1}, (
+            s.rejected
+        )
+        assert s.counters["scans"] == 3 and s.counters["empty_scans"] == 1 and s.counters["persons"] == 2
+
+        proc.proc.send_signal(signal.SIGINT)
+        assert proc.proc.wait(15) == 0, proc.output()

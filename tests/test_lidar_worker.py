@@ -1,0 +1,151 @@
+"""The LIDAR component's work without Zenoh: frames, odometry at or before the scan, bad input by reason."""
+
+from __future__ import annotations
+
+import math
+
+import msgspec
+import numpy as np
+import pytest
+
+from components.lidar_legs_cpp.bags import ScanRecord
+from components.lidar_legs_cpp.settings import LidarLegsConfig
+from components.lidar_legs_cpp.synthetic import cast_circle
+from components.lidar_legs_cpp.worker import LidarWorker, PoseHistory, ros2_scan_to_message
+from mmr.component import Rejected
+from mmr.config import ComponentSection
+from mmr.messages import Array, Header, LaserScan, MessageError, Odometry
+
+FOV = 4.71238898
+N = 768
+
+
+def person_scan(x: float, y: float, t: float = 1.0, frame: str = "laser") -> LaserScan:
+    """A 270-degree, 768-beam scan of a room 4 m around, with a person's two legs at (x, y +- 0.12)."""
+    inc = FOV / N
+    ranges = np.full(N, 4.0)
+    for cy in (y + 0.12, y - 0.12):
+        rec = ScanRecord(t, frame, ranges.astype(np.float32), -FOV / 2, inc, 0.05, 25.0)
+        ranges = cast_circle(rec, x, cy, 0.07)
+    return LaserScan(
+        header=Header(stamp=t, frame_id=frame),
+        angle_min=-FOV / 2,
+        angle_increment=inc,
+        range_min=0.05,
+        range_max=25.0,
+        ranges=Array.from_numpy(ranges.astype(np.float32)),
+    )
+
+
+def config(**output) -> LidarLegsConfig:
+    cfg = LidarLegsConfig(component=ComponentSection(name="lidar"))
+    return msgspec.structs.replace(cfg, output=msgspec.structs.replace(cfg.output, **output))
+
+
+def odom(t: float, x: float, y: float, yaw: float, frame: str = "world") -> Odometry:
+    return Odometry(header=Header(stamp=t, frame_id=frame), x=x, y=y, yaw=yaw)
+
+
+def test_person_in_the_world_frame_through_mount_and_pose() -> None:
+    cfg = config()
+    cfg = msgspec.structs.replace(cfg, laser=msgspec.structs.replace(cfg.laser, mount=(0.2, 0.0, 0.3, 0.0)))
+    w = LidarWorker(cfg)
+    w.on_odometry(odom(0.5, 1.0, 2.0, math.pi / 2))  # robot at (1, 2) facing +y
+    w.on_odometry(odom(5.0, 9.0, 9.0, 0.0))  # after the scan: must not be used
+    out = w.on_scan(person_scan(1.5, 0.0, t=1.0))
+    assert out is not None and len(out.objects) == 1
+    p = out.objects[0]
+    # the person 1.5 m ahead of a laser 0.2 m ahead of the robot; the legs are seen at their near side
+    assert p.pose[0] == pytest.approx(1.0, abs=0.05)
+    assert p.pose[1] == pytest.approx(2.0 + 0.2 + 1.5 - 0.07 * 2 / math.pi, abs=0.03)
+    assert (p.id, p.type, p.source, p.t) == ("unknown", "person", "lidar", 1.0)
+    assert 0.09 < p.c_type <= 0.18
+    assert out.header.frame_id == "world" and out.header.stamp == 1.0
+    # the laser's y error (legs side by side) becomes the world's x error after a 90-degree turn
+    assert p.pose_err[0] > p.pose_err[1]
+    assert p.pose_err[2] == -1.0
+
+
+def test_without_odometry_the_scan_is_rejected_unless_allowed() -> None:
+    w = LidarWorker(config())
+    with pytest.raises(Rejected) as err:
+        w.on_scan(person_scan(1.5, 0.0))
+    assert err.value.reason == "no_odometry"
+    w = LidarWorker(config(require_odometry=False))
+    out = w.on_scan(person_scan(1.5, 0.0))
+    assert out is not None and out.objects[0].pose[0] == pytest.approx(1.5 - 0.07 * 2 / math.pi, abs=0.03)
+
+
+def test_odometry_too_old_is_not_used() -> None:
+    w = LidarWorker(config())
+    w.on_odometry(odom(0.0, 0.0, 0.0, 0.0))
+    with pytest.raises(Rejected, match="no_odometry"):
+        w.on_scan(person_scan(1.5, 0.0, t=2.0))
+
+
+def test_bad_scans_are_rejected_by_reason() -> None:
+    w = LidarWorker(config(require_odometry=False))
+    good = person_scan(1.5, 0.0)
+    cases = {
+        "wrong_frame": person_scan(1.5, 0.0, frame="camera"),
+        "bad_geometry": msgspec.structs.replace(good, angle_increment=math.nan),
+        "empty_scan": msgspec.structs.replace(good, ranges=Array.from_numpy(np.zeros(0, np.float32))),
+        "malformed": msgspec.structs.replace(
+            good, ranges=Array(dtype="float32", shape=(768,), data=b"\0" * 10)
+        ),
+        "bad_ranges": msgspec.structs.replace(good, ranges=Array.from_numpy(np.zeros((2, 3), np.float32))),
+        "bad_stamp": msgspec.structs.replace(good, header=Header(stamp=math.inf, frame_id="laser")),
+    }
+    for reason, scan in cases.items():
+        with pytest.raises(Rejected) as err:
+            w.on_scan(scan)
+        assert err.value.reason == reason
+    range_swap = msgspec.structs.replace(good, range_min=30.0)
+    with pytest.raises(Rejected, match="range_max"):
+        w.on_scan(range_swap)
+    # all NaN: a scan with nothing in it, not an error
+    nan = msgspec.structs.replace(good, ranges=Array.from_numpy(np.full(768, np.nan, np.float32)))
+    assert w.on_scan(nan) is None
+    assert w.counts["empty_scans"] == 1
+
+
+def test_pose_history_rejects_bad_odometry() -> None:
+    h = PoseHistory("world")
+    with pytest.raises(Rejected, match="odom_wrong_frame"):
+        h.add(odom(1.0, 0, 0, 0, frame="odom"))
+    with pytest.raises(Rejected, match="odom_not_finite"):
+        h.add(odom(1.0, math.nan, 0, 0))
+    h.add(odom(1.0, 1, 0, 0))
+    h.add(odom(2.0, 2, 0, 0))
+    with pytest.raises(Rejected, match="odom_time_backwards"):
+        h.add(odom(1.5, 0, 0, 0))
+    assert h.latest_at(1.9, 1.0) == (1, 0, 0)
+    assert h.latest_at(1.9, 0.5) is None  # too old
+    assert h.latest_at(2.0, 0.5) == (2, 0, 0)
+    assert h.latest_at(0.9, 0.5) is None
+
+
+def test_ros2_cdr_scan_decodes_and_bad_cdr_is_a_message_error() -> None:
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    msg = T["sensor_msgs/msg/LaserScan"](
+        header=T["std_msgs/msg/Header"](
+            stamp=T["builtin_interfaces/msg/Time"](sec=3, nanosec=500_000_000), frame_id="laser"
+        ),
+        angle_min=-1.0,
+        angle_max=1.0,
+        angle_increment=0.01,
+        time_increment=0.0,
+        scan_time=0.05,
+        range_min=0.05,
+        range_max=20.0,
+        ranges=np.arange(201, dtype=np.float32),
+        intensities=np.zeros(0, np.float32),
+    )
+    scan = ros2_scan_to_message(bytes(ts.serialize_cdr(msg, "sensor_msgs/msg/LaserScan")))
+    assert scan.header.stamp == 3.5 and scan.header.frame_id == "laser"
+    assert np.array_equal(scan.ranges.to_numpy(), np.arange(201, dtype=np.float32))
+    with pytest.raises(MessageError, match="CDR"):
+        ros2_scan_to_message(b"\x00\x01\x00\x00garbage")
