@@ -9,8 +9,10 @@ import pytest
 
 from mpi import (
     UNKNOWN,
+    BestMatch,
     DetectedObject,
     FusionSettings,
+    GrowthModel,
     Integrator,
     InvalidObject,
     InvalidSettings,
@@ -456,3 +458,32 @@ def test_settings_from_a_toml_file(tmp_path):
     path.write_text('[other]\n')
     with pytest.raises(InvalidSettings, match=r"no \[fusion\]"):
         load_settings(path)
+
+
+# --- replaceable strategies -------------------------------------------------------------------
+
+class SquareGrowth(GrowthModel):
+    """A made-up f_u = dt^2 (m), to check that any model plugs in (its horizon found by bisection)."""
+
+    def increment(self, type, dt):
+        return (dt * dt,) * 3 + (0.0,) * 3
+
+    def forget_measure(self, type, dt):
+        return dt * dt
+
+
+def test_strategies_are_replaceable():
+    m = Integrator(growth=SquareGrowth())                 # theta 2: forgotten after sqrt(2) s
+    m.process(obj(x=0.0, err=0.1, t=0.0))
+    m.process(obj(x=0.6, err=0.1, t=0.5))                 # grown by 0.25: 0.35 + 0.1 < 0.6, apart
+    assert len(m) == 2
+    assert len(m.tick(1.4)) == 2 and len(m.tick(1.42)) == 1  # 1.4^2 = 1.96 <= 2 < 1.42^2
+    assert SquareGrowth().horizon("x", 2.0) == pytest.approx(math.sqrt(2.0))
+    # ana (0.6) and bob (0.6) cannot fuse; an unsure bob (0.3) could fuse with either
+    for sorter, expected in ((NineSubsetSorter(), 2), (SetOrderSorter(), 1)):
+        m = Integrator(sorter=sorter)
+        m.process(obj(id="ana", c_id=0.6))
+        m.process(obj(id="bob", c_id=0.6))
+        m.process(obj(id="bob", c_id=0.3))
+        assert [(e.kind, e.uid) for e in m.events] == [("updated", expected)]
+    assert Integrator(matcher=BestMatch()).matcher.name == "best"
