@@ -36,7 +36,7 @@ def test_inspect_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert out[0] == "world (root)"
     assert out[1].startswith("  robot (omnirobot)  x=1.000 y=0.000")
     assert out[2].startswith("    chair_2 (chair)  x=1.000 y=2.000")
-    assert main(["inspect", "--file", str(path), "--json", "nodes", "--type", "chair"]) == 0
+    assert main(["inspect", "nodes", "--file", str(path), "--json", "--type", "chair"]) == 0  # after, too
     rows = json.loads(capsys.readouterr().out)
     assert [r["name"] for r in rows] == ["chair_2"]
     assert main(["inspect", "--file", str(path), "node", "chair_2"]) == 0

@@ -6,10 +6,11 @@
     mmr inspect watch [--duration S]     changes as they happen
     mmr inspect export FILE              the graph as a DSR JSON file
     mmr inspect import FILE              a DSR JSON file's nodes and edges into the graph
-    mmr inspect serve [--host H] [--port P]   the read-only web viewer
+    mmr inspect serve [--host H] [--http-port P]   the read-only web viewer
 
-Source: `--file G.json`, or a running graph: `--config etc/dsr_bridge.toml` (its [transport] and
-[dsr] graph), `--graph NAME`, `--port N` / `--connect EP`. `--json` prints machine-readable output.
+Source (before or after the action): `--file G.json`, or a running graph: `--config etc/dsr_bridge.toml`
+(its [transport] and [dsr] graph), `--graph NAME`, `--port N` / `--connect EP`. `--json` prints
+machine-readable output. `serve` binds 127.0.0.1:8770 by default (`--host`, `--http-port`).
 """
 
 from __future__ import annotations
@@ -22,33 +23,45 @@ import time
 from typing import Any
 
 
+def _add_source(p: argparse.ArgumentParser, sub: bool) -> None:
+    """The source options, on `inspect` and again on each action (so they may come before or after it;
+    on the actions they default to SUPPRESS so as not to overwrite a value given before the action)."""
+    d = (lambda v: argparse.SUPPRESS) if sub else (lambda v: v)
+    src = p.add_argument_group("source")
+    src.add_argument("--file", default=d(None), help="a DSR JSON file instead of a running graph")
+    src.add_argument("--config", default=d(None),
+                     help="a config with [transport] and [dsr] (e.g. etc/dsr_bridge.toml)")
+    src.add_argument("--graph", default=d(None), help="graph name (default: the config's, else 'world')")
+    src.add_argument("--port", type=int, default=d(None), help="the deployment's loopback hub port (7447)")
+    src.add_argument("--connect", action="append", default=d(None), metavar="ENDPOINT",
+                     help="explicit Zenoh endpoint to connect to")
+    src.add_argument("--agent-id", type=int, default=d(None),
+                     help="this tool's agent id in the graph (default: 4000 + pid %% 96)")
+    src.add_argument("--join-timeout", type=float, default=d(2.0), help="seconds to wait for the graph")
+    p.add_argument("--json", action="store_true", default=d(False), help="machine-readable output")
+
+
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser("inspect", help="inspect a DSR graph (running, or a JSON file)",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    src = p.add_argument_group("source")
-    src.add_argument("--file", help="a DSR JSON file instead of a running graph")
-    src.add_argument("--config", help="a config with [transport] and [dsr] (e.g. etc/dsr_bridge.toml)")
-    src.add_argument("--graph", help="graph name (default: the config's, else 'world')")
-    src.add_argument("--port", type=int, help="the deployment's loopback hub port (default 7447)")
-    src.add_argument("--connect", action="append", metavar="ENDPOINT", help="explicit Zenoh endpoint")
-    src.add_argument("--agent-id", type=int, help="this tool's agent id (default: 4000 + pid %% 96)")
-    src.add_argument("--join-timeout", type=float, default=2.0, help="seconds to wait for the graph")
-    p.add_argument("--json", action="store_true", help="machine-readable output")
+    _add_source(p, sub=False)
     sub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
-    sub.add_parser("tree", help="the RT tree")
-    n = sub.add_parser("nodes", help="list nodes")
-    n.add_argument("--type", help="only nodes of this type")
-    n1 = sub.add_parser("node", help="one node's attributes and edges")
-    n1.add_argument("node", help="node name or id")
-    w = sub.add_parser("watch", help="print changes as they happen")
+
+    def action(name: str, help_: str) -> argparse.ArgumentParser:
+        a = sub.add_parser(name, help=help_)
+        _add_source(a, sub=True)
+        return a
+
+    action("tree", "the RT tree with poses in the root frame")
+    action("nodes", "list nodes").add_argument("--type", help="only nodes of this type")
+    action("node", "one node's attributes and edges").add_argument("node", help="node name or id")
+    w = action("watch", "print changes as they happen")
     w.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: Ctrl-C)")
-    e = sub.add_parser("export", help="write the graph as DSR JSON")
-    e.add_argument("path")
-    i = sub.add_parser("import", help="insert a DSR JSON file into the graph")
-    i.add_argument("path")
-    s = sub.add_parser("serve", help="the read-only web viewer")
+    action("export", "write the graph as DSR JSON").add_argument("path")
+    action("import", "insert a DSR JSON file's nodes and edges into the graph").add_argument("path")
+    s = action("serve", "the read-only web viewer")
     s.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    s.add_argument("--http-port", type=int, default=8770, help="TCP port (0: any free one)")
+    s.add_argument("--http-port", type=int, default=8770, help="TCP port of the viewer (0: any free one)")
     s.add_argument("--refresh", type=float, default=0.2, help="seconds between live updates")
     s.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: Ctrl-C)")
     p.set_defaults(handler=run)
@@ -124,7 +137,7 @@ def _tree(graph: Any, as_json: bool) -> int:
         n = graph.get_node(nid)
         try:
             (x, y, z), (rx, ry, rz) = rt.pose(root.id, nid)
-            pose = [round(float(v), 4) for v in (x, y, z, rx, ry, rz)]
+            pose = [round(float(v), 4) + 0.0 for v in (x, y, z, rx, ry, rz)]  # + 0.0: no "-0.000"
         except DsrError:
             pose = None
         rows.append({"depth": depth, "id": str(nid), "name": n.name, "type": n.type, "pose": pose})

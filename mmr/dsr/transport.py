@@ -166,7 +166,7 @@ class ZenohTransport:
         if self.provider is None:
             return
         try:
-            query.reply(query.key_expr, self.provider())
+            query.reply(f"{self.base}/snapshot/{self.agent_id}", self.provider())
         except Exception:
             log.exception("dsr: answering a snapshot query failed")
 
