@@ -304,16 +304,22 @@ def check_identical(stream: list, settings: dict[str, Any]) -> int:
     return len(stream)
 
 
-def _throughput(make: Any, stream: list) -> tuple[float, float]:
+def _throughput(make: Any, stream: list, repeat: int = 3) -> tuple[float, float]:
+    """Inputs/s, the best of `repeat` runs on fresh instances (the machine is shared and noisy), and the
+    mean number of live objects."""
     import time
 
-    mpi = make()
-    process = mpi.process
-    t0 = time.perf_counter()
+    best = 0.0
     live = 0
-    for obj in stream:
-        live += len(process(obj))
-    return len(stream) / (time.perf_counter() - t0), live / len(stream)
+    for _ in range(repeat):
+        mpi = make()
+        process = mpi.process
+        t0 = time.perf_counter()
+        live = 0
+        for obj in stream:
+            live += len(process(obj))
+        best = max(best, len(stream) / (time.perf_counter() - t0))
+    return best, live / len(stream)
 
 
 def _latencies(make: Any, stream: list) -> tuple[float, float]:
@@ -327,7 +333,7 @@ def _latencies(make: Any, stream: list) -> tuple[float, float]:
         t0 = clock()
         process(obj)
         lat.append(clock() - t0)
-    lat = sorted(lat[len(lat) // 10:]) if len(lat) > 100 else sorted(lat)
+    lat = sorted(lat[len(lat) // 10:]) if len(lat) > 100 else sorted(lat)  # skip the warm-up
     return lat[len(lat) // 2] / 1e3, lat[min(len(lat) - 1, int(0.99 * len(lat)))] / 1e3
 
 
@@ -339,11 +345,14 @@ def main() -> None:
 
     remedies = {"merge_duplicates": True, "min_pose_err": 0.05, "match": "best"}
     sample = make_stream(50, 2000)
-    t0 = time.perf_counter()
-    for o in sample:
-        DetectedObject(o.id, o.c_id, o.type, o.c_type, o.pose, o.pose_err, o.t, o.source)
-    build_us = (time.perf_counter() - t0) / len(sample) * 1e6
+    build_us = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        for o in sample:
+            DetectedObject(o.id, o.c_id, o.type, o.c_type, o.pose, o.pose_err, o.t, o.source)
+        build_us = min(build_us, (time.perf_counter() - t0) / len(sample) * 1e6)
     print(f"building (validating) one DetectedObject: {build_us:.2f} us (not included below)")
+    print("inputs/s: best of 3 runs; latency: one run, the first 10 % skipped as warm-up")
     print(f"{'config':9} {'live':>5} {'inputs/s':>10} {'p50 us':>7} {'p99 us':>7} {'reference/s':>12} "
           f"{'ratio':>7}  oracle")
     results = {}
