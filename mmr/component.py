@@ -448,13 +448,18 @@ class Component(Generic[C]):
 
     @classmethod
     def main(cls, argv: Sequence[str] | None = None) -> int:
-        """`python -m <module> CONFIG [--port N] [--listen EP] [--connect EP] [--log-level L]`."""
+        """`python -m <module> CONFIG [--port N] [--listen EP] [--connect EP] [--log-level L] [--check]`.
+
+        Exit codes: 0 stopped cleanly, 1 failed (setup, transport, crash), 2 invalid config."""
         doc = (cls.__doc__ or "").strip().splitlines()
         parser = argparse.ArgumentParser(prog=f"python -m {cls.__module__.removesuffix('.__main__')}",
                                          description=doc[0] if doc else None)
         parser.add_argument("config", type=Path, help="the component's TOML config (etc/<name>.toml)")
         add_transport_options(parser)
         parser.add_argument("--log-level", help="overrides [component] log_level")
+        parser.add_argument("--check", action="store_true",
+                            help="validate the config and build the component, then exit "
+                                 "(0: fine, 2: bad config)")
         args = parser.parse_args(argv)
         try:
             config = load_config(args.config, cls.config_type, port=args.port, listen=args.listen,
@@ -471,6 +476,10 @@ class Component(Generic[C]):
             logging.getLogger(f"mmr.{config.component.name}").critical(
                 "cannot create the component: %s\n%s", err, traceback.format_exc())
             return 1
+        if args.check:
+            c = config.component
+            print(f"{args.config}: ok ({cls.__name__}, status on {c.robot}/status/{c.name})")
+            return 0
         try:
             return component.run()
         except zenoh.ZError as err:

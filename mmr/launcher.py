@@ -147,6 +147,8 @@ class Launcher:
                     child.proc.wait(5.0)  # type: ignore[union-attr]
             for name, child in self._children.items():
                 codes[name] = child.proc.returncode if child.proc is not None else None
+                if child in running and codes[name] is not None:
+                    child.last_exit = f"stopped: {_exit_reason(codes[name])}"  # type: ignore[arg-type]
         if running:
             self._event("stopped: " + ", ".join(f"{n} {_exit_reason(c)}" for n, c in codes.items()
                                                 if c is not None))

@@ -27,7 +27,7 @@ from typing import Annotated, Literal
 
 import msgspec
 
-from mmr.component import Component
+from mmr.component import Component, Rejected
 from mmr.config import ComponentConfig
 from mmr.messages import (
     DetectedObjects,
@@ -142,7 +142,7 @@ class Mpi(Component[MpiConfig]):
     def on_clock(self, msg: Odometry, key: str) -> None:
         now = msg.header.stamp
         if not math.isfinite(now):
-            raise ValueError(f"clock stamp {now} is not finite")
+            raise Rejected("invalid clock", f"{key}: stamp {now} is not finite")
         self._tick(now)
 
     def _tick(self, now: float) -> None:

@@ -137,7 +137,7 @@ def test_shipped_runtime_configs_load() -> None:
 
     root = Path(__file__).resolve().parent.parent
     dep, where = load_deployment(root / "etc" / "robot.toml")
-    assert [c.name for c in dep.component] == ["lidar", "rfid", "mpi", "dsr_bridge"]
+    assert [c.name for c in dep.component] == ["lidar", "vision", "faces", "rfid", "mpi", "dsr_bridge"]
     assert where["mpi"][1].name == "mpi" and dep.transport.port == 7447
     pytest.importorskip("mpi.integrator", reason="the fusion core (issue 9) is not in this tree")
     from mpi.component import MpiConfig

@@ -159,3 +159,20 @@ def test_mmr_launch_and_status_commands(tmp_path: Path, runtime_port: int) -> No
         out, _ = launch.communicate(timeout=30)
     assert launch.returncode == 0, out
     assert "a: started" in out and "stopped: a exited with code 0, b exited with code 0" in out, out
+
+
+def test_mmr_launch_check_runs_every_components_check(tmp_path: Path, runtime_port: int) -> None:
+    dep = write_deployment(tmp_path, runtime_port)
+    mmr = [sys.executable, "-m", "mmr", "launch", str(dep), "--check"]
+    ok = subprocess.run(mmr, cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert ok.returncode == 0 and "2 of 2 components ok" in ok.stdout, ok.stdout + ok.stderr
+    cfg = tmp_path / "relay_a.toml"
+    cfg.write_text(cfg.read_text().replace('input = "objects/*"', "input = 5"))
+    bad = subprocess.run(mmr, cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 1, bad.stdout
+    assert "FAIL  a (exit code 2)" in bad.stdout and "relay_a.toml:6: key 'relay.input'" in bad.stdout
+    assert "1 of 2 components ok" in bad.stdout
+    cfg.write_text(cfg.read_text().replace("heartbeat_period = 0.2", "heartbeat_period = -1"))
+    dep_level = subprocess.run(mmr, cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert dep_level.returncode == 2
+    assert "relay_a.toml:4: key 'component.heartbeat_period'" in dep_level.stdout

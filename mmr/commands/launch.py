@@ -17,6 +17,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--log-dir", type=Path, help="per-component log folder (overrides [deployment] log_dir)")
     p.add_argument("--no-table", action="store_true",
                    help="print events only, no live table (the default when stdout is not a terminal)")
+    p.add_argument("--check", action="store_true",
+                   help="only validate: the deployment, then each component's config (`python -m <module> "
+                        "<config> --check`); exit 0 when all are fine")
     p.add_argument("--duration", type=float, default=0.0,
                    help="stop by itself after this many seconds (0: run until Ctrl-C/SIGTERM)")
     p.set_defaults(handler=run)
@@ -46,6 +49,8 @@ def run(args: argparse.Namespace) -> int:
         console.print(f"[bold red]error:[/] {err}", highlight=False)
         return 2
     dep = loaded[0]
+    if args.check:
+        return check(loaded)
     stop = threading.Event()
 
     def on_signal(_signum: int, _frame: object) -> None:
@@ -83,3 +88,27 @@ def run(args: argparse.Namespace) -> int:
     if bad:
         print(f"components that did not stop cleanly: {bad}", file=sys.stderr)
     return 0
+
+
+def check(loaded: tuple) -> int:
+    """Runs every component's `--check` (in parallel) and prints one line each."""
+    import subprocess
+    import sys
+
+    dep, where = loaded
+    procs = {}
+    for e in dep.component:
+        cmd = [sys.executable, "-m", e.module, str(where[e.name][0]), *e.args, "--check"]
+        procs[e.name] = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    bad = 0
+    for name, proc in procs.items():
+        out, _ = proc.communicate(timeout=120)
+        lines = [ln for ln in out.splitlines() if ln.strip()]
+        last = lines[-1] if lines else ""
+        if proc.returncode == 0:
+            print(f"ok    {name}: {last}")
+        else:
+            bad += 1
+            print(f"FAIL  {name} (exit code {proc.returncode}): {last}")
+    print(f"{len(procs) - bad} of {len(procs)} components ok")
+    return 0 if bad == 0 else 1
