@@ -77,8 +77,9 @@ def test_component_locates_identifies_and_counts_bad_reads(tmp_path: Path, rfid_
             "unknown_antenna": [RfidRead(epc=EPC, antenna=3, rssi_dbm=-55.0, t=1.5)],
             "unknown_epc": [RfidRead(epc="E20000000000000000000001", antenna=1, rssi_dbm=-55.0, t=2.0)],
         }
-        for i in range(80):  # 4 s: odometry at 20 Hz, read cycles at 4 Hz
+        for i in range(80):  # 4 s: odometry at 20 Hz, read cycles at 4 Hz, paced at 5 x real time
             t = i / 20
+            time.sleep(0.01)
             odom_pub.put(messages.encode(Odometry(header=Header(stamp=t, frame_id="world"),
                                                   x=pose[0], y=pose[1], yaw=pose[2])))
             if i % 5:
@@ -95,12 +96,17 @@ def test_component_locates_identifies_and_counts_bad_reads(tmp_path: Path, rfid_
                 old = RfidReads(header=Header(stamp=0.5, frame_id="base_link"), reads=[])
                 reads_pub.put(messages.encode(old))  # stamped before the last message: time going backwards
 
-        wait_for(lambda: len(objects) >= 6, 10, "located persons")
+        try:
+            wait_for(lambda: len(objects) >= 6, 10, "located persons")
+        except AssertionError:
+            raise AssertionError(f"{len(objects)} objects; status {status[-1]}") from None
+        wait_for(lambda: status[-1].counters.get("objects", 0) == len(objects), 5, "the heartbeat's count")
         wait_for(lambda: status[-1].rejected.get("time_backwards", 0) >= 1, 5, "the rejections counted")
         st = status[-1]
         for reason in ("malformed", "rssi_not_finite", "unknown_antenna", "unknown_epc", "time_backwards"):
             assert st.rejected.get(reason) == 1, (reason, st.rejected)
         assert st.counters["dropped"] == 0 and st.counters["located"] >= 6
+        assert "no_odometry" not in st.rejected
         with lock:
             found = [o for m in objects for o in m.objects]
         assert all((o.id, o.c_id, o.type, o.source) == ("Ale", 1.0, "person", "rfid") for o in found)

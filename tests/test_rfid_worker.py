@@ -7,6 +7,8 @@ import math
 import msgspec
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from components.rfid_locator.model import robot_from_world, shadowing_offsets, simulate_reads
 from components.rfid_locator.settings import OutputConfig, RfidLocatorConfig
@@ -110,21 +112,25 @@ def test_without_odometry_windows_are_dropped_and_counted() -> None:
     worker = RfidWorker(config())
     items = [RfidRead(epc=EPC, antenna=a, rssi_dbm=-52.0, t=0.0) for a in (1, 2)]
     worker.on_reads(reads(0.0, items))
-    assert worker.on_reads(reads(1.0, [])) == []
-    assert worker.rejected["no_odometry"] == 1
+    assert worker.on_reads(reads(1.0, [])) == [] and not worker.rejected  # it waits for odometry ...
+    assert worker.flush() == []
+    assert worker.rejected["no_odometry"] == 1  # ... which never came
 
 
 def test_odometry_closes_windows_of_a_silent_reader_and_bad_odometry_is_counted() -> None:
     worker = RfidWorker(config())
     worker.on_odometry(odom(0.0, (0.0, 0.0, 0.0)))
     worker.on_reads(reads(0.0, [RfidRead(epc=EPC, antenna=a, rssi_dbm=-52.0, t=0.0) for a in (1, 2)]))
-    assert worker.on_odometry(odom(0.6, (0.0, 0.0, 0.0))) == []  # before end + close_delay_s
-    [msg] = worker.on_odometry(odom(0.85, (0.0, 0.0, 0.0)))
+    assert worker.on_odometry(odom(1.4, (0.0, 0.0, 0.0))) == []  # before end + close_delay_s (1 s)
+    [msg] = worker.on_odometry(odom(1.55, (0.0, 0.0, 0.0)))
     assert msg.objects[0].id == "Ale"
-    worker.on_odometry(odom(0.9, (0.0, 0.0, 0.0), frame="odom"))
-    worker.on_odometry(odom(0.5, (0.0, 0.0, 0.0)))
-    worker.on_odometry(odom(1.0, (math.nan, 0.0, 0.0)))
-    assert dict(worker.rejected) == {"odom_wrong_frame": 1, "odom_time_backwards": 1, "odom_not_finite": 1}
+    # a read of the closed window that comes late is counted, not mixed into the next window
+    assert worker.on_reads(reads(0.3, [RfidRead(epc=EPC, antenna=1, rssi_dbm=-52.0, t=0.3)])) == []
+    worker.on_odometry(odom(1.6, (0.0, 0.0, 0.0), frame="odom"))
+    worker.on_odometry(odom(1.5, (0.0, 0.0, 0.0)))
+    worker.on_odometry(odom(1.7, (math.nan, 0.0, 0.0)))
+    assert dict(worker.rejected) == {"late_read": 1, "odom_wrong_frame": 1, "odom_time_backwards": 1,
+                                     "odom_not_finite": 1}
 
 
 def test_a_window_with_too_few_reads_is_counted_not_located() -> None:
@@ -137,3 +143,36 @@ def test_a_window_with_too_few_reads_is_counted_not_located() -> None:
 @pytest.mark.parametrize(("raw", "norm"), [("e280-1160 6000", "E28011606000"), ("AB:cd", "ABCD")])
 def test_epcs_are_normalised(raw: str, norm: str) -> None:
     assert normalise_epc(raw) == norm
+
+
+_floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
+_epcs = st.sampled_from([EPC, EPC.lower(), "E2000000000000000000BEEF", "", "zz", "AB-CD"])
+_reads = st.builds(RfidRead, epc=_epcs,
+                   antenna=st.integers(-2, 4), rssi_dbm=st.one_of(_floats, st.floats(-90, -40)),
+                   t=st.one_of(_floats, st.floats(0, 5)))
+_stamps = st.one_of(_floats, st.floats(0, 5))
+_messages = st.lists(st.tuples(_stamps, st.lists(_reads, max_size=6)), max_size=12)
+
+
+@settings(max_examples=150, deadline=None)
+@given(stream=_messages)
+def test_any_stream_of_reads_never_crashes_and_every_output_is_valid(stream) -> None:
+    worker = RfidWorker(config(require_odometry=False))
+    out = []
+    for stamp, items in stream:
+        out += worker.on_reads(reads(stamp, items))
+    out += worker.flush()
+    # every read is either used or rejected under exactly one reason; whole messages are counted apart
+    per_read = sum(v for k, v in worker.rejected.items() if k in _READ_REASONS)
+    per_read -= worker.counters["messages_rejected"]
+    assert worker.counters["reads_accepted"] + per_read == worker.counters["reads"]
+    for msg in out:
+        for o in msg.objects:
+            assert o.id == "Ale" and 0.0 <= o.c_id <= 1.0 and 0.0 <= o.c_type <= 1.0
+            assert all(math.isfinite(v) for v in (*o.pose, *o.pose_err, o.t))
+            assert o.pose_err[0] > 0 and o.pose_err[1] > 0
+
+
+_READ_REASONS = {"bad_epc", "unknown_antenna", "rssi_not_finite", "rssi_out_of_range", "time_not_finite",
+                 "time_skew", "time_backwards", "late_read", "unknown_epc"}
+

@@ -43,6 +43,11 @@ class PoseBuffer:
         if cut > 0:
             del self._t[:cut], self._p[:cut]
 
+    @property
+    def latest_t(self) -> float:
+        """The stamp of the newest pose (-inf before the first)."""
+        return self._t[-1] if self._t else -math.inf
+
     def pose_at(self, t: float) -> tuple[float, float, float] | None:
         """The pose at time t (interpolated), or None when no pose lies within max_age_s of t."""
         if not self._t:

@@ -34,7 +34,8 @@ class WindowConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     rssi_min_dbm: float = -120.0  # dBm, reads below are rejected as "rssi_out_of_range"
     rssi_max_dbm: float = 0.0  # dBm, reads above are rejected (a passive tag's backscatter is weak)
     max_clock_skew_s: float = 2.0  # seconds, a read stamped farther than this from its message is rejected
-    close_delay_s: float = 0.3  # seconds: odometry this long past a window's end closes it (late reads)
+    close_delay_s: float = 1.0  # seconds: odometry this long past a window's end closes it; reads of a
+    #                             closed window that arrive later are rejected as "late_read"
     idle_flush_s: float = 2.0  # wall-clock seconds without any input after which open windows are closed
 
 

@@ -5,6 +5,8 @@ into windows of `window.window_s` seconds of perception time, and each closed wi
 grid, put in the fixed frame with the robot's pose at the window's last read, and mapped to a person by
 its EPC. A window closes when a reads message stamped at or after its end arrives, when odometry is
 stamped `close_delay_s` after its end (the reader is silent while no tag is in range), or on `flush`.
+Odometry and reads travel on separate streams: a closed window whose odometry has not arrived yet waits
+for it (until the reads' clock is `close_delay_s + odom_max_age_s` past it).
 
     worker = RfidWorker(config)
     worker.on_odometry(odom)
@@ -24,6 +26,8 @@ from components.rfid_locator.model import ReaderModel
 from components.rfid_locator.odometry import OdometryError, PoseBuffer
 from components.rfid_locator.settings import RfidLocatorConfig
 from mmr.messages import DetectedObjects, Header, ObjectMsg, Odometry, RfidRead, RfidReads
+
+MAX_UNKNOWN_EPCS = 10_000  # distinct unknown EPCs remembered for the report (a warehouse has many)
 
 
 def normalise_epc(epc: str) -> str:
@@ -59,6 +63,7 @@ class RfidWorker:
         self.unknown_epcs: dict[str, int] = {}  # EPC -> reads seen, for the status report
         self.errors: list[str] = []  # the latest rejection messages (a few), for logs
         self._windows: dict[str, _Window] = {}
+        self._waiting: list[tuple[str, _Window]] = []  # closed windows waiting for their odometry
         self._closed_until: dict[str, float] = {}
         self._last_t: dict[tuple[str, int], float] = {}
         self._last_stamp = -math.inf
@@ -79,16 +84,20 @@ class RfidWorker:
         except OdometryError as err:
             self._reject(err.reason, str(err))
             return []
-        return self._message(self._close_due(odom.header.stamp - self.config.window.close_delay_s))
+        out = self._retry_waiting(final=False)
+        out += self._close_due(odom.header.stamp - self.config.window.close_delay_s)
+        return self._message(out)
 
     def on_reads(self, msg: RfidReads) -> list[DetectedObjects]:
         """Takes one message of reads; returns the objects of the windows it closed (maybe none)."""
         self._count("messages", 1)
         stamp = msg.header.stamp
         if not math.isfinite(stamp):
+            self._count("messages_rejected", 1)
             self._reject("time_not_finite", f"reads message stamped {stamp}")
             return []
         if stamp < self._last_stamp:
+            self._count("messages_rejected", 1)
             self._reject("time_backwards", f"reads message at t={stamp} after t={self._last_stamp}")
             return []
         self._last_stamp = stamp
@@ -107,6 +116,9 @@ class RfidWorker:
                 window = self._windows[epc] = _Window(start=read.t)
             window.reads.append(read)
         out.extend(self._close_due(stamp))
+        if self._waiting:
+            patience = self.config.window.close_delay_s + self.config.output.odom_max_age_s
+            out.extend(self._retry_waiting(False, stamp - patience))
         return self._message(out)
 
     def flush(self) -> list[DetectedObjects]:
@@ -114,6 +126,7 @@ class RfidWorker:
         out: list[ObjectMsg] = []
         for epc in list(self._windows):
             out.extend(self._close(epc))
+        out += self._retry_waiting(final=True)
         return self._message(out)
 
     # --- status -----------------------------------------------------------------------------------
@@ -169,16 +182,22 @@ class RfidWorker:
             self._reject("time_skew", f"read of {epc} at t={read.t} in a message stamped {stamp}")
             return None
         key = (epc, read.antenna)
-        after = max(self._last_t.get(key, -math.inf), self._closed_until.get(epc, -math.inf))
-        if read.t < after:
+        last = self._last_t.get(key, -math.inf)
+        if read.t < last:
             self._reject("time_backwards", f"read of {epc} on antenna {read.antenna} at t={read.t} "
-                                           f"after t={after}")
+                                           f"after t={last}")
+            return None
+        closed = self._closed_until.get(epc, -math.inf)
+        if read.t < closed:
+            self._reject("late_read", f"read of {epc} at t={read.t} arrived after its window closed "
+                                      f"(until t={closed}); raise [window] close_delay_s?")
             return None
         if epc not in self.people:
-            if epc not in self.unknown_epcs:
-                self.unknown_epcs[epc] = 0
-                self._count("unknown_epcs", 1)  # distinct EPCs
-            self.unknown_epcs[epc] += 1
+            if epc in self.unknown_epcs:
+                self.unknown_epcs[epc] += 1
+            elif len(self.unknown_epcs) < MAX_UNKNOWN_EPCS:
+                self.unknown_epcs[epc] = 1
+                self._count("unknown_epcs", 1)  # distinct EPCs (the first MAX_UNKNOWN_EPCS)
             self._reject("unknown_epc", f"EPC {epc} is not in [people]")
             return None
         self._last_t[key] = read.t
@@ -193,16 +212,22 @@ class RfidWorker:
             self._reject("too_few_reads", f"{epc}: {len(window.reads)} read(s) in the window at "
                                           f"t={window.start}")
             return []
+        return self._emit(epc, window, final=False)
+
+    def _emit(self, epc: str, window: _Window, *, final: bool) -> list[ObjectMsg]:
+        """Locates a closed window; one whose odometry has not arrived yet waits for it (not `final`)."""
         t = max(r.t for r in window.reads)
         out = self.config.output
         pose = self.poses.pose_at(t)
-        if pose is None:
-            if out.require_odometry:
-                self._reject("no_odometry", f"{epc}: no odometry within {out.odom_max_age_s} s of t={t}")
+        if pose is None and out.require_odometry:
+            # odometry and reads travel separately: wait while odometry has not reached t yet
+            if not final and self.poses.latest_t < t and len(self._waiting) < 1000:
+                self._waiting.append((epc, window))
                 return []
-            pose = (0.0, 0.0, 0.0)
+            self._reject("no_odometry", f"{epc}: no odometry within {out.odom_max_age_s} s of t={t}")
+            return []
         est = self.locator.locate(summarise([(r.antenna, r.rssi_dbm) for r in window.reads]),
-                                  self.locator.attempts(self.config.window.window_s), pose)
+                                  self.locator.attempts(self.config.window.window_s), pose or (0.0, 0.0, 0.0))
         if est is None:
             return []
         if max(est.fx_err, est.fy_err) > out.max_pose_err_m:
@@ -216,6 +241,19 @@ class RfidWorker:
                           pose=(est.fx, est.fy, z, 0.0, 0.0, 0.0),
                           pose_err=(est.fx_err, est.fy_err, z_err, -1.0, -1.0, -1.0),
                           t=t, source=out.generator)]
+
+    def _retry_waiting(self, final: bool, give_up_before: float = -math.inf) -> list[ObjectMsg]:
+        """Windows that waited for odometry: located once it has passed their time; at `final`, or for
+        windows older than `give_up_before`, counted as "no_odometry" if it still has not."""
+        out: list[ObjectMsg] = []
+        waiting, self._waiting = self._waiting, []
+        for epc, window in waiting:
+            t = max(r.t for r in window.reads)
+            if final or t < give_up_before or self.poses.latest_t >= t:
+                out.extend(self._emit(epc, window, final=True))
+            else:
+                self._waiting.append((epc, window))
+        return out
 
     def _message(self, objects: list[ObjectMsg]) -> list[DetectedObjects]:
         if not objects:
