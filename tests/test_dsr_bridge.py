@@ -20,7 +20,7 @@ from mmr.config import ConfigError, load
 from mmr.dsr import ops as dsr_ops
 from mmr.dsr.participant import DsrSection, Participant
 from mmr.dsr.rt import RTTree
-from mmr.messages import FusedEvent, FusedEvents, FusedObjectMsg, Header, Odometry
+from mmr.messages import FusedEvent, FusedEvents, FusedObjectMsg, FusedSet, Header, Odometry
 from mmr.transport import Transport, TransportConfig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -132,6 +132,18 @@ def test_bridge_turns_events_and_odometry_into_the_graph(tmp_path: Path) -> None
             finally:
                 other.close()
             assert bridge.status().counters["nodes_created"] == 3
+            # the whole fused set reconciles the graph: chair_10 is gone from it, uid 20 was never announced
+            sets = tx.publisher("r1/mpi/objects")
+            stale = FusedSet(header=Header(stamp=3.0, frame_id="world"), iteration=3, objects=[])
+            sets.put(messages.encode(stale))  # older than the latest events (4): ignored
+            assert _wait(lambda: bridge.status().counters.get("sets_stale", 0) == 1)
+            assert "chair_10" in g
+            full = FusedSet(header=Header(stamp=6.0, frame_id="world"), iteration=6,
+                            objects=[_obj(7, x=3.0, c_type=0.4), _obj(20, "chair", x=-2.0)])
+            sets.put(messages.encode(full))
+            assert _wait(lambda: "chair_20" in g and "chair_10" not in g)
+            assert "person_7" in g and g.get_node("person_7").id == person.id
+            assert rt.pose("world", "chair_20")[0][0] == pytest.approx(-2.0)
 
 
 def _start_agent(config: Path) -> subprocess.Popen:

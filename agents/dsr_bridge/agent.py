@@ -6,6 +6,9 @@ map from the nodes' `obj_uid`. Then, on the component base's worker thread:
 
 - `<robot>/mpi/events` (FusedEvents): `created` makes a node (see `mapping.py`), `updated` changes its
   attributes and RT edge in place (an update for an unknown uid creates it), `removed` deletes it;
+- `<robot>/mpi/objects` (FusedSet, the whole set): the graph is reconciled with it (nodes of objects
+  the set lacks are deleted, missing ones created), so a restart or lost events heal; a set older than
+  the latest events is skipped;
 - `<robot>/odom` (Odometry): the robot node's RT edge from the root follows the pose;
 - every `[dsr] commit_period` seconds the store is committed with the last MPI iteration fully written as
   mark `mpi_iteration`; the Ack that follows on `dsr/<graph>/ack/<agent_id>` says so.
@@ -23,7 +26,7 @@ from mmr.component import Component, Rejected
 from mmr.config import ComponentConfig
 from mmr.dsr.graph import DsrError
 from mmr.dsr.participant import DsrSection, Participant
-from mmr.messages import FusedEvents, Odometry
+from mmr.messages import FusedEvents, FusedObjectMsg, FusedSet, Odometry
 
 DEFAULT_NODE_TYPES = ["person", "chair", "table", "sofa", "bed", "plant", "bottle", "cup", "tv", "laptop",
                       "door", "desk", "bench", "toilet", "refrigerator", "book", "clock", "backpack"]
@@ -34,6 +37,10 @@ class BridgeSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
 
     events: str = "mpi/events"
     """Key (after `<robot>/`) of the MPI's FusedEvents."""
+    objects: str = "mpi/objects"
+    """Key (after `<robot>/`) of the MPI's whole fused set (FusedSet), used to reconcile the graph with it:
+    nodes of objects the set no longer has are deleted, objects missing from the graph are created (after a
+    restart of the agent or of the MPI, or lost events). Empty: events only."""
     odom: str = "odom"
     """Key (after `<robot>/`) of the robot's Odometry; empty: no robot pose."""
     root_name: str = "world"
@@ -92,7 +99,7 @@ class DsrBridge(Component[BridgeConfig]):
             uid = node.get("obj_uid")
             if uid is not None:
                 self.uids[uid] = node.id
-        self.iteration = self.dsr.durable_marks.get("mpi_iteration", -1)
+        self.iteration = -1  # the MPI iteration of the latest events processed in this run
         self.viewer = None
         if self.config.viewer.enabled:
             from mmr.dsr.viewer import ViewerServer
@@ -101,20 +108,66 @@ class DsrBridge(Component[BridgeConfig]):
             self.log.info("viewer on http://%s:%d/", v.host, self.viewer.port)
         try:
             self.subscribe(self.key(cfg.events), FusedEvents, self.on_events, overflow="block")
+            if cfg.objects:
+                self.subscribe(self.key(cfg.objects), FusedSet, self.on_set)
             if cfg.odom:
                 self.subscribe(self.key(cfg.odom), Odometry, self.on_odom)
         except Exception:
             self.teardown()
             raise
 
-    def on_events(self, msg: FusedEvents, key: str) -> None:
+    def _write(self, uid: int, obj: FusedObjectMsg) -> bool:
+        """Creates or updates the node of object `uid`; True if it was created."""
         g = self.dsr.graph
         cfg = self.config.bridge
+        nid = self.uids.get(uid)
+        created = nid is None or nid not in g
+        if created:
+            ntype = node_type(obj.type, cfg.node_types, cfg.fallback_type)
+            name = f"{ntype}_{uid}"
+            if name in g:  # a stale node of that name (e.g. from before a restart): replace it
+                g.delete_node(name)
+            nid = g.insert_node(ntype, name, attributes(obj))
+            self.uids[uid] = nid
+        else:
+            g.update_node_attrs(nid, attributes(obj))  # type: ignore[arg-type]
+        translation, rotation = rt_of(obj)
+        g.insert_or_assign_rt(self.root_node, nid, translation, rotation)  # type: ignore[arg-type]
+        return created
+
+    def on_set(self, msg: FusedSet, key: str) -> None:
+        """Reconciles the graph with the MPI's whole set, unless the set is older than the latest events."""
+        if msg.iteration < self.iteration:
+            self.count("sets_stale")
+            return
+        g = self.dsr.graph
+        present = set()
+        for obj in msg.objects:
+            present.add(obj.uid)
+            if obj.uid in self.uids and self.uids[obj.uid] in g:
+                continue
+            try:
+                check(obj)
+            except InvalidObject as err:
+                self.reject(err.reason, f"{key}: {err.detail}")
+                continue
+            self._write(obj.uid, obj)
+            self.count("reconciled_created")
+        for uid in [u for u in self.uids if u not in present]:
+            nid = self.uids.pop(uid)
+            if nid in g:
+                g.delete_node(nid)
+                self.count("reconciled_removed")
+        self.count("sets")
+
+    def on_events(self, msg: FusedEvents, key: str) -> None:
+        g = self.dsr.graph
         bad: list[InvalidObject] = []
         for ev in msg.events:
             nid = self.uids.get(ev.uid)
             if ev.kind == "removed":
                 if nid is None or nid not in g:
+                    self.uids.pop(ev.uid, None)
                     self.reject("unknown uid", f"{key}: removed uid {ev.uid} has no node")
                     continue
                 g.delete_node(nid)
@@ -130,22 +183,10 @@ class DsrBridge(Component[BridgeConfig]):
             except InvalidObject as err:
                 bad.append(err)
                 continue
-            translation, rotation = rt_of(obj)
-            if nid is None or nid not in g:
-                ntype = node_type(obj.type, cfg.node_types, cfg.fallback_type)
-                name = f"{ntype}_{ev.uid}"
-                if name in g:  # a stale node of that name (e.g. from before a crash): replace it
-                    g.delete_node(name)
-                nid = g.insert_node(ntype, name, attributes(obj))
-                self.uids[ev.uid] = nid
-                self.count("nodes_created")
-            else:
-                g.update_node_attrs(nid, attributes(obj))
-                self.count("nodes_updated")
-            g.insert_or_assign_rt(self.root_node, nid, translation, rotation)
+            self.count("nodes_created" if self._write(ev.uid, obj) else "nodes_updated")
         self.count("events", len(msg.events))
-        self.iteration = max(self.iteration, msg.iteration)
-        self.dsr.mark("mpi_iteration", self.iteration)
+        self.iteration = msg.iteration
+        self.dsr.mark("mpi_iteration", msg.iteration)
         for err in bad:
             self.reject(err.reason, f"{key}: {err.detail}")
         if bad and len(bad) == len(msg.events):
