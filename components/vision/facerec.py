@@ -17,6 +17,7 @@ nearest person is farther than the threshold is `unknown` with score 0.
 from __future__ import annotations
 
 import warnings
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -122,7 +123,7 @@ class Gallery:
                     np.asarray(z["encodings"], float),
                     list(z["sources"]),
                 )
-        except (OSError, KeyError, ValueError) as err:
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as err:
             raise FaceError(f"face gallery {path} is not a gallery file: {err}") from err
         if enc.ndim != 2 or enc.shape[1] != 128 or enc.shape[0] != len(names):
             raise FaceError(f"face gallery {path}: encodings of shape {enc.shape} for {len(names)} names")
