@@ -20,7 +20,7 @@ import json
 import sys
 from pathlib import Path
 
-DEFAULT_CONFIG = Path("etc/rfid_locator.toml")
+DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "etc" / "rfid_locator.toml"  # the project's
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -30,7 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     cal = sub.add_parser("calibrate", help="fit p0, exponent, noise, shadowing to reads at known positions")
     cal.add_argument("csv", type=Path, help="reads: x_m,y_m,antenna,rssi_dbm[,epc][,t] (robot frame)")
     cal.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
-                     help="the locator's config: antennas and starting values (default %(default)s)")
+                     help="the locator's config: antennas, starting values (default etc/rfid_locator.toml)")
     cal.add_argument("--fit-beam-width", action="store_true", help="also fit one beam width for all antennas")
     cal.add_argument("--json", metavar="FILE", help="also write the report as JSON ('-' for stdout only)")
     cal.set_defaults(handler=calibrate)
