@@ -31,7 +31,8 @@ class ReferenceMPI:
         self.theta = theta
         self.match = match
         self.default_rates = (growth_position, growth_angle)
-        self.per_type = dict(growth_per_type or {})
+        self.per_type = {t: (g["position"], g.get("angle", TWO_PI)) if isinstance(g, dict) else tuple(g)
+                         for t, g in (growth_per_type or {}).items()}
         self.require_position = require_position
         self.merge_duplicates = merge_duplicates
         self.floor = [min_pose_err] * 3 + [min_angle_err] * 3

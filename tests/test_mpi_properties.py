@@ -58,6 +58,8 @@ integrator_settings = st.fixed_dictionaries({
     "require_position": st.booleans(),
     "theta": st.sampled_from([1.0, 2.0]),
     "max_distance": st.sampled_from([math.inf, 2.0]),
+    "growth_per_type": st.sampled_from([{}, {"chair": {"position": 0.1, "angle": 1.0}},
+                                        {"person": {"position": 4.0}, UNKNOWN: {"position": 0.5}}]),
 })
 
 
