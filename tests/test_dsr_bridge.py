@@ -144,6 +144,10 @@ def test_bridge_turns_events_and_odometry_into_the_graph(tmp_path: Path) -> None
             assert _wait(lambda: "chair_20" in g and "chair_10" not in g)
             assert "person_7" in g and g.get_node("person_7").id == person.id
             assert rt.pose("world", "chair_20")[0][0] == pytest.approx(-2.0)
+            # the removal event of chair_10 arriving after the set is no error
+            events.put(_events(7, FusedEvent(kind="removed", uid=10)))
+            assert _wait(lambda: bridge.status().counters.get("removed_by_set_first", 0) == 1)
+            assert bridge._rejected["unknown uid"] == 1
 
 
 def _start_agent(config: Path) -> subprocess.Popen:

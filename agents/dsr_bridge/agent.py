@@ -100,6 +100,7 @@ class DsrBridge(Component[BridgeConfig]):
             if uid is not None:
                 self.uids[uid] = node.id
         self.iteration = -1  # the MPI iteration of the latest events processed in this run
+        self._reconciled_away: set[int] = set()  # uids deleted because a set lacked them before their event
         self.viewer = None
         if self.config.viewer.enabled:
             from mmr.dsr.viewer import ViewerServer
@@ -158,6 +159,9 @@ class DsrBridge(Component[BridgeConfig]):
             if nid in g:
                 g.delete_node(nid)
                 self.count("reconciled_removed")
+                if len(self._reconciled_away) > 10_000:
+                    self._reconciled_away.clear()
+                self._reconciled_away.add(uid)
         self.count("sets")
 
     def on_events(self, msg: FusedEvents, key: str) -> None:
@@ -168,6 +172,10 @@ class DsrBridge(Component[BridgeConfig]):
             if ev.kind == "removed":
                 if nid is None or nid not in g:
                     self.uids.pop(ev.uid, None)
+                    if ev.uid in self._reconciled_away:  # a set without it came first: no error
+                        self._reconciled_away.discard(ev.uid)
+                        self.count("removed_by_set_first")
+                        continue
                     self.reject("unknown uid", f"{key}: removed uid {ev.uid} has no node")
                     continue
                 g.delete_node(nid)
