@@ -1,0 +1,253 @@
+"""The vision components as their own processes over real Zenoh: upstream detections + depth (the simulator's
+path), colour + depth frames through the detector (real TUM frame), face-ID results + depth; bad input
+rejected by reason and counted while good input still flows; clean stop on SIGINT."""
+
+from __future__ import annotations
+
+import math
+import signal
+import socket
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from components.vision.synthetic import pixel_box, render
+from mmr import messages
+from mmr.messages import (
+    Array,
+    CameraIntrinsics,
+    ComponentStatus,
+    DetectedObjects,
+    Detection2D,
+    Detections2D,
+    FaceId,
+    FaceIdResult,
+    Header,
+    Odometry,
+    RGBDFrame,
+)
+from mmr.transport import Transport, TransportConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT.parent / "shared" / "data" / "rgbd"
+MODEL = ROOT / "models" / "ssd_mobilenetv2_oidv4.onnx"
+K = CameraIntrinsics(fx=525.0, fy=525.0, cx=319.5, cy=239.5)
+CHAIR = ((1.8, -0.15, -0.5), (2.2, 0.35, 0.1))
+_PORTS = iter(range(17400, 17500))  # the vision tests' Zenoh ports
+
+
+@pytest.fixture
+def port() -> int:
+    for p in _PORTS:
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            try:
+                s.bind(("127.0.0.1", p))
+            except OSError:
+                continue
+        return p
+    raise RuntimeError("the vision tests' ports 17400-17499 are all used up")
+
+
+def wait_for(predicate: Callable[[], bool], timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.02)
+
+
+def write_config(tmp_path: Path, name: str, port: int, robot: str, **replace: str) -> Path:
+    text = (ROOT / "etc" / name).read_text()
+    text = text.replace(
+        'robot = "robot"', f'robot = "{robot}"\nheartbeat_period = 0.2\n\n[transport]\nport = {port}'
+    )
+    for old, new in replace.items():
+        assert old in text, old
+        text = text.replace(old, new)
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+class Listener:
+    def __init__(self, tr: Transport, objects_key: str, status_key: str) -> None:
+        self.lock = threading.Lock()
+        self.objects: list[DetectedObjects] = []
+        self.status: list[ComponentStatus] = []
+        tr.subscriber(objects_key, self._on_objects)
+        tr.subscriber(
+            status_key, lambda s: self.status.append(messages.decode(s.payload.to_bytes(), ComponentStatus))
+        )
+
+    def _on_objects(self, sample) -> None:
+        with self.lock:
+            self.objects.append(messages.decode(sample.payload.to_bytes(), DetectedObjects))
+
+    def running(self) -> bool:
+        return bool(self.status) and self.status[-1].state == "running"
+
+
+def test_detections_and_depth_give_objects_in_the_world(tmp_path: Path, port: int, spawn) -> None:
+    config = write_config(tmp_path, "vision.toml", port, "r5", **{"frames = true": "frames = false"})
+    with Transport(TransportConfig(port=port)) as tr:
+        seen = Listener(tr, "r5/objects/vision", "r5/status/vision")
+        proc = spawn("components.vision", config)
+        wait_for(seen.running, 30, f"the component to run:\n{proc.output()}")
+        odom = tr.publisher("r5/odom")
+        dets = tr.publisher("r5/sensors/rgbd/front/detections")
+        wait_for(lambda: odom.matching_status.matching and dets.matching_status.matching, 5, "matching")
+        for i in range(21):  # the robot stands at (1, 2) facing +y
+            odom.put(
+                messages.encode(
+                    Odometry(header=Header(stamp=i * 0.05, frame_id="world"), x=1.0, y=2.0, yaw=math.pi / 2)
+                )
+            )
+        depth = Array.from_numpy(render([CHAIR], wall=3.5, holes=0.1))
+        box = tuple(pixel_box(*CHAIR, margin=0.1))
+
+        def frame(stamp: float, **kw) -> bytes:
+            fields = {
+                "header": Header(stamp=stamp, frame_id="camera"),
+                "intrinsics": K,
+                "depth": depth,
+                "detections": [
+                    Detection2D(label="Chair", score=0.9, box=box),
+                    Detection2D(label="Dog", score=0.8, box=box),
+                ],
+                **kw,
+            }
+            return messages.encode(Detections2D(**fields))
+
+        dets.put(b"\x93\x01\x02")  # malformed
+        dets.put(frame(0.1, depth=None))  # no depth
+        dets.put(frame(0.2, intrinsics=CameraIntrinsics(fx=math.nan, fy=525.0, cx=319.5, cy=239.5)))
+        dets.put(frame(0.3, depth=Array(dtype="uint16", shape=(480, 640), data=b"\x00" * 100)))  # truncated
+        dets.put(frame(50.0))  # no odometry near t = 50
+        dets.put(frame(0.5))  # the good one
+        wait_for(lambda: seen.objects, 10, "objects")
+        wait_for(lambda: sum(seen.status[-1].rejected.values()) >= 5, 5, "the rejections counted")
+        st = seen.status[-1]
+        assert st.rejected == {
+            "malformed": 1,
+            "no_depth": 1,
+            "bad_intrinsics": 1,
+            "bad_depth": 1,
+            "no_odometry": 1,
+        }, st.rejected
+        assert st.counters["dropped_unmapped_class"] >= 1 and st.counters["objects"] == 1
+        (msg,) = seen.objects
+        (obj,) = msg.objects
+        assert (msg.header.stamp, msg.header.frame_id) == (0.5, "world")
+        assert (obj.id, obj.c_id, obj.type, obj.source) == ("unknown", 0.0, "chair", "vision")
+        assert obj.c_type == pytest.approx(0.9) and obj.t == 0.5
+        # camera frame: front face at x = 1.8, centre y = 0.1, z = -0.2; mount (0.1, 0, 1.0); robot (1, 2, +y)
+        assert obj.pose[0] == pytest.approx(1.0 - 0.1, abs=0.03)
+        assert obj.pose[1] == pytest.approx(2.0 + 0.1 + 1.8, abs=0.05)
+        assert obj.pose[2] == pytest.approx(1.0 - 0.2, abs=0.03)
+        assert obj.pose_err[0] == pytest.approx(
+            0.25 + 0.005 + 0.0015 * 1.8**2, abs=0.03
+        )  # half the 0.5 m width
+        assert obj.pose_err[3:] == (-1.0, -1.0, -1.0)
+        proc.proc.send_signal(signal.SIGINT)
+        assert proc.proc.wait(15) == 0, proc.output()
+
+
+@pytest.mark.skipif(not (DATA.is_dir() and MODEL.is_file()), reason="needs ../shared/data/rgbd and the model")
+def test_colour_and_depth_frames_run_the_detector(tmp_path: Path, port: int, spawn) -> None:
+    from components.vision import _vision
+
+    config = write_config(
+        tmp_path,
+        "vision.toml",
+        port,
+        "r5f",
+        **{"detections = true": "detections = false", "require_odometry = true": "require_odometry = false"},
+    )
+    with Transport(TransportConfig(port=port)) as tr:
+        seen = Listener(tr, "r5f/objects/vision", "r5f/status/vision")
+        proc = spawn("components.vision", config)
+        wait_for(seen.running, 30, f"the component to run:\n{proc.output()}")
+        pub = tr.publisher("r5f/sensors/rgbd/front")
+        wait_for(lambda: pub.matching_status.matching, 5, "matching")
+        rgb = _vision.read_image(str(DATA / "tum_rgbd_desk_chairs" / "TUM_color.png"))
+        depth = _vision.read_depth(str(DATA / "tum_rgbd_desk_chairs" / "TUM_depth.png"))
+        header = Header(stamp=3.0, frame_id="camera")
+        small = np.ascontiguousarray(rgb[:240, :320])
+        pub.put(
+            messages.encode(
+                RGBDFrame(
+                    header=header,
+                    intrinsics=K,
+                    depth=Array.from_numpy(depth),
+                    depth_scale=5000.0,
+                    color=Array.from_numpy(small),
+                )
+            )
+        )  # size mismatch
+        pub.put(
+            messages.encode(
+                RGBDFrame(
+                    header=header,
+                    intrinsics=K,
+                    depth=Array.from_numpy(depth),
+                    depth_scale=5000.0,
+                    color=Array.from_numpy(rgb),
+                )
+            )
+        )
+        wait_for(lambda: seen.objects, 15, "objects")
+        types = sorted(o.type for o in seen.objects[0].objects)
+        assert types == ["chair", "chair", "table"]
+        wait_for(lambda: seen.status[-1].rejected.get("size_mismatch") == 1, 5, "the size mismatch counted")
+        proc.proc.send_signal(signal.SIGINT)
+        assert proc.proc.wait(15) == 0, proc.output()
+
+
+def test_face_id_results_give_identified_persons(tmp_path: Path, port: int, spawn) -> None:
+    config = write_config(
+        tmp_path, "faces.toml", port, "r5p", **{"require_odometry = true": "require_odometry = false"}
+    )
+    face = ((1.2, 0.02, -0.08), (1.3, 0.18, 0.08))  # camera frame: 1.2 m ahead, 0.1 m left, level
+    u0, u1 = 319.5 - 0.18 * 525 / 1.2, 319.5 - 0.02 * 525 / 1.2
+    v0, v1 = 239.5 - 0.08 * 525 / 1.2, 239.5 + 0.08 * 525 / 1.2
+    depth = Array.from_numpy(render([face], wall=3.0))
+    with Transport(TransportConfig(port=port)) as tr:
+        seen = Listener(tr, "r5p/objects/faces", "r5p/status/faces")
+        proc = spawn("components.vision.faces", config)
+        wait_for(seen.running, 30, f"the component to run:\n{proc.output()}")
+        pub = tr.publisher("r5p/sensors/faceid/front")
+        wait_for(lambda: pub.matching_status.matching, 5, "matching")
+        header = Header(stamp=7.0, frame_id="face_camera")
+        ale_face = FaceId(box=(u0, v0, u1, v1), identity="Ale", score=0.89)
+        pub.put(messages.encode(FaceIdResult(header=header, faces=[ale_face])))  # no intrinsics
+        pub.put(messages.encode(FaceIdResult(header=header, intrinsics=K, faces=[ale_face])))  # no depth
+        pub.put(
+            messages.encode(
+                FaceIdResult(
+                    header=header,
+                    intrinsics=K,
+                    depth=depth,
+                    faces=[
+                        FaceId(box=(u0, v0, u1, v1), identity="Ale", score=0.89),
+                        FaceId(box=(u0, v0, u1, v1), identity="unknown", score=0.7),
+                    ],
+                )
+            )
+        )
+        wait_for(lambda: seen.objects, 10, "persons")
+        ale, stranger = seen.objects[0].objects
+        assert (ale.id, ale.type, ale.source) == ("Ale", "person", "faces")
+        assert ale.c_id == pytest.approx(0.89) and ale.c_type == pytest.approx(0.89)
+        assert (stranger.id, stranger.c_id) == ("unknown", 0.0) and stranger.c_type == pytest.approx(0.7)
+        # the face camera: (0.1, 0, 1.1) on the robot, pitched up by 0.35 rad; robot frame = fixed frame
+        p = -0.35
+        assert ale.pose[0] == pytest.approx(0.1 + math.cos(p) * 1.2, abs=0.03)
+        assert ale.pose[1] == pytest.approx(0.1, abs=0.03)
+        assert ale.pose[2] == pytest.approx(1.1 - math.sin(p) * 1.2, abs=0.03)
+        wait_for(lambda: seen.status[-1].rejected == {"no_intrinsics": 1, "no_depth": 1}, 5, "the rejections")
+        proc.proc.send_signal(signal.SIGINT)
+        assert proc.proc.wait(15) == 0, proc.output()
