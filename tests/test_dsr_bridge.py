@@ -3,6 +3,7 @@ a kill -9 loses no acknowledged change, and a restart restores the graph from SQ
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -10,6 +11,7 @@ import subprocess
 import sys
 import threading
 import time
+import urllib.request
 from pathlib import Path
 
 import pytest
@@ -78,7 +80,9 @@ def test_config_typo_is_named(tmp_path: Path) -> None:
 
 
 def test_bridge_turns_events_and_odometry_into_the_graph(tmp_path: Path) -> None:
-    config = load(_config(tmp_path, 17511), BridgeConfig)
+    path = _config(tmp_path, 17511)
+    path.write_text(path.read_text() + "[viewer]\nenabled = true\nport = 0\n")
+    config = load(path, BridgeConfig)
     with Transport(TransportConfig(port=17511)) as tx:
         bridge = DsrBridge(config)
         with bridge:
@@ -132,6 +136,11 @@ def test_bridge_turns_events_and_odometry_into_the_graph(tmp_path: Path) -> None
             finally:
                 other.close()
             assert bridge.status().counters["nodes_created"] == 3
+            # the agent serves the viewer's JSON view of its graph
+            with urllib.request.urlopen(f"{bridge.viewer.url}api/graph", timeout=5) as r:
+                view = json.loads(r.read())
+            assert {o["name"] for o in view["objects"]} == {"person_7", "chair_10"}
+            assert view["robot"]["x"] == pytest.approx(0.5)
             # the whole fused set reconciles the graph: chair_10 is gone from it, uid 20 was never announced
             sets = tx.publisher("r1/mpi/objects")
             stale = FusedSet(header=Header(stamp=3.0, frame_id="world"), iteration=3, objects=[])

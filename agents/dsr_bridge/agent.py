@@ -19,6 +19,8 @@ With `[viewer] enabled`, the agent also serves the read-only web viewer on `host
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import msgspec
 
 from agents.dsr_bridge.mapping import InvalidObject, attributes, check, node_type, rt_of
@@ -63,8 +65,8 @@ class ViewerSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     enabled: bool = False
     host: str = "127.0.0.1"
     """Address to bind; keep the loopback unless the robot's network is trusted."""
-    port: int = 8770
-    """TCP port of the viewer."""
+    port: Annotated[int, msgspec.Meta(ge=0, le=65535)] = 8770
+    """TCP port of the viewer (0: any free port, logged at start)."""
     refresh_period: float = 0.2
     """Seconds between live updates pushed to the browser."""
 
