@@ -14,6 +14,8 @@ function el(tag, attrs, parent) {
 function color(type) { return COLORS[type] || "#c80"; }
 function showDetails(obj) { document.getElementById("details").textContent = JSON.stringify(obj, null, 2); }
 
+const MAX_GRAPH_NODES = 300;  // beyond this the graph view shows the first levels only
+
 function drawGraph(view) {
   const svg = document.getElementById("graph-view");
   svg.replaceChildren();
@@ -35,8 +37,14 @@ function drawGraph(view) {
   }
   const maxLevel = Math.max(0, ...level.values());
   for (const n of view.nodes) if (!level.has(n.id)) level.set(n.id, maxLevel + 1);
+  let nodes = view.nodes;
+  if (nodes.length > MAX_GRAPH_NODES) {
+    nodes = [...nodes].sort((a, b) => level.get(a.id) - level.get(b.id)).slice(0, MAX_GRAPH_NODES);
+    el("text", { x: 8, y: h - 8, class: "note" }, svg).textContent =
+      `showing ${MAX_GRAPH_NODES} of ${view.nodes.length} nodes (the top levels)`;
+  }
   const rows = new Map();
-  for (const n of view.nodes) {
+  for (const n of nodes) {
     const l = level.get(n.id);
     if (!rows.has(l)) rows.set(l, []);
     rows.get(l).push(n.id);
@@ -56,7 +64,7 @@ function drawGraph(view) {
     el("text", { x: (a[0] + b[0]) / 2 + 3, y: (a[1] + b[1]) / 2 }, g).textContent = e.type;
     g.addEventListener("click", () => showDetails(e));
   }
-  for (const n of view.nodes) {
+  for (const n of nodes) {
     const [x, y] = pos.get(n.id);
     const g = el("g", { class: "node", "data-id": n.id, "data-name": n.name, "data-type": n.type }, gNodes);
     el("circle", { cx: x, cy: y, r: 8, fill: color(n.type) }, g);
