@@ -195,3 +195,49 @@ def test_three_processes_converge_over_zenoh() -> None:
             p.wait(10)
         me.close()
         session.close()
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31))
+def test_any_order_and_duplication_of_ops_gives_the_same_replica(seed: int) -> None:
+    """The registers' merge is commutative and idempotent: ops from two writers (edges deleted and
+    inserted again, attributes removed, nodes deleted), shuffled and duplicated, give one state."""
+    rng = random.Random(seed)
+    a, b = Graph(1, "w"), Graph(2, "w")
+    root = a.insert_node("root", "world")
+    b.apply(a.take_outbox())
+    log = list(b.all_ops())
+    for _ in range(60):
+        g, other = (a, b) if rng.random() < 0.5 else (b, a)
+        people = [n.id for n in g.nodes("person")]
+        r = rng.random()
+        if r < 0.25 or not people:
+            nid = g.insert_node("person", None, {"s": rng.random()})
+            g.insert_or_assign_rt(root, nid, [rng.random(), 0, 0], [0, 0, 0])
+        elif r < 0.35:
+            g.delete_node(rng.choice(people))
+        elif r < 0.5:
+            x = rng.choice(people)
+            if g.get_edge(x, root, "near") is None:
+                g.insert_or_assign_edge(x, root, "near", {"d": rng.random()})
+            else:
+                g.delete_edge(x, root, "near")
+        elif r < 0.6:
+            x = rng.choice(people)
+            if "s" in g.get_node(x).attrs:
+                g.remove_node_attr(x, "s")
+        else:
+            g.update_node_attrs(rng.choice(people), {"s": rng.random()})
+        ops = g.take_outbox()
+        log += ops
+        if rng.random() < 0.7:  # the other writer sees it now, or only later
+            other.apply(ops)
+    in_order = Graph(10, "w")
+    in_order.apply(log)
+    shuffled = log + rng.sample(log, len(log) // 3)
+    rng.shuffle(shuffled)
+    mixed = Graph(11, "w")
+    for i in range(0, len(shuffled), 7):
+        mixed.apply(shuffled[i:i + 7])
+    assert _state(mixed) == _state(in_order)
+    assert mixed.digest() == in_order.digest() and mixed.pending == in_order.pending == 0

@@ -305,9 +305,11 @@ class Graph:
                     self._pending.pop(("na", nid, name), None)
                     self._note_attr(nid, name)
             for k in self._adj.get(nid, ()):
+                if k[0] not in self._nodes or k[1] not in self._nodes:
+                    continue  # still waiting for its other end
                 self._pending.pop(("e", *k), None)
                 e = self._edges.get(k)
-                if e is not None and e[2] and k[0] in self._nodes and k[1] in self._nodes:
+                if e is not None and e[2]:
                     if k[2] == RT:
                         self.rt_version += 1
                     self._events.append((self.edge_updated, k))
@@ -587,7 +589,7 @@ class Graph:
         with self.lock:
             p, c = self._resolve(parent, "RT edge from"), self._resolve(child, "RT edge to")
             for k in list(self._adj.get(c, ())):
-                if k[1] == c and k[2] == RT and k[0] != p and self._edges[k][2]:
+                if k[1] == c and k[2] == RT and k[0] != p and self._visible_edge(k):
                     self.delete_edge(k[0], c, RT)  # a node has one RT parent
             level = self.get_node(p).get("level", 0) + 1
             self.insert_or_assign_edge(p, c, RT, {"rt_translation": list(translation_mm),
