@@ -251,3 +251,56 @@ def test_face_id_results_give_identified_persons(tmp_path: Path, port: int, spaw
         wait_for(lambda: seen.status[-1].rejected == {"no_intrinsics": 1, "no_depth": 1}, 5, "the rejections")
         proc.proc.send_signal(signal.SIGINT)
         assert proc.proc.wait(15) == 0, proc.output()
+
+
+FACES = DATA / "faces_obama_biden"
+
+
+@pytest.mark.skipif(not FACES.is_dir(), reason=f"face photos not found at {FACES}")
+def test_recogniser_identifies_faces_in_colour_frames(tmp_path: Path, port: int, spawn) -> None:
+    import shutil
+
+    import dlib
+
+    from components.vision.facerec import enroll
+
+    (tmp_path / "photos" / "obama").mkdir(parents=True)
+    shutil.copy(FACES / "obama.jpg", tmp_path / "photos" / "obama")
+    gallery = tmp_path / "gallery.npz"
+    enroll(tmp_path / "photos").save(gallery)
+    config = write_config(
+        tmp_path,
+        "faces.toml",
+        port,
+        "r5d",
+        **{
+            "require_odometry = true": "require_odometry = false",
+            "enabled = false": "enabled = true",
+            'gallery = "models/faces_gallery.npz"': f'gallery = "{gallery}"',
+        },
+    )
+    rgb = np.ascontiguousarray(dlib.load_rgb_image(str(FACES / "obama_small.jpg")))
+    depth = np.full(rgb.shape[:2], 1500, np.uint16)  # a flat scene 1.5 m away
+    k = CameraIntrinsics(fx=300.0, fy=300.0, cx=rgb.shape[1] / 2, cy=rgb.shape[0] / 2)
+    with Transport(TransportConfig(port=port)) as tr:
+        seen = Listener(tr, "r5d/objects/faces", "r5d/status/faces")
+        proc = spawn("components.vision.faces", config)
+        wait_for(seen.running, 40, f"the component to run:\n{proc.output()}")
+        pub = tr.publisher("r5d/sensors/rgbd/front")
+        wait_for(lambda: pub.matching_status.matching, 5, "matching")
+        pub.put(
+            messages.encode(
+                RGBDFrame(
+                    header=Header(stamp=2.0, frame_id="camera"),
+                    intrinsics=k,
+                    depth=Array.from_numpy(depth),
+                    color=Array.from_numpy(rgb),
+                )
+            )
+        )
+        wait_for(lambda: seen.objects, 15, "the recognised face")
+        (obama,) = seen.objects[0].objects
+        assert (obama.id, obama.type) == ("obama", "person") and obama.c_id > 0.8
+        assert obama.pose[0] == pytest.approx(0.1 + 1.5, abs=0.03)  # the recogniser camera's mount: x = 0.1
+        proc.proc.send_signal(signal.SIGINT)
+        assert proc.proc.wait(15) == 0, proc.output()
