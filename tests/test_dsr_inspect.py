@@ -112,3 +112,25 @@ def test_inspect_a_running_graph(tmp_path: Path) -> None:
     finally:
         holder.close()
         session.close()
+
+
+def test_inspect_serve_a_file(tmp_path: Path) -> None:
+    import urllib.request
+
+    path = _file(tmp_path)
+    proc = subprocess.Popen([sys.executable, "-m", "mmr", "inspect", "--file", str(path), "serve",
+                             "--http-port", "0", "--duration", "20"], cwd=ROOT, stdout=subprocess.PIPE,
+                            text=True)
+    try:
+        line = proc.stdout.readline()  # type: ignore[union-attr]
+        assert line.startswith("viewer on http://127.0.0.1:"), line
+        url = line.split()[2]
+        with urllib.request.urlopen(url + "api/graph", timeout=5) as r:
+            view = json.loads(r.read())
+        assert [o["name"] for o in view["objects"]] == ["chair_2"]
+        assert view["objects"][0]["x"] == 1.0 and view["objects"][0]["y"] == 2.0
+        with urllib.request.urlopen(url, timeout=5) as r:
+            assert b"viewer.js" in r.read()
+    finally:
+        proc.terminate()
+        proc.wait(10)
