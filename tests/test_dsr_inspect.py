@@ -134,3 +134,8 @@ def test_inspect_serve_a_file(tmp_path: Path) -> None:
     finally:
         proc.terminate()
         proc.wait(10)
+
+
+def test_inspect_without_a_running_graph_says_so(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["inspect", "--port", "17545", "--join-timeout", "0.3", "nodes"]) == 1
+    assert "no participant of graph 'world' (port 17545) answered" in capsys.readouterr().err

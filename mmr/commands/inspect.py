@@ -75,6 +75,8 @@ class _Source:
 
         self.participant = None
         self.transport = None
+        self.joined = True
+        self.where = ""
         self.file = args.file
         if args.file:
             self.graph = dsrjson.read(args.file, agent_id=args.agent_id or 0)
@@ -98,9 +100,11 @@ class _Source:
         self.participant = Participant(self.transport.session, DsrSection(
             graph=graph_name, agent_id=agent_id, join_timeout=args.join_timeout))
         self.graph = self.participant.graph
-        if not self.participant.joined:
-            print(f"warning: no participant of graph {graph_name!r} answered within {args.join_timeout:g} s",
-                  file=sys.stderr)
+        self.joined = bool(self.participant.joined)
+        self.where = f"graph {graph_name!r} ({', '.join(tconf.connect) or f'port {tconf.port}'})"
+        if not self.joined and args.action in ("watch", "serve"):
+            print(f"warning: no participant of {self.where} answered within {args.join_timeout:g} s; "
+                  "waiting for it", file=sys.stderr)
 
     def close(self) -> None:
         if self.participant is not None:
@@ -245,6 +249,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     g = source.graph
+    if source.participant is not None and not source.joined and args.action not in ("watch", "serve"):
+        print(f"error: no participant of {source.where} answered within {args.join_timeout:g} s "
+              "(is the graph-store agent running? --port/--connect/--graph)", file=sys.stderr)
+        source.close()
+        return 1
     try:
         if args.action == "tree":
             return _tree(g, args.json)
