@@ -7,7 +7,8 @@ can be replayed), and not delivering across a `partition()` until `heal()`.
 `ZenohTransport` maps the channels onto key expressions under `dsr/<graph>/`:
 `delta/<agent>` (DeltaBatch), `digest/<agent>`, `ack/<agent>`, and the queryable `snapshot/<agent>` that
 answers a joining participant with the whole replica. Puts use BLOCK congestion control. Received payloads
-are handed to a worker thread, so Zenoh's callback thread only enqueues.
+are handed to a worker thread, so Zenoh's callback thread only enqueues (and waits when `queue_size`
+messages are queued: back-pressure, not loss).
 """
 
 from __future__ import annotations
@@ -114,7 +115,8 @@ def zenoh_config(listen: list[str], connect: list[str]) -> Any:
 class ZenohTransport:
     """Replication channels of graph `graph` for agent `agent_id` over an open Zenoh session."""
 
-    def __init__(self, session: Any, graph: str, agent_id: int, prefix: str = "dsr") -> None:
+    def __init__(self, session: Any, graph: str, agent_id: int, prefix: str = "dsr",
+                 queue_size: int = 10_000) -> None:
         import zenoh
 
         self._zenoh = zenoh
@@ -125,7 +127,9 @@ class ZenohTransport:
         self.provider: Callable[[], bytes] | None = None
         self.received = 0
         self.processed = 0
-        self._queue: queue.SimpleQueue[tuple[str, bytes] | None] = queue.SimpleQueue()
+        # bounded: when the worker falls behind, Zenoh's thread waits, which pushes back to the BLOCK
+        # publishers instead of growing without limit (nothing is dropped)
+        self._queue: queue.Queue[tuple[str, bytes] | None] = queue.Queue(maxsize=queue_size)
         self._pubs = {ch: session.declare_publisher(f"{self.base}/{ch}/{agent_id}",
                                                     congestion_control=zenoh.CongestionControl.BLOCK,
                                                     reliability=zenoh.Reliability.RELIABLE)
@@ -202,5 +206,8 @@ class ZenohTransport:
         self._queryable.undeclare()
         for p in self._pubs.values():
             p.undeclare()
-        self._queue.put(None)
+        try:
+            self._queue.put(None, timeout=5.0)
+        except queue.Full:
+            log.warning("dsr: %d received messages left unapplied at close", self._queue.qsize())
         self._worker.join(timeout=2.0)
