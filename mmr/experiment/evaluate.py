@@ -271,7 +271,8 @@ def _mot(run: RunData, gt: GroundTruthTracks, tracked: Mapping[str, str], gate: 
                     if i == gi:
                         chair_uids[row].add(o.uid)
     mh = mm.metrics.create()
-    summary = mh.compute(acc, metrics=["mota", "motp", "idf1", "num_switches"], name="fused")
+    summary = mh.compute(acc, metrics=["mota", "motp", "idf1", "num_switches", "num_false_positives",
+                                       "num_misses", "num_objects"], name="fused")
     row = summary.loc["fused"]
 
     def num(v: float) -> float:
@@ -281,6 +282,7 @@ def _mot(run: RunData, gt: GroundTruthTracks, tracked: Mapping[str, str], gate: 
            "num_switches": int(row["num_switches"])}
     extra: dict[str, object] = {
         "mot_frames": len(frames),
+        "mot_counts": {k: int(row[k]) for k in ("num_objects", "num_misses", "num_false_positives")},
         "at_most_one_person": round(person_ok / person_frames, 4) if person_frames else None,
         "object_uids": {row: sorted(u) for row, u in chair_uids.items()},
     }

@@ -186,6 +186,14 @@ def run_experiment(opts: ExperimentOptions, *, progress: Callable[[float, float]
     finally:
         launcher.stop()
     records = recorder.snapshot()
+    ev = evaluate_records(records, opts.scenario, duration, gate=opts.gate, mot_period=opts.mot_period)
+    return ExperimentResult(evaluation=ev, records=records, launched=[e.name for e in entries],
+                            missing=missing, events=events, duration=duration, logs=logs)
+
+
+def evaluate_records(records: list[Record], scenario: str, duration: float, *, gate: float = 1.0,
+                     mot_period: float = 0.1) -> Evaluation:
+    """Scores recorded streams (a live run's, or an MCAP file's) against the scenario's evaluated objects."""
     run = RunData()
     for r in records:
         if "/status/" in r.key or "/sensors/" in r.key or r.key.endswith("/odom"):
@@ -194,11 +202,8 @@ def run_experiment(opts: ExperimentOptions, *, progress: Callable[[float, float]
             run.add(r.key, m.decode_any(r.payload))
         except m.MessageError:
             continue
-    tracked = tracked_objects(opts.scenario)
-    ev = evaluate(run, tracked, COLUMNS, duration=duration, gate=opts.gate, mot_period=opts.mot_period,
-                  column_order=PAPER_COLUMNS)
-    return ExperimentResult(evaluation=ev, records=records, launched=[e.name for e in entries],
-                            missing=missing, events=events, duration=duration, logs=logs)
+    return evaluate(run, tracked_objects(scenario), COLUMNS, duration=duration, gate=gate,
+                    mot_period=mot_period, column_order=PAPER_COLUMNS)
 
 
 def tracked_objects(scenario: str) -> dict[str, str]:

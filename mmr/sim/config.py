@@ -61,10 +61,10 @@ class DetectorConfig(_C):
         default_factory=lambda: {"person": 0.99, "chair": 0.94, "table": 0.9})
     score_std: float = 0.02
     jitter: float = 0.04  # standard deviation of each box edge, as a fraction of the box's size
-    p_confuse: float = 0.02  # probability that a detection carries the wrong label
+    p_confuse: float = 0.01  # probability that a detection carries the wrong label
     confuse_with: dict[str, str] = msgspec.field(
         default_factory=lambda: {"person": "Chair", "chair": "Table", "table": "Chair"})
-    false_positives: float = 0.03  # spurious detections per frame (a random box and label)
+    false_positives: float = 0.01  # spurious detections per frame (a random box and label)
     false_score: float = 0.55  # their score
 
 
