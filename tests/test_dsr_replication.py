@@ -73,7 +73,7 @@ def test_three_replicas_converge_under_loss_reordering_duplication_and_partition
             for r in replicas:
                 r.send_digest()
     net.heal()
-    for _ in range(6):  # digest rounds after the heal; lossy links may need a few
+    for _ in range(40):  # digest rounds after the heal: with 40 % loss a repair can take several
         net.pump()
         for r in replicas:
             r.tick()

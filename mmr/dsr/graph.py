@@ -32,7 +32,7 @@ from typing import Any, NamedTuple
 
 from mmr.dsr.ids import Clock, IdGenerator, check_agent_id
 from mmr.dsr.ops import EdgeAttrOp, EdgeOp, NodeAttrOp, NodeOp, Op
-from mmr.dsr.types import AttrTypeError, check_attr, infer
+from mmr.dsr.types import _CHECKS, _WHAT, KNOWN_ATTRS, AttrTypeError, check_attr, infer
 
 N_BUCKETS = 256
 RT = "RT"
@@ -358,15 +358,25 @@ class Graph:
         nid = op.id
         if nid in self._dead:
             return None
+        name, code = op.name, op.code
         if op.present:
+            check = _CHECKS.get(code) if type(code) is int else None
+            allowed = KNOWN_ATTRS.get(name) if type(name) is str else None
             try:
-                value = check_attr(op.name, op.code, op.value)
+                if check is None or not name or type(name) is not str or (
+                        allowed is not None and code not in allowed):
+                    value = check_attr(name, code, op.value)  # the slow path, which names the fault
+                else:
+                    value = check(op.value, _WHAT[code])
             except AttrTypeError as err:
-                return f"bad attribute: node {nid}: {err}"
+                msg = str(err)
+                if not msg.startswith("attribute "):
+                    msg = f"attribute {name!r}: {msg}"
+                return f"bad attribute: node {nid}: {msg}"
             if value is not op.value:
-                op = NodeAttrOp(nid, op.name, op.t, op.a, op.code, value, True)
-        elif not isinstance(op.name, str) or not op.name:
-            return f"bad attribute: node {nid}: attribute name {op.name!r} is not a non-empty string"
+                op = NodeAttrOp(nid, name, op.t, op.a, code, value, True)
+        elif not isinstance(name, str) or not name:
+            return f"bad attribute: node {nid}: attribute name {name!r} is not a non-empty string"
         attrs = self._nattrs.get(nid)
         if attrs is None:
             attrs = self._nattrs[nid] = {}
@@ -382,11 +392,15 @@ class Graph:
             obs(key, op)
         self.version += 1
         if nid in self._nodes:
-            if op.name in ("parent", "level"):
+            if name == "parent" or name == "level":
                 self.rt_version += 1
-            self._note_attr(nid, op.name)
+            names = self._attr_events.get(nid)  # _note_attr, inlined
+            if names is None:
+                names = self._attr_events[nid] = []
+                self._events.append((self.node_attrs_updated, (nid, names)))
+            names.append(name)
         else:
-            self._pending[("na", nid, op.name)] = (now, op)
+            self._pending[key] = (now, op)
         return None
 
     def _apply_edge(self, op: EdgeOp, now: float) -> str | None:
