@@ -305,22 +305,26 @@ def check_identical(stream: list, settings: dict[str, Any]) -> int:
     return len(stream)
 
 
-def _throughput(make: Any, stream: list, repeat: int = 3) -> tuple[float, float]:
-    """Inputs/s, the best of `repeat` runs on fresh instances (the machine is shared and noisy), and the
-    mean number of live objects."""
+def _throughput(make: Any, stream: list, repeat: int = 3) -> tuple[float, float, float]:
+    """Inputs per CPU-second (process time: the machine is shared by several busy processes, and wall
+    time would measure their load), the best of `repeat` runs on fresh instances; the wall-clock rate of
+    that run; and the mean number of live objects."""
     import time
 
-    best = 0.0
+    best = (0.0, 0.0)
     live = 0
     for _ in range(repeat):
         mpi = make()
         process = mpi.process
-        t0 = time.perf_counter()
         live = 0
+        c0 = time.process_time()
+        w0 = time.perf_counter()
         for obj in stream:
             live += len(process(obj))
-        best = max(best, len(stream) / (time.perf_counter() - t0))
-    return best, live / len(stream)
+        cpu = time.process_time() - c0
+        wall = time.perf_counter() - w0
+        best = max(best, (len(stream) / max(cpu, 1e-9), len(stream) / wall))
+    return best[0], best[1], live / len(stream)
 
 
 def _latencies(make: Any, stream: list) -> tuple[float, float]:
@@ -353,22 +357,23 @@ def main() -> None:
             DetectedObject(o.id, o.c_id, o.type, o.c_type, o.pose, o.pose_err, o.t, o.source)
         build_us = min(build_us, (time.perf_counter() - t0) / len(sample) * 1e6)
     print(f"building (validating) one DetectedObject: {build_us:.2f} us (not included below)")
-    print("inputs/s: best of 3 runs; latency: one run, the first 10 % skipped as warm-up")
-    print(f"{'config':9} {'live':>5} {'inputs/s':>10} {'p50 us':>7} {'p99 us':>7} {'reference/s':>12} "
-          f"{'ratio':>7}  oracle")
+    print("inputs/s: per CPU-second, best of 3 runs (wall: the same run by the clock, on a shared machine); "
+          "latency: one run, the first 10 % skipped as warm-up")
+    print(f"{'config':9} {'live':>5} {'inputs/s':>10} {'(wall)':>8} {'p50 us':>7} {'p99 us':>7} "
+          f"{'reference/s':>12} {'ratio':>7}  oracle")
     results = {}
     for name, settings in (("literal", {}), ("remedies", remedies)):
         for n in SIZES:
             n_inputs = max(20000, 20 * n)
             stream = make_stream(n, n_inputs)
             gc.collect()
-            rate, live = _throughput(lambda s=settings: Integrator(**s), stream)
+            rate, wall, live = _throughput(lambda s=settings: Integrator(**s), stream)
             p50, p99 = _latencies(lambda s=settings: Integrator(**s), stream)
             n_ref = min(n_inputs, max(1500, 600_000 // n))
-            ref_rate, _ = _throughput(lambda s=settings: ReferenceMPI(**s), stream[:n_ref])
+            ref_rate, _, _ = _throughput(lambda s=settings: ReferenceMPI(**s), stream[:n_ref])
             checked = check_identical(stream[:n_ref], settings)
             results[(name, n)] = (rate, p50, p99)
-            print(f"{name:9} {live:5.0f} {rate:10.0f} {p50:7.1f} {p99:7.1f} {ref_rate:12.0f} "
+            print(f"{name:9} {live:5.0f} {rate:10.0f} {wall:8.0f} {p50:7.1f} {p99:7.1f} {ref_rate:12.0f} "
                   f"{rate / ref_rate:6.1f}x  identical on {checked} inputs", flush=True)
     r50, _, p99_50 = results[("literal", 50)]
     r1000 = results[("literal", 1000)][0]
