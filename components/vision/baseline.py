@@ -102,7 +102,9 @@ def extract_box_numpy(
             a = (slice(max(0, -dr), rows - max(0, dr)), slice(max(0, -dc), cols - max(0, dc)))
             b = (slice(max(0, dr), rows - max(0, -dr)), slice(max(0, dc), cols - max(0, -dc)))
             pa, pb = pts[a], pts[b]
-            tol = np.maximum(p.cluster_tolerance, 2.5 * step * np.minimum(pa[..., 0], pb[..., 0]))
+            zz = np.minimum(pa[..., 0], pb[..., 0])
+            tol = np.maximum(p.cluster_tolerance, 2.5 * step * zz) + p.noise_factor * (
+                p.depth_noise_a + p.depth_noise_b * zz**2)
             near = valid[a] & valid[b] & (((pa - pb) ** 2).sum(-1) < tol**2)
             neighbours[a] += near
             neighbours[b] += near

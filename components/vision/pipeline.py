@@ -147,7 +147,7 @@ _BOX_FIELDS = (
     "floor_max_gap",
     "floor_search_fraction",
     "outlier_min_neighbours",
-    "cluster_tolerance",
+    "cluster_tolerance", "noise_factor",
     "clustering",
     "min_cluster_points",
     "centre_weight",

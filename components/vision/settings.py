@@ -112,7 +112,8 @@ class BoxSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     floor_max_gap: Positive = 0.25  # ... without a gap in range wider than this
     floor_search_fraction: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = 0.4  # lowest share searched
     outlier_min_neighbours: Annotated[int, msgspec.Meta(ge=0)] = 2  # flying-pixel removal
-    cluster_tolerance: Positive = 0.06  # metres between points of one surface
+    cluster_tolerance: Positive = 0.06  # metres between points of one surface ...
+    noise_factor: NonNegative = 0.0  # ... widened by this many times the depth noise at their range
     clustering: Literal["organized", "kdtree"] = "organized"
     min_cluster_points: Annotated[int, msgspec.Meta(ge=1)] = 10  # smaller clusters are noise
     centre_weight: Fraction = 0.5  # preference for the cluster in the box's centre columns

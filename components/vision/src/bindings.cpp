@@ -165,6 +165,7 @@ PYBIND11_MODULE(_vision, m) {
       .def_readwrite("outlier_min_neighbours", &BoxParams::outlier_min_neighbours)
       .def_readwrite("clustering", &BoxParams::clustering)
       .def_readwrite("cluster_tolerance", &BoxParams::cluster_tolerance)
+      .def_readwrite("noise_factor", &BoxParams::noise_factor)
       .def_readwrite("min_cluster_points", &BoxParams::min_cluster_points)
       .def_readwrite("centre_weight", &BoxParams::centre_weight)
       .def_readwrite("merge_distance", &BoxParams::merge_distance)

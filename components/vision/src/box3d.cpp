@@ -40,6 +40,7 @@ void validate(const DepthView& d, const Intrinsics& k, const BoxParams& p, doubl
   if (p.max_samples < 0 || p.outlier_min_neighbours < 0 || p.min_cluster_points < 1 || p.floor_iterations < 1)
     throw std::invalid_argument("box3d: max_samples, outlier_min_neighbours >= 0, min_cluster_points, floor_iterations >= 1 required");
   if (!(p.cluster_tolerance > 0.0)) throw std::invalid_argument("box3d: cluster_tolerance must be positive");
+  if (!(p.noise_factor >= 0.0)) throw std::invalid_argument("box3d: noise_factor must be >= 0");
   if (p.clustering != "organized" && p.clustering != "kdtree")
     throw std::invalid_argument("box3d: clustering '" + p.clustering + "' is neither 'organized' nor 'kdtree'");
   if (!(p.merge_distance >= 0.0)) throw std::invalid_argument("box3d: merge_distance must be >= 0");
@@ -139,7 +140,9 @@ void remove_floor(Cloud& cloud, std::vector<int>& live, const BoxParams& p, doub
 std::vector<std::vector<int>> organized_clusters(const Cloud& cloud, const BoxParams& p, double step_over_f) {
   const int cols = static_cast<int>(cloud.width), rows = static_cast<int>(cloud.height);
   const auto tol2 = [&](const pcl::PointXYZ& a, const pcl::PointXYZ& b) {
-    const double t = std::max(p.cluster_tolerance, 2.5 * step_over_f * std::min(a.x, b.x));
+    const double z = std::min(a.x, b.x);
+    const double t = std::max(p.cluster_tolerance, 2.5 * step_over_f * z) +
+                     p.noise_factor * (p.depth_noise_a + p.depth_noise_b * z * z);
     return t * t;
   };
   const auto near = [&](int i, int j) {
@@ -198,7 +201,8 @@ std::vector<std::vector<int>> kdtree_clusters(const Cloud& cloud, const std::vec
   auto tree = std::make_shared<pcl::search::KdTree<pcl::PointXYZ>>();
   tree->setInputCloud(shared, indices);
   pcl::EuclideanClusterExtraction<pcl::PointXYZ> ec;
-  ec.setClusterTolerance(std::max(p.cluster_tolerance, 2.5 * step_over_f * median));
+  ec.setClusterTolerance(std::max(p.cluster_tolerance, 2.5 * step_over_f * median) +
+                         p.noise_factor * (p.depth_noise_a + p.depth_noise_b * median * median));
   ec.setMinClusterSize(p.min_cluster_points);
   ec.setMaxClusterSize(std::numeric_limits<int>::max());
   ec.setSearchMethod(tree);

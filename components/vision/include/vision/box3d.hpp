@@ -76,8 +76,10 @@ struct BoxParams {
   std::array<double, 3> up{0.0, 0.0, 1.0};
   int outlier_min_neighbours = 2;  // grid neighbours within tolerance a point needs (0: keep every point)
   // Metres; points closer than this are one surface. Raised, per pair of points, to 2.5 x the sample spacing
-  // at their range (stride * range / f) when the sampling is coarser.
+  // at their range (stride * range / f) when the sampling is coarser, and then widened by noise_factor x the
+  // depth noise at that range (a noisy far surface would otherwise crumble into single points).
   double cluster_tolerance = 0.06;
+  double noise_factor = 0.0;
   std::string clustering = "organized";  // "organized" or "kdtree" (see step 4)
   int min_cluster_points = 10;         // smaller clusters are noise; no cluster this large: no object
   // Weight of a point in the choice of the dominant cluster: 1 at the box's centre column, falling linearly
