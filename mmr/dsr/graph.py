@@ -228,7 +228,7 @@ class Graph:
             gc.disable()
         try:
             with self.lock:
-                for op in ops:
+                for op in self._apply_fresh_attrs(ops):
                     reason = self._apply(op, now)
                     if reason is not None:
                         rejected.append(Rejection(op, reason))
@@ -241,6 +241,66 @@ class Graph:
                 gc.enable()
         self._emit(events)
         return rejected
+
+    def _apply_fresh_attrs(self, ops: list[Op]) -> Iterator[Op]:
+        """The hot path of `apply`, inlined: a valid attribute of a known node that is newer than the
+        register it replaces (most ops of a join, and of a stream of updates) is applied here; every
+        other op is yielded for `_apply` (which also names what is wrong with a bad one). The result is
+        what `_apply` would do for each op, in the same order."""
+        nodes, nattrs, bkeys, dirty = self._nodes, self._nattrs, self._bucket_keys, self._dirty_buckets
+        observers, attr_events, events = self.observers, self._attr_events, self._events
+        checks, what, known, sig = _CHECKS, _WHAT, KNOWN_ATTRS, self.node_attrs_updated
+        max_t = self.clock._last
+        applied = 0
+        try:
+            for op in ops:
+                if type(op) is not NodeAttrOp or not op.present:
+                    yield op
+                    continue
+                nid, name, code, t, a = op.id, op.name, op.code, op.t, op.a
+                check = checks.get(code) if type(code) is int else None
+                if (check is None or nid not in nodes or type(name) is not str or not name
+                        or type(t) is not int or type(a) is not int or t < 0 or not 0 <= a <= 4095):
+                    yield op
+                    continue
+                allowed = known.get(name)
+                if allowed is not None:
+                    if code not in allowed:
+                        yield op  # _apply names the fault
+                        continue
+                    if name == "parent" or name == "level":
+                        self.rt_version += 1
+                attrs = nattrs.get(nid)
+                if attrs is None:
+                    attrs = nattrs[nid] = {}
+                cur = attrs.get(name)
+                if cur is not None and (cur[0], cur[1]) >= (t, a):
+                    continue  # an older or the same write: nothing to do
+                try:
+                    value = check(op.value, what[code])
+                except AttrTypeError:
+                    yield op
+                    continue
+                if value is not op.value:
+                    op = NodeAttrOp(nid, name, t, a, code, value, True)
+                attrs[name] = (t, a, code, value, True)
+                key = ("na", nid, name)
+                b = ((nid * 0x9E3779B97F4A7C15) & 0xFFFFFFFFFFFFFFFF) >> 56
+                bkeys[b].add(key)
+                dirty.add(b)
+                for obs in observers:
+                    obs(key, op)
+                if t > max_t:
+                    max_t = t
+                applied += 1
+                names = attr_events.get(nid)
+                if names is None:
+                    names = attr_events[nid] = []
+                    events.append((sig, (nid, names)))
+                names.append(name)
+        finally:
+            self.version += applied
+            self.clock.observe(max_t)
 
     def _emit(self, events: list[tuple[Signal, tuple[Any, ...]]]) -> None:
         for sig, args in events:
@@ -278,6 +338,7 @@ class Graph:
             if not op.alive and (op.t, op.a) > dead:
                 self._dead[nid] = (op.t, op.a)
                 self._set_reg(("n", nid), bucket_of(nid), False, op.t, op.a, op)
+                self.version += 1
             return None
         if not op.alive:
             self._tombstone(op)
@@ -338,6 +399,15 @@ class Graph:
         self.version += 1
         if cur is not None:
             self._events.append((self.node_deleted, (nid, cur[3])))
+
+    def _link(self, k: EdgeKey) -> None:
+        adj = self._adj
+        for end in (k[0], k[1]):
+            s = adj.get(end)
+            if s is None:
+                adj[end] = {k}
+            else:
+                s.add(k)
 
     def _drop_edge(self, k: EdgeKey, visible: bool) -> None:
         b = bucket_of(k[1])
@@ -420,8 +490,7 @@ class Graph:
                 self._set_reg(("ea", *k, name), b, None, 0, 0, None)
         self._edges[k] = [op.t, op.a, op.alive]
         self._set_reg(("e", *k), b, op.alive, op.t, op.a, op)
-        self._adj.setdefault(op.src, set()).add(k)
-        self._adj.setdefault(op.dst, set()).add(k)
+        self._link(k)
         self.version += 1
         visible = op.src in self._nodes and op.dst in self._nodes
         if not visible:
@@ -459,8 +528,7 @@ class Graph:
         attrs[op.name] = (op.t, op.a, op.code, op.value, op.present)
         self._set_reg(("ea", *k, op.name), bucket_of(op.dst), op.present, op.t, op.a, op)
         self.version += 1
-        self._adj.setdefault(op.src, set()).add(k)
-        self._adj.setdefault(op.dst, set()).add(k)
+        self._link(k)
         if e is not None and e[2] and op.src in self._nodes and op.dst in self._nodes:
             if op.type == RT:
                 self.rt_version += 1
@@ -476,6 +544,7 @@ class Graph:
                 if now - since < max_age:
                     continue
                 del self._pending[key]
+                self.version += 1
                 if isinstance(op, NodeAttrOp):
                     attrs = self._nattrs.get(op.id, {})
                     if op.id not in self._nodes and attrs.pop(op.name, None) is not None:

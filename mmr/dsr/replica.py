@@ -63,6 +63,7 @@ class Replica:
         self.on_ack: Callable[[Ack], None] | None = None
         self.on_rejection: Callable[[Rejection], None] | None = None
         self._last_diff: dict[int, set[int]] = {}
+        self._snapshot: tuple[int, bytes] = (-1, b"")
         self._send_lock = threading.Lock()
         transport.set_receiver(self.handle)
         transport.set_snapshot_provider(self.snapshot)
@@ -96,8 +97,16 @@ class Replica:
                                                  committed=committed, marks=marks or {})))
 
     def snapshot(self) -> bytes:
-        return encode(DeltaBatch(graph=self.graph.name, sender=self.graph.agent_id, ops=self.graph.all_ops(),
-                                 snapshot=True))
+        """The whole replica as one message (cached until the graph changes: joins to a quiet graph, or
+        several at once, cost one encoding)."""
+        with self.graph.lock:
+            version = self.graph.version
+            if self._snapshot[0] == version:
+                return self._snapshot[1]
+            ops = self.graph.all_ops()
+        payload = encode(DeltaBatch(graph=self.graph.name, sender=self.graph.agent_id, ops=ops, snapshot=True))
+        self._snapshot = (version, payload)
+        return payload
 
     def tick(self) -> None:
         self.flush()
