@@ -104,7 +104,8 @@ class Replica:
             if self._snapshot[0] == version:
                 return self._snapshot[1]
             ops = self.graph.all_ops()
-        payload = encode(DeltaBatch(graph=self.graph.name, sender=self.graph.agent_id, ops=ops, snapshot=True))
+        batch = DeltaBatch(graph=self.graph.name, sender=self.graph.agent_id, ops=ops, snapshot=True)
+        payload = encode(batch)
         self._snapshot = (version, payload)
         return payload
 
