@@ -47,7 +47,10 @@ class FusionRules:
         f = self.floor
         if f is None:
             return err
-        return tuple(e if e < 0.0 or e >= m else m for e, m in zip(err, f, strict=True))  # type: ignore[return-value]
+        a, b, c, d, e, g = err
+        p, q = f[0], f[3]
+        return (a if a < 0.0 or a >= p else p, b if b < 0.0 or b >= p else p, c if c < 0.0 or c >= p else p,
+                d if d < 0.0 or d >= q else q, e if e < 0.0 or e >= q else q, g if g < 0.0 or g >= q else q)
 
     def attempt(self, c: FusedObject, r: DetectedObject | FusedObject) -> Fusion | None:
         """Fuses `r` into candidate `c`, or returns None when they cannot fuse.
@@ -81,12 +84,11 @@ class FusionRules:
         if self.floor is not None:
             err = self.apply_floor(err)
         sources = c.sources
-        rs = getattr(r, "sources", None)
-        if rs is None:
+        if type(r) is DetectedObject:
             if r.source and r.source not in sources:
                 sources = (*sources, r.source)
         else:
-            extra = tuple(s for s in rs if s not in sources)
+            extra = tuple(s for s in getattr(r, "sources", (r.source,)) if s and s not in sources)
             if extra:
                 sources = sources + extra
         fused = make_fused(ids[0], ids[1], types[0], types[1], pose, err, t, r.source or c.source, c.uid,
