@@ -156,7 +156,9 @@ class Graph:
         self._names: dict[str, set[int]] = {}
         self._pending: dict[tuple[Any, ...], tuple[float, Op]] = {}
         self.buckets = [0] * N_BUCKETS
-        self._bucket_keys: list[set[tuple[Any, ...]]] = [set() for _ in range(N_BUCKETS)]
+        # digest buckets hold node ids: a node's registers (its own, its attributes, the edges into it
+        # and their attributes) are in the bucket of its id
+        self._bucket_nodes: list[set[int]] = [set() for _ in range(N_BUCKETS)]
         self._dirty_buckets: set[int] = set()
         self._outbox: list[Op] = []
         self.rt_version = 0
@@ -176,41 +178,50 @@ class Graph:
 
     def _set_reg(self, key: tuple[Any, ...], bucket: int, flag: Any, t: int, a: int, op: Op | None) -> None:
         """Notes that register `key` changed (op) or went away (None): its bucket's digest is stale."""
-        if op is None:
-            self._bucket_keys[bucket].discard(key)
-        else:
-            self._bucket_keys[bucket].add(key)
+        if op is not None:
+            self._bucket_nodes[bucket].add(key[1] if key[0] in ("n", "na") else key[2])
         self._dirty_buckets.add(bucket)
         for obs in self.observers:
             obs(key, op)
 
-    def _reg_state(self, key: tuple[Any, ...]) -> tuple[int, int, Any] | None:
-        """(t, a, flag) of a register, as its digest hash covers it."""
-        kind = key[0]
-        if kind == "na":
-            r = self._nattrs.get(key[1], {}).get(key[2])
-            return None if r is None else (r[0], r[1], r[4])
-        if kind == "n":
-            dead = self._dead.get(key[1])
-            if dead is not None:
-                return dead[0], dead[1], False
-            cur = self._nodes.get(key[1])
-            return None if cur is None else (cur[0], cur[1], True)
-        if kind == "e":
-            e = self._edges.get(key[1:])
-            return None if e is None else (e[0], e[1], e[2])
-        r = self._eattrs.get(key[1:4], {}).get(key[4])
-        return None if r is None else (r[0], r[1], r[4])
+    def _node_ops(self, nid: int) -> Iterator[Op]:
+        """Every register of node `nid`'s digest share, as ops: the node (or its tombstone), its attributes,
+        the edges into it and their attributes (pending ones included)."""
+        dead = self._dead.get(nid)
+        if dead is not None:
+            yield NodeOp(nid, dead[0], dead[1], False, "", "", 0)
+        cur = self._nodes.get(nid)
+        if cur is not None:
+            yield NodeOp(nid, cur[0], cur[1], True, cur[2], cur[3], cur[4])
+        for name, r in self._nattrs.get(nid, {}).items():
+            yield NodeAttrOp(nid, name, r[0], r[1], r[2], r[3], r[4])
+        for k in self._adj.get(nid, ()):
+            if k[1] != nid:
+                continue
+            e = self._edges.get(k)
+            if e is not None:
+                yield EdgeOp(k[0], k[1], k[2], e[0], e[1], e[2])
+            for name, r in self._eattrs.get(k, {}).items():
+                yield EdgeAttrOp(k[0], k[1], k[2], name, r[0], r[1], r[2], r[3], r[4])
+
+    @staticmethod
+    def _op_hash(op: Op) -> int:
+        if type(op) is NodeAttrOp:
+            return _h(("na", op.id, op.name), op.t, op.a, op.present)
+        if type(op) is NodeOp:
+            return _h(("n", op.id), op.t, op.a, op.alive)
+        if type(op) is EdgeOp:
+            return _h(("e", op.src, op.dst, op.type), op.t, op.a, op.alive)
+        return _h(("ea", op.src, op.dst, op.type, op.name), op.t, op.a, op.present)  # type: ignore[union-attr]
 
     def _refresh_digest(self) -> None:
         """Recomputes the digest of the buckets changed since the last call (the digest is lazy: hashing
         every register on every change would cost more than the change itself)."""
         for b in self._dirty_buckets:
             acc = 0
-            for key in self._bucket_keys[b]:
-                st = self._reg_state(key)
-                if st is not None:
-                    acc ^= _h(key, *st)
+            for nid in self._bucket_nodes[b]:
+                for op in self._node_ops(nid):
+                    acc ^= self._op_hash(op)
             self.buckets[b] = acc
         self._dirty_buckets.clear()
 
@@ -247,7 +258,7 @@ class Graph:
         register it replaces (most ops of a join, and of a stream of updates) is applied here; every
         other op is yielded for `_apply` (which also names what is wrong with a bad one). The result is
         what `_apply` would do for each op, in the same order."""
-        nodes, nattrs, bkeys, dirty = self._nodes, self._nattrs, self._bucket_keys, self._dirty_buckets
+        nodes, nattrs, dirty = self._nodes, self._nattrs, self._dirty_buckets
         observers, attr_events, events = self.observers, self._attr_events, self._events
         checks, what, known, sig = _CHECKS, _WHAT, KNOWN_ATTRS, self.node_attrs_updated
         max_t = self.clock._last
@@ -284,12 +295,11 @@ class Graph:
                 if value is not op.value:
                     op = NodeAttrOp(nid, name, t, a, code, value, True)
                 attrs[name] = (t, a, code, value, True)
-                key = ("na", nid, name)
-                b = ((nid * 0x9E3779B97F4A7C15) & 0xFFFFFFFFFFFFFFFF) >> 56
-                bkeys[b].add(key)
-                dirty.add(b)
-                for obs in observers:
-                    obs(key, op)
+                dirty.add(((nid * 0x9E3779B97F4A7C15) & 0xFFFFFFFFFFFFFFFF) >> 56)  # the node is in it
+                if observers:
+                    key = ("na", nid, name)
+                    for obs in observers:
+                        obs(key, op)
                 if t > max_t:
                     max_t = t
                 applied += 1
@@ -304,7 +314,8 @@ class Graph:
 
     def _emit(self, events: list[tuple[Signal, tuple[Any, ...]]]) -> None:
         for sig, args in events:
-            sig.emit(*args)
+            if sig._slots:
+                sig.emit(*args)
 
     def _apply(self, op: Op, now: float) -> str | None:
         t, a = op.t, op.a
@@ -456,7 +467,7 @@ class Graph:
         attrs[op.name] = (op.t, op.a, op.code, op.value, op.present)
         b = ((nid * 0x9E3779B97F4A7C15) & 0xFFFFFFFFFFFFFFFF) >> 56  # bucket_of, inlined: the hot path
         key = ("na", nid, op.name)
-        self._bucket_keys[b].add(key)
+        self._bucket_nodes[b].add(nid)
         self._dirty_buckets.add(b)
         for obs in self.observers:
             obs(key, op)
@@ -811,33 +822,13 @@ class Graph:
                     ops.append(EdgeAttrOp(k[0], k[1], k[2], name, r[0], r[1], r[2], r[3], r[4]))
             return ops
 
-    def register_op(self, key: tuple[Any, ...]) -> Op | None:
-        """The current op of one register (by digest key), or None if it is gone."""
-        kind = key[0]
-        if kind == "n":
-            nid = key[1]
-            if nid in self._dead:
-                t, a = self._dead[nid]
-                return NodeOp(nid, t, a, False, "", "", 0)
-            cur = self._nodes.get(nid)
-            return None if cur is None else NodeOp(nid, cur[0], cur[1], True, cur[2], cur[3], cur[4])
-        if kind == "na":
-            r = self._nattrs.get(key[1], {}).get(key[2])
-            return None if r is None else NodeAttrOp(key[1], key[2], r[0], r[1], r[2], r[3], r[4])
-        if kind == "e":
-            e = self._edges.get(key[1:])
-            return None if e is None else EdgeOp(key[1], key[2], key[3], e[0], e[1], e[2])
-        r = self._eattrs.get(key[1:4], {}).get(key[4])
-        return None if r is None else EdgeAttrOp(key[1], key[2], key[3], key[4], r[0], r[1], r[2], r[3], r[4])
-
     def bucket_ops(self, buckets: Iterable[int]) -> list[Op]:
+        """Every register of the given digest buckets, as ops (what a repair sends)."""
         with self.lock:
-            out = []
+            out: list[Op] = []
             for b in buckets:
-                for key in self._bucket_keys[b]:
-                    op = self.register_op(key)
-                    if op is not None:
-                        out.append(op)
+                for nid in self._bucket_nodes[b]:
+                    out.extend(self._node_ops(nid))
             return out
 
     def digest(self) -> list[int]:
@@ -848,7 +839,8 @@ class Graph:
     @property
     def registers(self) -> int:
         with self.lock:
-            return sum(len(k) for k in self._bucket_keys)
+            return (len(self._dead) + len(self._nodes) + sum(len(a) for a in self._nattrs.values())
+                    + len(self._edges) + sum(len(a) for a in self._eattrs.values()))
 
     def iter_live_ids(self) -> Iterator[int]:
         with self.lock:
