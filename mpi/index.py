@@ -114,10 +114,14 @@ class GridIndex:
         ey = e[1]
         if ex < 0.0 or ey < 0.0 or len(self.by_uid) <= 8:
             return list(self.by_uid.values())
-        w = (ex if ex > ey else ey) + growth_bound + self.max_err
         x = r.pose[0]
         y = r.pose[1]
-        w += 1e-9 * (1.0 + abs(x) + abs(y) + w)  # rounding margin: stay a superset
+        # per object: |x_E - x_R| <= err_E + rx with rx = err_R + growth_bound (+ a rounding margin so as
+        # to stay a superset), the same in y; cells: within w = max(rx, ry) + max_err
+        margin = 1e-9 * (1.0 + abs(x) + abs(y) + ex + ey + growth_bound + self.max_err)
+        rx = ex + growth_bound + margin
+        ry = ey + growth_bound + margin
+        w = (rx if rx > ry else ry) + self.max_err
         if not math.isfinite(w):
             return list(self.by_uid.values())
         c = self.cell
@@ -126,16 +130,24 @@ class GridIndex:
         y0 = _floor((y - w) / c)
         y1 = _floor((y + w) / c)
         out = list(self.wide.values()) if self.wide else []
+        append = out.append
         cells = self.cells
         if (x1 - x0 + 1) * (y1 - y0 + 1) > len(cells):
-            for (i, j), members in cells.items():
-                if x0 <= i <= x1 and y0 <= j <= y1:
-                    out.extend(members.values())
+            groups = [m for (i, j), m in cells.items() if x0 <= i <= x1 and y0 <= j <= y1]
         else:
             get = cells.get
+            groups = []
             for i in range(x0, x1 + 1):
                 for j in range(y0, y1 + 1):
                     members = get((i, j))
                     if members:
-                        out.extend(members.values())
+                        groups.append(members)
+        for members in groups:
+            for o in members.values():
+                p = o.pose
+                e = o.pose_err
+                dx = p[0] - x
+                dy = p[1] - y
+                if -e[0] - rx <= dx <= e[0] + rx and -e[1] - ry <= dy <= e[1] + ry:
+                    append(o)
         return out

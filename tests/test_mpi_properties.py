@@ -79,6 +79,35 @@ def test_integrator_equals_the_reference_implementation(stream, kw):
         assert [as_tuple(o) for o in a] == [as_tuple(o) for o in b]
 
 
+@st.composite
+def spread_streams(draw):
+    """Many objects over a larger area, so that the grid index (more than 8 objects) is exercised."""
+    n = draw(st.integers(10, 60))
+    t = 0.0
+    out = []
+    for _ in range(n):
+        t += draw(st.sampled_from([0.0, 0.02, 0.05, 0.2]))
+        o = draw(objects(t=t - draw(st.sampled_from([0.0, 0.0, 0.3]))))
+        s = draw(st.sampled_from([1.0, 4.0, 10.0]))
+        p = list(o.pose)
+        p[0] *= s
+        p[1] *= s
+        out.append(("obj", DetectedObject(o.id, o.c_id, o.type, o.c_type, p, o.pose_err, o.t, o.source)))
+    return out
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(spread_streams(), integrator_settings, st.sampled_from([None, 0.5, 40.0]))
+def test_integrator_equals_the_reference_on_spread_streams(stream, kw, theta):
+    if theta is not None:
+        kw = {**kw, "theta": theta}
+    fast = Integrator(**kw)
+    ref = ReferenceMPI(**kw)
+    for (a, ev), (b, ref_ev) in zip(run(fast, stream), run(ref, stream), strict=True):
+        assert [(e.kind, e.uid) for e in ev] == ref_ev
+        assert [as_tuple(o) for o in a] == [as_tuple(o) for o in b]
+
+
 @PROFILE
 @given(streams(), integrator_settings)
 def test_errors_are_never_negative_except_exactly_minus_one(stream, kw):
