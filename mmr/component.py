@@ -378,6 +378,8 @@ class Component(Generic[C]):
             self.state = "failed"
             self.log.critical("setup failed: %s\n%s", err, traceback.format_exc())
             self._heartbeat()
+            time.sleep(0.5)  # a just-opened session may not know its subscribers yet: say it twice
+            self._heartbeat()
             self._close()
             return 1
         self.state = "running"
