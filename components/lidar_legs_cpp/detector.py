@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -45,7 +46,8 @@ class LegDetector:
         model: path of a model written by `mmr lidar train` (default: the committed one).
         jump_distance: segmentation threshold, metres; must be the one the model was trained with.
         min_points: smallest segment kept.
-        margin_threshold: a segment is a leg when the boosted sum exceeds this.
+        margin_threshold: a segment is a leg when the boosted sum exceeds this; None = the model's
+            calibrated threshold.
         max_leg_distance: legs farther than this (metres) are ignored; 0 = no limit.
         use_median: leg pose from the median of its points rather than the centroid.
         max_pair_distance, lone_leg_error, min_error: pairing into persons (metres), see persons.hpp.
@@ -57,7 +59,7 @@ class LegDetector:
         *,
         jump_distance: float = 0.13,
         min_points: int = 3,
-        margin_threshold: float = 0.0,
+        margin_threshold: float | None = None,
         max_leg_distance: float = 0.0,
         use_median: bool = False,
         max_pair_distance: float = 0.8,
@@ -70,7 +72,7 @@ class LegDetector:
             self.classifier,
             jump_distance,
             min_points,
-            margin_threshold,
+            math.nan if margin_threshold is None else margin_threshold,
             max_leg_distance,
             use_median,
             max_pair_distance,

@@ -40,12 +40,20 @@ class TrainParams:
     min_points: int = 3
     boost_type: str = "gentle"
     weak_count: int = 100
-    max_depth: int = 2
+    max_depth: int = 4
     weight_trim_rate: float = 0.95
     positive_weight: float = 3.0
-    ignored_features: list[str] = field(default_factory=lambda: ["jump_before", "jump_after"])
-    synthetic_per_scan: float = 0.0  # synthetic leg pairs drawn into each training negative scan
+    ignored_features: list[str] = field(default_factory=list)
+    # Synthetic leg pairs drawn into each training negative scan (synthetic.py). They cost some recall
+    # on the real held-out bags (whose legs stand in cut-out empty space) and are what makes the model
+    # find legs among furniture, as in the simulator (see the report's variants).
+    synthetic_per_scan: float = 0.5
     seed: int = 0
+    # The decision threshold is calibrated by cross-validation on the training data only (each fold
+    # holds out one positive bag and a time block of the negative scans) to give this many false legs
+    # per people-free scan; the class imbalance makes the boosted vote's own boundary (0) too strict.
+    target_false_per_scan: float = 0.5
+    calibration_folds: int = 4
     eval_gate: float = 0.10  # metres: a label counts as found if a detected leg is this close
 
 
@@ -60,6 +68,23 @@ class Split:
 def _data_dir(data: Path) -> Path:
     sub = Path(data) / "training_scans_res_0.33"
     return sub if sub.is_dir() else Path(data)
+
+
+def synthetic_positives(scans: list, p: TrainParams) -> ds.SegmentSet:
+    """Leg segments of synthetic leg pairs drawn into `scans` (p.synthetic_per_scan per scan, seeded)."""
+    out = ds.SegmentSet()
+    if p.synthetic_per_scan <= 0:
+        return out
+    rng = np.random.default_rng(p.seed)
+    rows = []
+    for scan in scans:
+        for _ in range(rng.poisson(p.synthetic_per_scan)):
+            s2, centres = add_leg_pair(scan, rng)
+            feats, cents = ds.scan_features(s2, p.jump_distance, p.min_points)
+            rows.extend(feats[i] for i in ds.match_segments(cents, centres, 0.10) if i >= 0)
+    if rows:
+        out.extend(np.stack(rows), np.ones(len(rows)), "synthetic")
+    return out
 
 
 def build_sets(data: Path, p: TrainParams) -> tuple[Split, Split, list, list]:
@@ -77,18 +102,52 @@ def build_sets(data: Path, p: TrainParams) -> tuple[Split, Split, list, list]:
     neg_train, neg_held = ds.negative_scans(d / p.negative_bag, p.negative_holdout_fraction)
     tr_neg = ds.negative_segments(neg_train, p.jump_distance, p.min_points, p.negative_bag)
     ho_neg = ds.negative_segments(neg_held, p.jump_distance, p.min_points, p.negative_bag)
-    if p.synthetic_per_scan > 0:
-        rng = np.random.default_rng(p.seed)
-        rows = []
-        for scan in neg_train:
-            for _ in range(rng.poisson(p.synthetic_per_scan)):
-                s2, centres = add_leg_pair(scan, rng)
-                feats, cents = ds.scan_features(s2, p.jump_distance, p.min_points)
-                rows.extend(feats[i] for i in ds.match_segments(cents, centres, 0.10) if i >= 0)
-        if rows:
-            tr_pos.extend(np.stack(rows), np.ones(len(rows)), "synthetic")
+    tr_pos = tr_pos + synthetic_positives(neg_train, p)
     held_scans = [ls for b in p.holdout_bags for ls in ds.labelled_scans(d / b)]
     return (Split(tr_pos, tr_neg, tr_m, tr_t), Split(ho_pos, ho_neg, ho_m, ho_t), held_scans, neg_held)
+
+
+def calibrate_threshold(data: Path, p: TrainParams) -> dict:
+    """The margin threshold giving `target_false_per_scan` on cross-validated training data."""
+    d = _data_dir(data)
+    pos_by_bag = {
+        b: ds.positive_segments([d / b], p.match_radius, p.jump_distance, p.min_points)[0]
+        for b in p.train_bags
+    }
+    neg_train, _held = ds.negative_scans(d / p.negative_bag, p.negative_holdout_fraction)
+    neg_train = sorted(neg_train, key=lambda s: s.t)
+    k = max(2, min(p.calibration_folds, len(p.train_bags)))
+    blocks = np.array_split(np.arange(len(neg_train)), k)
+    neg_feats = [ds.scan_features(s, p.jump_distance, p.min_points)[0] for s in neg_train]
+    val_pos, val_neg = [], []
+    for fold in range(k):
+        held_bags = p.train_bags[fold::k]
+        held_block = set(blocks[fold].tolist())
+        pos = ds.SegmentSet()
+        for b in p.train_bags:
+            if b not in held_bags:
+                pos = pos + pos_by_bag[b]
+        pos = pos + synthetic_positives([s for i, s in enumerate(neg_train) if i not in held_block], p)
+        neg = ds.SegmentSet()
+        rows = [neg_feats[i] for i in range(len(neg_train)) if i not in held_block and len(neg_feats[i])]
+        neg.extend(np.concatenate(rows), np.zeros(sum(len(r) for r in rows)), p.negative_bag)
+        clf = train(Split(pos, neg), p)
+        for b in held_bags:
+            val_pos.append(clf.margins(pos_by_bag[b].features))
+        held_rows = [neg_feats[i] for i in sorted(held_block) if len(neg_feats[i])]
+        if held_rows:
+            val_neg.append(clf.margins(np.concatenate(held_rows)))
+    mp, mn = np.concatenate(val_pos), np.concatenate(val_neg)
+    allowed = int(p.target_false_per_scan * len(neg_train))
+    threshold = float(np.sort(mn)[::-1][allowed]) if allowed < len(mn) else float(mn.min()) - 1e-6
+    return {
+        "threshold": threshold,
+        "validation_recall": float((mp > threshold).mean()),
+        "validation_false_per_scan": float((mn > threshold).sum() / len(neg_train)),
+        "validation_positives": len(mp),
+        "validation_negatives": len(mn),
+        "folds": k,
+    }
 
 
 def train(split: Split, p: TrainParams) -> _lidar_legs.LegClassifier:
@@ -109,17 +168,19 @@ def train(split: Split, p: TrainParams) -> _lidar_legs.LegClassifier:
 def segment_metrics(clf: _lidar_legs.LegClassifier, split: Split, negative_scans: int) -> dict:
     mp = clf.margins(split.positives.features)
     mn = clf.margins(split.negatives.features)
-    tp, fn = int((mp > 0).sum()), int((mp <= 0).sum())
-    fp, tn = int((mn > 0).sum()), int((mn <= 0).sum())
+    thr = clf.threshold
+    tp, fn = int((mp > thr).sum()), int((mp <= thr).sum())
+    fp, tn = int((mn > thr).sum()), int((mn <= thr).sum())
     precision = tp / (tp + fp) if tp + fp else 0.0
     recall = tp / (tp + fn) if tp + fn else 0.0
     f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0
     at = {}
     for fps in (0.1, 0.25, 0.5):
         k = int(fps * negative_scans)
-        thr = np.sort(mn)[::-1][k] if k < len(mn) else -np.inf
-        at[f"{fps}"] = {"threshold": float(thr), "recall": float((mp > thr).mean())}
+        t_at = np.sort(mn)[::-1][k] if k < len(mn) else -np.inf
+        at[f"{fps}"] = {"threshold": float(t_at), "recall": float((mp > t_at).mean())}
     return {
+        "threshold": thr,
         "tp": tp,
         "fn": fn,
         "fp": fp,
@@ -162,6 +223,8 @@ def run(data: Path, out: Path, p: TrainParams, ablations: bool = True) -> dict:
     train_split, held_split, labelled, neg_held = build_sets(data, p)
     t_sets = time.time() - t0
     clf = train(train_split, p)
+    calibration = calibrate_threshold(data, p)
+    clf.threshold = calibration["threshold"]
     t_train = time.time() - t0 - t_sets
     out.parent.mkdir(parents=True, exist_ok=True)
     clf.save(str(out))
@@ -186,14 +249,16 @@ def run(data: Path, out: Path, p: TrainParams, ablations: bool = True) -> dict:
             "segments": segment_metrics(reloaded, held_split, len(neg_held)),
             "detections": detection_metrics(reloaded, p, labelled, neg_held),
         },
+        "calibration": calibration,
         "seconds": {"sets": round(t_sets, 1), "train": round(t_train, 1)},
         "platform": f"{platform.python_version()} {platform.machine()}",
     }
     if ablations:
         rows = []
         variants = {
-            "jump features used": {"ignored_features": []},
-            "synthetic legs in real rooms (1 pair per scan)": {"synthetic_per_scan": 1.0},
+            "jump features ignored": {"ignored_features": ["jump_before", "jump_after"]},
+            "no synthetic legs": {"synthetic_per_scan": 0.0},
+            "synthetic legs, 1 pair per scan": {"synthetic_per_scan": 1.0},
             "real AdaBoost": {"boost_type": "real"},
             "discrete AdaBoost": {"boost_type": "discrete"},
         }
@@ -201,6 +266,7 @@ def run(data: Path, out: Path, p: TrainParams, ablations: bool = True) -> dict:
             q = TrainParams(**{**asdict(p), **change})
             tr = build_sets(data, q)[0] if "synthetic_per_scan" in change else train_split
             c = train(tr, q)
+            c.threshold = calibrate_threshold(data, q)["threshold"]
             rows.append({"variant": name, **segment_metrics(c, held_split, len(neg_held))})
         report["ablations"] = rows
     report_path = out.with_name(out.name.split(".")[0] + "_report")
@@ -221,7 +287,7 @@ def markdown(r: dict) -> str:
         f"{', '.join(p['holdout_bags'])} and the last {p['negative_holdout_fraction']:.0%} (by time) of each "
         f"topic of {p['negative_bag']}.",
         "",
-        "## Per segment, held out (margin > 0 is a leg)",
+        "## Per segment, held out (a leg: margin > the calibrated threshold)",
         "",
         "| | predicted leg | predicted not leg |",
         "|---|---|---|",
@@ -237,6 +303,12 @@ def markdown(r: dict) -> str:
             for k, v in s["recall_at_false_per_scan"].items()
         )
         + ".",
+        "",
+        f"Threshold {s['threshold']:.3f}, calibrated on the training data alone "
+        f"({r['calibration']['folds']}-fold, one positive bag and a time block of negatives out per fold) for "
+        f"{p['target_false_per_scan']} false legs per people-free scan: there it gave recall "
+        f"{r['calibration']['validation_recall']:.3f} at {r['calibration']['validation_false_per_scan']:.3f} "
+        "false legs per scan.",
         "",
         "## Detections, held out (as `../shared/checks/lidar_legs_check.py` measures them)",
         "",
@@ -262,7 +334,7 @@ def markdown(r: dict) -> str:
     if r.get("ablations"):
         lines += [
             "",
-            "## Variants (same held-out data, margin > 0)",
+            "## Variants (same held-out data, each with its own calibrated threshold)",
             "",
             "| variant | precision | recall | F1 | false legs / scan | recall at 0.5 false / scan |",
             "|---|---|---|---|---|---|",

@@ -37,7 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--boost-type", choices=["gentle", "real", "discrete"], default=None, help="default gentle"
     )
     t.add_argument("--weak-count", type=int, default=None, help="boosting rounds (default 100)")
-    t.add_argument("--max-depth", type=int, default=None, help="depth of each weak tree (default 2)")
+    t.add_argument("--max-depth", type=int, default=None, help="depth of each weak tree (default 4)")
     t.add_argument(
         "--positive-weight",
         type=float,
@@ -48,10 +48,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--synthetic-per-scan",
         type=float,
         default=None,
-        help="synthetic leg pairs drawn into each training background scan (default 0)",
+        help="synthetic leg pairs drawn into each training background scan (default 0.5)",
     )
     t.add_argument(
-        "--use-jumps", action="store_true", help="let the classifier use the jump-distance features"
+        "--ignore-jumps", action="store_true", help="keep the classifier off the jump-distance features"
     )
     t.add_argument("--no-ablations", action="store_true", help="skip the variants table of the report")
     t.set_defaults(handler=_train)
@@ -66,7 +66,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--topic", default="/scan", help="sensor_msgs/LaserScan topic (default /scan)")
     b.add_argument("--out", type=Path, default=None, help="output file (default: standard output)")
     b.add_argument("--model", type=Path, default=None, help="model file (default: the committed model)")
-    b.add_argument("--threshold", type=float, default=0.0, help="margin threshold of a leg (default 0)")
+    b.add_argument(
+        "--threshold",
+        type=float,
+        default=None,
+        help="margin threshold of a leg (default: the model's calibrated threshold)",
+    )
     b.set_defaults(handler=_detect_bag)
 
 
@@ -77,8 +82,8 @@ def _train(args: argparse.Namespace) -> int:
     for name in ("boost_type", "weak_count", "max_depth", "positive_weight", "synthetic_per_scan"):
         if getattr(args, name) is not None:
             setattr(p, name, getattr(args, name))
-    if args.use_jumps:
-        p.ignored_features = []
+    if args.ignore_jumps:
+        p.ignored_features = ["jump_before", "jump_after"]
     args.out = args.out or DEFAULT_MODEL
     args.data = args.data or DEFAULT_DATA
     try:

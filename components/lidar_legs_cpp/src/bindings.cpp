@@ -4,6 +4,8 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <limits>
+
 #include "lidar_legs/classifier.hpp"
 #include "lidar_legs/detector.hpp"
 #include "lidar_legs/features.hpp"
@@ -157,6 +159,8 @@ PYBIND11_MODULE(_lidar_legs, m) {
           },
           py::arg("features"), "The boosted sum F(x) of each row (F > 0: leg).")
       .def_static("score_of_margin", &LegClassifier::score_of_margin, py::arg("margin"))
+      .def_property("threshold", &LegClassifier::threshold, &LegClassifier::set_threshold,
+                    "The calibrated margin threshold saved with the model (a leg: margin > threshold).")
       .def_property_readonly("params", [](const LegClassifier& c) {
         const BoostParams& p = c.params();
         py::dict d;
@@ -184,7 +188,7 @@ PYBIND11_MODULE(_lidar_legs, m) {
              return Detector(classifier, p);
            }),
            py::arg("classifier"), py::arg("jump_distance") = 0.13, py::arg("min_points") = 3,
-           py::arg("margin_threshold") = 0.0, py::arg("max_leg_distance") = 0.0, py::arg("use_median") = false,
+           py::arg("margin_threshold") = std::numeric_limits<double>::quiet_NaN(), py::arg("max_leg_distance") = 0.0, py::arg("use_median") = false,
            py::arg("max_pair_distance") = 0.8, py::arg("lone_leg_error") = 0.25, py::arg("min_error") = 0.05)
       .def(
           "detect",

@@ -144,8 +144,12 @@ LegClassifier LegClassifier::load(const std::string& path) {
     throw ModelError("leg model '" + path + "': the boost section holds no trained model for " +
                      std::to_string(kFeatureCount) + " features");
   }
+  const double threshold = meta["threshold"].empty() ? 0.0 : static_cast<double>(meta["threshold"]);
+  if (!std::isfinite(threshold)) throw ModelError("leg model '" + path + "': threshold is not finite");
   try {
-    return LegClassifier(boost, params);
+    LegClassifier c(boost, params);
+    c.threshold_ = threshold;
+    return c;
   } catch (const std::invalid_argument& e) {
     throw ModelError("leg model '" + path + "': " + e.what());
   }
@@ -162,6 +166,7 @@ void LegClassifier::save(const std::string& path) const {
     fs << "]";
     fs << "type" << params_.type << "weak_count" << params_.weak_count << "max_depth" << params_.max_depth
        << "weight_trim_rate" << params_.weight_trim_rate << "positive_weight" << params_.positive_weight;
+    fs << "threshold" << threshold_;
     fs << "ignored_features" << "[";
     for (const std::string& name : params_.ignored_features) fs << name;
     fs << "]";
@@ -193,5 +198,10 @@ std::vector<double> LegClassifier::margins(const std::vector<FeatureVector>& fea
 }
 
 double LegClassifier::score_of_margin(double margin) { return 1.0 / (1.0 + std::exp(-2.0 * margin)); }
+
+void LegClassifier::set_threshold(double threshold) {
+  if (!std::isfinite(threshold)) throw std::invalid_argument("classifier: threshold must be finite");
+  threshold_ = threshold;
+}
 
 }  // namespace lidar_legs

@@ -7,8 +7,9 @@ namespace lidar_legs {
 
 Detector::Detector(LegClassifier classifier, DetectorParams params)
     : classifier_(std::move(classifier)), params_(std::move(params)) {
+  if (std::isnan(params_.margin_threshold)) params_.margin_threshold = classifier_.threshold();
   if (!std::isfinite(params_.margin_threshold) || !(params_.max_leg_distance >= 0.0)) {
-    throw std::invalid_argument("detector: margin_threshold must be finite and max_leg_distance >= 0");
+    throw std::invalid_argument("detector: margin_threshold must be finite (or NaN) and max_leg_distance >= 0");
   }
 }
 

@@ -25,7 +25,7 @@ double median_of(std::vector<double>& v) {
   return 0.5 * (lower + upper);
 }
 
-double capped_jump(double gap) { return gap < 0.0 ? kFarJump : std::min(gap, kFarJump); }
+double capped_jump(double gap) { return gap < 0.0 ? kJumpCap : std::min(gap, kJumpCap); }
 
 }  // namespace
 

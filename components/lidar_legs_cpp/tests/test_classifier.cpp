@@ -200,3 +200,25 @@ TEST(Classifier, MarginIsTheBoostedSumNotTheClass) {
   EXPECT_LT(m.front(), 0.0);
   EXPECT_GT(m.back(), 0.0);
 }
+
+TEST(Classifier, CalibratedThresholdIsSavedAndUsedByDefault) {
+  std::vector<FeatureVector> x;
+  std::vector<int> y;
+  toy_set(x, y);
+  BoostParams p;
+  p.weak_count = 10;
+  LegClassifier c = LegClassifier::train(x, y, p);
+  EXPECT_DOUBLE_EQ(c.threshold(), 0.0);
+  EXPECT_THROW(c.set_threshold(std::nan("")), std::invalid_argument);
+  c.set_threshold(1e6);  // nothing is a leg above this
+  const std::string path = tmp_path("threshold_model.yml");
+  c.save(path);
+  const LegClassifier back = LegClassifier::load(path);
+  EXPECT_DOUBLE_EQ(back.threshold(), 1e6);
+  Scan s = room_scan();
+  add_circle(s, 2.0, 0.5, 0.07);
+  EXPECT_TRUE(Detector(back, DetectorParams{}).detect(s).legs.empty());
+  DetectorParams explicit_threshold;
+  explicit_threshold.margin_threshold = 0.0;
+  EXPECT_EQ(Detector(back, explicit_threshold).detect(s).legs.size(), 1u);
+}

@@ -95,14 +95,14 @@ TEST(Features, NoisyLineIsStillNearlyLinear) {
 
 TEST(Features, JumpsComeFromTheSegmentGapsAndAreCapped) {
   Segment s = line(1.0, 0.0, 1.0, 0.1, 5);
-  s.gap_before = 0.4;
+  s.gap_before = 0.2;
   s.gap_after = -1.0;  // no neighbour
   FeatureVector f = compute_features(s);
-  EXPECT_NEAR(f[kJumpBefore], 0.4, 1e-6);
-  EXPECT_FLOAT_EQ(f[kJumpAfter], static_cast<float>(kFarJump));
+  EXPECT_NEAR(f[kJumpBefore], 0.2, 1e-6);
+  EXPECT_FLOAT_EQ(f[kJumpAfter], static_cast<float>(kJumpCap));
   s.gap_after = 50.0;
   f = compute_features(s);
-  EXPECT_FLOAT_EQ(f[kJumpAfter], static_cast<float>(kFarJump));
+  EXPECT_FLOAT_EQ(f[kJumpAfter], static_cast<float>(kJumpCap));
 }
 
 TEST(Features, MedianAndGeometry) {

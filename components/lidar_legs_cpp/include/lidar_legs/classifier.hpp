@@ -45,8 +45,7 @@ struct BoostParams {
   // segments outnumber legs many times over. 1 = no reweighting.
   double positive_weight = 1.0;
   // Names of features the classifier must not use (held at 0 in training and prediction). Empty =
-  // all. The jump distances are worth ignoring on leg_tracker's data: its positive bags were cut out
-  // of their surroundings, so their jumps describe how the data were made, not legs.
+  // all; for experiments such as "are the jump distances worth it" (see the training report).
   std::vector<std::string> ignored_features;
 };
 
@@ -71,6 +70,12 @@ class LegClassifier {
   // score = 1 / (1 + exp(-2 F)).
   static double score_of_margin(double margin);
 
+  // The decision threshold on the margin that training calibrated (a leg: F > threshold), saved with
+  // the model. 0 (the boosted vote's own boundary) until set; the class imbalance of leg data makes a
+  // calibrated one better (see `mmr lidar train`). Throws std::invalid_argument if not finite.
+  double threshold() const { return threshold_; }
+  void set_threshold(double threshold);
+
   const BoostParams& params() const { return params_; }
 
  private:
@@ -78,6 +83,7 @@ class LegClassifier {
   cv::Ptr<cv::ml::Boost> boost_;
   BoostParams params_;
   std::array<bool, kFeatureCount> used_{};  // false for ignored features
+  double threshold_ = 0.0;
 };
 
 }  // namespace lidar_legs

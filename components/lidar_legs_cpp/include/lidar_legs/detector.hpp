@@ -1,6 +1,7 @@
 // The whole per-scan pipeline: segmentation, features, classification, persons.
 #pragma once
 
+#include <limits>
 #include <vector>
 
 #include "lidar_legs/classifier.hpp"
@@ -12,9 +13,9 @@ namespace lidar_legs {
 
 struct DetectorParams {
   SegmentationParams segmentation;
-  // A segment is a leg when the classifier's margin exceeds this. 0 is the boosted vote's own decision
-  // boundary; raise it to trade recall for precision.
-  double margin_threshold = 0.0;
+  // A segment is a leg when the classifier's margin exceeds this; NaN (the default) takes the model's
+  // calibrated LegClassifier::threshold(). Raise it to trade recall for precision.
+  double margin_threshold = std::numeric_limits<double>::quiet_NaN();
   // Legs farther than this from the sensor (metres) are ignored: beyond it a leg is 2-3 points and
   // the training data had none. 0 = no limit.
   double max_leg_distance = 0.0;

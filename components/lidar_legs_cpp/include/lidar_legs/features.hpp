@@ -23,8 +23,8 @@ enum Feature : std::size_t {
   kNumPoints = 0,         // number of points
   kStdDev,                // sqrt(sum |p - mean|^2 / (n - 1)), metres
   kMeanDevFromMedian,     // mean |p - median|, the median taken per coordinate, metres
-  kJumpBefore,            // Segment::gap_before, metres (kFarJump when there is no point before)
-  kJumpAfter,             // Segment::gap_after, metres (kFarJump when there is no point after)
+  kJumpBefore,            // Segment::gap_before, metres, at most kJumpCap (also with no point before)
+  kJumpAfter,             // Segment::gap_after, metres, at most kJumpCap (also with no point after)
   kWidth,                 // |last - first|, metres
   kLinearity,             // 1 - l_min / l_max of the points' scatter matrix: 1 on a line, 0 on a blob
   kLineResidual,          // sum of squared orthogonal distances to the total-least-squares line, m^2
@@ -49,9 +49,16 @@ using FeatureVector = std::array<float, kFeatureCount>;
 // Names of the features in FeatureVector order, as written into model files.
 extern const std::array<const char*, kFeatureCount> kFeatureNames;
 
-// Jumps larger than this (metres), and missing neighbours, are reported as this: past a few metres a
-// jump says only "nothing close", and capping keeps scanners with longer range in the trained domain.
+// Distances to other segments larger than this (metres) are reported as this, as is a missing one:
+// past a few metres a distance says only "nothing close", and capping keeps scanners with a longer
+// range inside the trained domain.
 inline constexpr double kFarJump = 10.0;
+// Cap of the jump distances (metres). A jump is always above the segmentation's jump_distance; up to
+// about a stride it says what stands beside the segment (the other leg, a chair), beyond it only
+// "free space". leg_tracker's positive bags were cut out of their scenes, so their long jumps
+// describe the cutting, not legs: capping at 0.3 m keeps what is real and drops that (measured on the
+// held-out bags: recall 0.81 against 0.77 at 0.5 false legs per scan, see the training report).
+inline constexpr double kJumpCap = 0.3;
 // Radius reported for (nearly) collinear segments, whose circle fit is degenerate, and the cap of all
 // fitted radii (metres).
 inline constexpr double kMaxRadius = 10.0;
