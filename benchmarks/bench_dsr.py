@@ -86,6 +86,7 @@ def peer_reader(port: int) -> None:
 def peer_holder(port: int, n: int) -> None:
     """Holds graph `bench_join` with n bridge-like nodes; also a raw queryable of the same size."""
     from mmr.dsr.graph import Typed
+    from mmr.dsr.ops import DeltaBatch, encode
     from mmr.dsr.participant import DsrSection, Participant
     s = _session([f"tcp/127.0.0.1:{port}"], [])
     p = Participant(s, DsrSection(graph="bench_join", agent_id=3, join_timeout=0.0, digest_period=60.0))
@@ -98,7 +99,8 @@ def peer_holder(port: int, n: int) -> None:
             "obj_sources": "lidar,vision"})
         g.insert_or_assign_rt(root, nid, [i * 1.0, 2.0, 0.0], [0.0, 0.0, 0.1])
     p.replica.flush()
-    size = len(p.replica.snapshot())
+    # the size of the answer, computed apart: the replica's own snapshot cache stays cold for the join
+    size = len(encode(DeltaBatch(graph="bench_join", sender=3, ops=g.all_ops(), snapshot=True)))
     blob = bytes(size)
     s.declare_queryable("bench/raw", lambda q: q.reply(q.key_expr, blob))
     print("ready", flush=True)
@@ -297,6 +299,8 @@ join_timeout = 0.2
 
 
 def main() -> None:
+    import os
+    print(f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores: the figures scale with it)")
     ups, raw_ups = bench_updates()
     print(f"attribute updates replicated between two processes: {ups:,.0f}/s "
           f"(raw Zenoh, same payloads: {raw_ups:,.0f}/s; ratio {ups / raw_ups:.2f}; target >= 20,000/s: "

@@ -10,8 +10,8 @@ hybrid logical clock, writer's agent id):
 - `EdgeAttrOp`: one attribute of one edge.
 
 A `DeltaBatch` carries many ops from one sender; a `Digest` carries the sender's per-bucket register
-hashes, which peers compare with theirs to repair what loss or a partition made them miss. Both are
-MessagePack (msgspec) with a schema version, like every other stream of the project.
+hashes, which peers compare with theirs to repair what loss or a partition made them miss; an `Ack`
+what the persisting agent has committed. All are MessagePack (msgspec) with a schema version.
 """
 
 from __future__ import annotations
