@@ -54,6 +54,7 @@ What the base does:
   status answers Zenoh queries (`get`) on that key (robocomp's CommonBehavior).
 - SIGINT/SIGTERM: inputs are undeclared, the queued samples processed (within `drain_timeout`),
   `teardown()` called, the session closed, exit code 0. A second signal exits at once (code 1).
+  A component started by the launcher also stops when the launcher's process is gone.
 """
 
 from __future__ import annotations
@@ -83,6 +84,9 @@ M = TypeVar("M")
 C = TypeVar("C", bound=ComponentConfig)
 
 Overflow = Literal["drop", "block"]
+
+LAUNCHER_ENV = "MMR_LAUNCHER_PID"
+"""Set by the launcher in its children: a component whose launcher dies (even by SIGKILL) stops itself."""
 
 __all__ = ["Component", "Publisher", "Rejected", "load_config", "reject_reason"]
 
@@ -388,8 +392,12 @@ class Component(Generic[C]):
         self._worker.start()
         self._heartbeat()
         self._started.set()
+        launcher = int(os.environ.get(LAUNCHER_ENV, "0") or 0)
         while not self._stop.wait(self.config.component.heartbeat_period):
             self._heartbeat()
+            if launcher and os.getppid() != launcher:
+                self.log.warning("the launcher (pid %d) is gone: stopping", launcher)
+                self.stop()
         failed = self._worker_error is not None
         self.state = "failed" if failed else "stopping"
         self._heartbeat()

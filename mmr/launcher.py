@@ -30,6 +30,7 @@ from pathlib import Path
 import msgspec
 
 from mmr import messages
+from mmr.component import LAUNCHER_ENV
 from mmr.config import ComponentSection
 from mmr.deployment import ComponentEntry, Deployment, load_deployment
 from mmr.messages import ComponentStatus, MessageError
@@ -223,7 +224,7 @@ class Launcher:
 
     def _spawn(self, child: _Child) -> None:
         env = {**os.environ, **child.entry.env, ENV_VAR: transport_to_env(self.transport_config),
-               "PYTHONUNBUFFERED": "1"}
+               LAUNCHER_ENV: str(os.getpid()), "PYTHONUNBUFFERED": "1"}
         cmd = [sys.executable, "-m", child.entry.module, str(child.config), *child.entry.args]
         with child.log_path.open("ab") as logfile:
             logfile.write(f"\n=== {time.strftime('%Y-%m-%d %H:%M:%S')} launcher: {' '.join(cmd)}\n".encode())

@@ -176,3 +176,36 @@ def test_mmr_launch_check_runs_every_components_check(tmp_path: Path, runtime_po
     dep_level = subprocess.run(mmr, cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert dep_level.returncode == 2
     assert "relay_a.toml:4: key 'component.heartbeat_period'" in dep_level.stdout
+
+
+def test_components_stop_when_the_launcher_is_killed(tmp_path: Path, runtime_port: int) -> None:
+    dep = write_deployment(tmp_path, runtime_port)
+    launch = subprocess.Popen([sys.executable, "-m", "mmr", "launch", str(dep), "--no-table"], cwd=ROOT,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    pids: list[int] = []
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and len(pids) < 2:
+            cmd = [sys.executable, "-m", "mmr", "status", str(dep), "--json", "--listen-time", "0.3"]
+            st = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=30)
+            pids = [r["status_pid"] for r in json.loads(st.stdout or "[]") if r["state"] == "running"]
+        assert len(pids) == 2, "the components did not come up"
+    finally:
+        launch.kill()
+        launch.wait(10)
+
+    def alive(pid: int) -> bool:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
+
+    deadline = time.monotonic() + 15
+    while any(alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = [p for p in pids if alive(p)]
+    for p in left:
+        os.kill(p, signal.SIGKILL)
+    assert not left, "components outlived their launcher"
+    assert "the launcher (pid" in (tmp_path / "logs" / "a.log").read_text()
