@@ -176,15 +176,15 @@ def bench_updates(updates: int = 100_000, nodes: int = 1000) -> tuple[float, flo
     return updates / dsr_s, updates / raw_s
 
 
-def bench_join(n: int = 10_000) -> tuple[float, float, int]:
+def bench_join(n: int = 10_000) -> tuple[float, float, int, float]:
     from mmr.dsr.participant import DsrSection, Participant
     holder = _spawn("holder", str(PORT + 1), str(n))
     size = int(holder.stdout.readline())  # type: ignore[union-attr]
     s = _session(["tcp/127.0.0.1:0"], [f"tcp/127.0.0.1:{PORT + 1}"])
     time.sleep(1.0)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     p = Participant(s, DsrSection(graph="bench_join", agent_id=4, join_timeout=5.0, digest_period=60.0))
-    join_s = time.perf_counter() - t0
+    join_s, join_cpu = time.perf_counter() - t0, time.process_time() - c0
     nodes = len(p.graph)
     t0 = time.perf_counter()
     replies = list(s.get("bench/raw", timeout=10.0))
@@ -197,7 +197,7 @@ def bench_join(n: int = 10_000) -> tuple[float, float, int]:
     s.close()
     if nodes != n + 1:
         raise RuntimeError(f"joined with {nodes} nodes, expected {n + 1}")
-    return join_s, raw_s, size
+    return join_s, raw_s, size, join_cpu
 
 
 def _events_payloads(messages_n: int, per_message: int, objects: int) -> list[bytes]:
@@ -305,8 +305,8 @@ def main() -> None:
     print(f"attribute updates replicated between two processes: {ups:,.0f}/s "
           f"(raw Zenoh, same payloads: {raw_ups:,.0f}/s; ratio {ups / raw_ups:.2f}; target >= 20,000/s: "
           f"{'met' if ups >= 20_000 else 'NOT met'})", flush=True)
-    join_s, raw_s, size = bench_join()
-    print(f"joining a 10,000-node graph: {join_s:.3f} s for {size / 1e6:.1f} MB "
+    join_s, raw_s, size, join_cpu = bench_join()
+    print(f"joining a 10,000-node graph: {join_s:.3f} s ({join_cpu:.3f} s of CPU) for {size / 1e6:.1f} MB "
           f"(raw Zenoh get of the same size: {raw_s:.3f} s; ratio {join_s / raw_s:.1f}; target < 1 s: "
           f"{'met' if join_s < 1.0 else 'NOT met'})", flush=True)
     b = bench_bridge()
