@@ -352,11 +352,11 @@ def main() -> None:
     sample = make_stream(50, 2000)
     build_us = math.inf
     for _ in range(3):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for o in sample:
             DetectedObject(o.id, o.c_id, o.type, o.c_type, o.pose, o.pose_err, o.t, o.source)
-        build_us = min(build_us, (time.perf_counter() - t0) / len(sample) * 1e6)
-    print(f"building (validating) one DetectedObject: {build_us:.2f} us (not included below)")
+        build_us = min(build_us, (time.process_time() - t0) / len(sample) * 1e6)
+    print(f"building (validating) one DetectedObject: {build_us:.2f} us of CPU (not included below)")
     print("inputs/s: per CPU-second, best of 3 runs (wall: the same run by the clock, on a shared machine); "
           "latency: one run, the first 10 % skipped as warm-up")
     print(f"{'config':9} {'live':>5} {'inputs/s':>10} {'(wall)':>8} {'p50 us':>7} {'p99 us':>7} "
