@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import re
+import sys
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -26,16 +27,17 @@ import tomllib
 
 from mpi.errors import InvalidSettings
 
-NonNegative = Annotated[float, msgspec.Meta(ge=0.0)]
-Positive = Annotated[float, msgspec.Meta(gt=0.0)]
+NonNegative = Annotated[float, msgspec.Meta(ge=0.0)]  # inf allowed
+FiniteNonNegative = Annotated[float, msgspec.Meta(ge=0.0, le=sys.float_info.max)]
+Positive = Annotated[float, msgspec.Meta(gt=0.0)]  # inf allowed
 
 
 class TypeGrowth(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """Growth rates f_u of one object type."""
 
-    position: NonNegative
+    position: FiniteNonNegative
     """m/s added to the x, y, z errors; forgetting uses this rate."""
-    angle: NonNegative = 2.0 * math.pi
+    angle: FiniteNonNegative = 2.0 * math.pi
     """rad/s added to the yaw, pitch, roll errors."""
 
 
@@ -43,16 +45,17 @@ class FusionSettings(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """Every setting of the fusion core, with units and defaults (= the paper's algorithm)."""
 
     theta: Positive = 2.0
-    """m. Forgetting threshold: an object whose f_u(dt) exceeds it is obsolete (MPI.md section 2)."""
+    """m. Forgetting threshold: an object whose f_u(dt) exceeds it is obsolete (MPI.md section 2); inf
+    never forgets."""
 
     match: Literal["first", "best"] = "first"
     """"first": the first fusable candidate in f_sort order (paper). "best": within the first f_sort
     subset holding any fusable candidate, the one with the smallest normalised distance."""
 
-    growth_position: NonNegative = 2.0
+    growth_position: FiniteNonNegative = 2.0
     """m/s. Default f_u rate for x, y, z (and forgetting), for types without their own rates (paper: 2)."""
 
-    growth_angle: NonNegative = 2.0 * math.pi
+    growth_angle: FiniteNonNegative = 2.0 * math.pi
     """rad/s. Default f_u rate for yaw, pitch, roll (paper: 2 pi)."""
 
     growth_per_type: dict[str, TypeGrowth] = {}
@@ -67,11 +70,11 @@ class FusionSettings(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     the same rules (f_sort order, the matcher); fusable pairs merge, the older uid survives and the other
     gets a "removed" event. Repeats until no pair fuses. Stops twins starving the identified object."""
 
-    min_pose_err: NonNegative = 0.0
+    min_pose_err: FiniteNonNegative = 0.0
     """m. Remedy (MPI.md 5): floor under the known x, y, z errors of every object entering the fused set
     (the sensors' own noise), so that no fused object shrinks to a point that the next detection misses."""
 
-    min_angle_err: NonNegative = 0.0
+    min_angle_err: FiniteNonNegative = 0.0
     """rad. The same floor for yaw, pitch, roll."""
 
     max_distance: NonNegative = math.inf

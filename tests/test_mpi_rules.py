@@ -435,6 +435,8 @@ def test_settings_defaults_are_the_paper():
     ({"theta": "2"}, "theta"),
     ({"match": "closest"}, "match"),
     ({"min_pose_err": -0.1}, "min_pose_err"),
+    ({"growth_position": math.inf}, "growth_position"),
+    ({"theta": math.nan}, "theta"),
     ({"growth_per_type": {"chair": {"speed": 1.0}}}, "speed"),
 ])
 def test_bad_settings_are_named(settings, words):
