@@ -97,6 +97,7 @@ def test_inspect_a_running_graph(tmp_path: Path) -> None:
         dsrjson.write(extra, src)
         r = subprocess.run([*cmd, "import", str(src)], cwd=ROOT, capture_output=True, text=True, timeout=60)
         assert r.returncode == 0, r.stderr
+        assert "confirmed by agent 1" in r.stdout  # read back from the holder
         deadline = time.monotonic() + 5
         while g.find_node("chair_9") is None and time.monotonic() < deadline:
             time.sleep(0.02)

@@ -229,6 +229,23 @@ def _watch(graph: Any, duration: float) -> int:
     return 0
 
 
+def _confirm(source: _Source, ids: set[int], timeout: float) -> int | None:
+    """Reads the graph back from the peers until one has every node in `ids`; its agent id, or None."""
+    from mmr.dsr.ops import DeltaBatch, NodeOp, decode
+
+    transport = source.participant.transport  # type: ignore[union-attr]
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for payload in transport.query_snapshot(min(2.0, max(0.1, deadline - time.monotonic()))):
+            msg = decode(payload)
+            if isinstance(msg, DeltaBatch):
+                alive = {op.id for op in msg.ops if isinstance(op, NodeOp) and op.alive}
+                if ids <= alive:
+                    return msg.sender
+        time.sleep(0.1)
+    return None
+
+
 def _wait(duration: float) -> None:
     deadline = time.monotonic() + duration if duration > 0 else float("inf")
     try:
@@ -273,8 +290,14 @@ def run(args: argparse.Namespace) -> int:
             if source.file:
                 dsrjson.write(g, source.file)
             else:
+                ids = {n["id"] for n in dsrjson.parse(data, args.path)[0]}
                 source.participant.replica.flush()  # type: ignore[union-attr]
-                time.sleep(0.2)
+                who = _confirm(source, ids, timeout=max(5.0, args.join_timeout))
+                if who is None:
+                    print(f"error: sent, but no participant of {source.where} confirmed the imported nodes",
+                          file=sys.stderr)
+                    return 1
+                print(f"confirmed by agent {who}")
             print(f"imported {nodes} nodes and {edges} edges from {args.path}")
             return 0
         if args.action == "serve":
