@@ -77,6 +77,12 @@ def test_config_typo_is_named(tmp_path: Path) -> None:
     path.write_text(path.read_text().replace("commit_period", "comit_period"))
     with pytest.raises(ConfigError, match=r"dsr\.comit_period"):
         load(path, BridgeConfig)
+    path.write_text(_config(tmp_path, 17510).read_text().replace('graph = "world"', 'graph = "a/b"'))
+    with pytest.raises(ConfigError, match="key segment"):
+        load(path, BridgeConfig)
+    path.write_text(_config(tmp_path, 17510).read_text().replace("agent_id = 100", "agent_id = 5000"))
+    with pytest.raises(ConfigError, match="agent_id"):
+        load(path, BridgeConfig)
 
 
 def test_bridge_turns_events_and_odometry_into_the_graph(tmp_path: Path) -> None:

@@ -11,6 +11,7 @@ and, when it has a store, a commit every `commit_period` followed by an `Ack` on
 from __future__ import annotations
 
 import logging
+import re
 import threading
 import time
 from typing import Annotated, Any
@@ -51,6 +52,18 @@ class DsrSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """Seconds between store commits (each followed by an Ack): batches writes at high change rates."""
     prefix: str = "dsr"
     """First key segment of the graph's keys."""
+
+    def __post_init__(self) -> None:
+        for field in ("graph", "prefix"):
+            value = getattr(self, field)
+            if not _SEGMENT.fullmatch(value):
+                raise ValueError(f"{field} {value!r} must be letters, digits, '_' or '-' "
+                                 "(it is a key segment)")
+        if self.synchronous.upper() not in ("OFF", "NORMAL", "FULL", "EXTRA"):
+            raise ValueError(f"synchronous {self.synchronous!r} is not OFF, NORMAL, FULL or EXTRA")
+
+
+_SEGMENT = re.compile(r"[A-Za-z0-9_\-]+")
 
 
 class Participant:
