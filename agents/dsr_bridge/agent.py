@@ -86,7 +86,16 @@ class DsrBridge(Component[BridgeConfig]):
         cfg = self.config.bridge
         self.period = cfg.stats_period
         assert self.transport is not None
+        self.viewer = None
         self.dsr = Participant(self.transport.session, self.config.dsr)
+        try:
+            self._setup()
+        except Exception:
+            self.teardown()
+            raise
+
+    def _setup(self) -> None:
+        cfg = self.config.bridge
         g = self.dsr.graph
         self.count("restored_registers", self.dsr.restored)
         root = g.root()
@@ -103,21 +112,16 @@ class DsrBridge(Component[BridgeConfig]):
                 self.uids[uid] = node.id
         self.iteration = -1  # the MPI iteration of the latest events processed in this run
         self._reconciled_away: set[int] = set()  # uids deleted because a set lacked them before their event
-        self.viewer = None
         if self.config.viewer.enabled:
             from mmr.dsr.viewer import ViewerServer
             v = self.config.viewer
             self.viewer = ViewerServer(g, v.host, v.port, refresh_period=v.refresh_period).start()
             self.log.info("viewer on http://%s:%d/", v.host, self.viewer.port)
-        try:
-            self.subscribe(self.key(cfg.events), FusedEvents, self.on_events, overflow="block")
-            if cfg.objects:
-                self.subscribe(self.key(cfg.objects), FusedSet, self.on_set)
-            if cfg.odom:
-                self.subscribe(self.key(cfg.odom), Odometry, self.on_odom)
-        except Exception:
-            self.teardown()
-            raise
+        self.subscribe(self.key(cfg.events), FusedEvents, self.on_events, overflow="block")
+        if cfg.objects:
+            self.subscribe(self.key(cfg.objects), FusedSet, self.on_set)
+        if cfg.odom:
+            self.subscribe(self.key(cfg.odom), Odometry, self.on_odom)
 
     def _write(self, uid: int, obj: FusedObjectMsg) -> bool:
         """Creates or updates the node of object `uid`; True if it was created."""
