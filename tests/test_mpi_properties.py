@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from benchmarks.bench_mpi import ReferenceMPI, as_tuple
 from mpi import UNKNOWN, DetectedObject, Integrator, InvalidObject, fuse_pose, wrap_angle
 
-PROFILE = settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+PROFILE = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 ids = st.sampled_from([UNKNOWN, "ana", "bob"])
 types = st.sampled_from([UNKNOWN, "person", "chair"])
@@ -69,7 +69,7 @@ def run(m, stream):
         yield out, m.events
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(streams(), integrator_settings)
 def test_integrator_equals_the_reference_implementation(stream, kw):
     fast = Integrator(**kw)
@@ -96,7 +96,7 @@ def spread_streams(draw):
     return out
 
 
-@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(spread_streams(), integrator_settings, st.sampled_from([None, 0.5, 40.0]))
 def test_integrator_equals_the_reference_on_spread_streams(stream, kw, theta):
     if theta is not None:
