@@ -224,7 +224,9 @@ def test_face_id_results_give_identified_persons(tmp_path: Path, port: int, spaw
         header = Header(stamp=7.0, frame_id="face_camera")
         ale_face = FaceId(box=(u0, v0, u1, v1), identity="Ale", score=0.89)
         pub.put(messages.encode(FaceIdResult(header=header, faces=[ale_face])))  # no intrinsics
-        pub.put(messages.encode(FaceIdResult(header=header, intrinsics=K, faces=[ale_face])))  # no depth
+        pub.put(
+            messages.encode(FaceIdResult(header=header, intrinsics=K, faces=[ale_face]))
+        )  # no depth: by size
         pub.put(
             messages.encode(
                 FaceIdResult(
@@ -238,8 +240,9 @@ def test_face_id_results_give_identified_persons(tmp_path: Path, port: int, spaw
                 )
             )
         )
-        wait_for(lambda: seen.objects, 10, "persons")
-        ale, stranger = seen.objects[0].objects
+        wait_for(lambda: len(seen.objects) >= 2, 10, "persons")
+        (by_size,) = seen.objects[0].objects
+        ale, stranger = seen.objects[1].objects
         assert (ale.id, ale.type, ale.source) == ("Ale", "person", "faces")
         assert ale.c_id == pytest.approx(0.89) and ale.c_type == pytest.approx(0.89)
         assert (stranger.id, stranger.c_id) == ("unknown", 0.0) and stranger.c_type == pytest.approx(0.7)
@@ -248,7 +251,11 @@ def test_face_id_results_give_identified_persons(tmp_path: Path, port: int, spaw
         assert ale.pose[0] == pytest.approx(0.1 + math.cos(p) * 1.2, abs=0.03)
         assert ale.pose[1] == pytest.approx(0.1, abs=0.03)
         assert ale.pose[2] == pytest.approx(1.1 - math.sin(p) * 1.2, abs=0.03)
-        wait_for(lambda: seen.status[-1].rejected == {"no_intrinsics": 1, "no_depth": 1}, 5, "the rejections")
+        # without depth, from the face's size (0.16 m wide, as face_width): the same place, a larger error
+        assert by_size.id == "Ale" and by_size.pose[:3] == pytest.approx(ale.pose[:3], abs=0.05)
+        assert by_size.pose_err[0] > 0.2 > ale.pose_err[0]
+        wait_for(lambda: seen.status[-1].counters.get("located_by_size") == 1, 5, "the size fallback counted")
+        assert seen.status[-1].rejected == {"no_intrinsics": 1}
         proc.proc.send_signal(signal.SIGINT)
         assert proc.proc.wait(15) == 0, proc.output()
 

@@ -21,6 +21,7 @@ from components.vision.facerec import (
     id_score,
 )
 from components.vision.faces import FaceLocator
+from components.vision.pipeline import VisionInputError
 from components.vision.settings import FacesConfig, Mount
 from components.vision.synthetic import render
 from mmr.cli import main as mmr_main
@@ -120,7 +121,11 @@ def test_gallery_errors(tmp_path: Path) -> None:
 
 
 def test_face_box_and_depth_give_the_face_position() -> None:
+    import msgspec
+
     cfg = FacesConfig(component=ComponentSection(name="faces"))
+    # without_depth = "reject": a face with no depth object is dropped, not located from its size
+    cfg = msgspec.structs.replace(cfg, output=msgspec.structs.replace(cfg.output, without_depth="reject"))
     locator = FaceLocator(cfg, Mount())
     # a 0.16 m face, 1.2 m in front of the camera and 0.1 m to its left, before a wall at 3 m
     face = ((1.2, 0.02, -0.08), (1.3, 0.18, 0.08))
@@ -144,3 +149,23 @@ def test_face_box_and_depth_give_the_face_position() -> None:
     assert obj.center[0] == pytest.approx(1.2, abs=0.02)
     assert obj.center[1] == pytest.approx(0.1, abs=0.02) and obj.center[2] == pytest.approx(0.0, abs=0.02)
     assert dropped == {"no_identity": 1, "bad_score": 1, "no_depth_object": 1}
+    assert locator.located_by_size == 0
+
+
+def test_a_face_without_depth_is_located_from_its_size() -> None:
+    import msgspec
+
+    cfg = FacesConfig(component=ComponentSection(name="faces"))
+    locator = FaceLocator(cfg, Mount())
+    k = CameraIntrinsics(fx=600.0, fy=600.0, cx=320.0, cy=240.0)
+    # a 0.16 m face 2 m ahead is 48 px wide; centred 60 px left of the principal point: 0.2 m to the left
+    found, _ = locator.locate([((236.0, 216.0, 284.0, 264.0), "Ale", 0.9)], None, 1000.0, k)
+    ((obj, _),) = found
+    assert obj.center == pytest.approx((2.0, 0.2, 0.0))
+    assert obj.error[0] == pytest.approx(0.25 * 2.0) and locator.located_by_size == 1
+    reject = FaceLocator(
+        msgspec.structs.replace(cfg, output=msgspec.structs.replace(cfg.output, without_depth="reject")),
+        Mount(),
+    )
+    with pytest.raises(VisionInputError, match="no depth"):
+        reject.locate([((236.0, 216.0, 284.0, 264.0), "Ale", 0.9)], None, 1000.0, k)

@@ -104,7 +104,8 @@ def extract_box_numpy(
             pa, pb = pts[a], pts[b]
             zz = np.minimum(pa[..., 0], pb[..., 0])
             tol = np.maximum(p.cluster_tolerance, 2.5 * step * zz) + p.noise_factor * (
-                p.depth_noise_a + p.depth_noise_b * zz**2)
+                p.depth_noise_a + p.depth_noise_b * zz**2
+            )
             near = valid[a] & valid[b] & (((pa - pb) ** 2).sum(-1) < tol**2)
             neighbours[a] += near
             neighbours[b] += near

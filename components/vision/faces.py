@@ -10,7 +10,8 @@ Subscribes to (keys under `<robot>/`):
     odom                    Odometry       the robot's pose ([output] require_odometry)
 Publishes DetectedObjects on `objects/<generator>`: type `person`, id = the identity (`unknown`: C_id 0),
 C_id = score x `id_confidence`, C_type = score x `type_confidence`; pose = the face's 3D position from the
-depth inside its box (the same C++ box extraction as objects, with the `[box]` table of faces.toml).
+depth inside its box (the same C++ box extraction as objects, with the `[box]` table of faces.toml), or,
+without depth, from the box's size (`[output] without_depth`).
 """
 
 from __future__ import annotations
@@ -36,11 +37,32 @@ from mmr.messages import CameraIntrinsics, DetectedObjects, FaceIdResult, Header
 
 
 class FaceLocator:
-    """Faces (box, identity, score) + depth -> Object3D of type person, with the identity kept beside."""
+    """Faces (box, identity, score) + depth -> Object3D of type person, with the identity kept beside.
+    Without depth, a face's range comes from its box's width (`[output] without_depth = "size"`)."""
 
     def __init__(self, config: FacesConfig, mount: Mount) -> None:
         self.config = config
+        self.located_by_size = 0  # faces located from their size, for want of depth
         self.params = box_params(config.box, None, camera_up(mount.pitch, mount.roll))
+
+    def from_size(
+        self, box: tuple[float, float, float, float], k: tuple[float, float, float, float]
+    ) -> object:
+        """The face's box from its pixel size: range fx x face_width / width, errors from size_range_error."""
+        out = self.config.output
+        fx, fy, cx, cy = k
+        w = max(box[2] - box[0], 1.0)
+        z = fx * out.face_width / w
+        y = -(0.5 * (box[0] + box[2]) - cx) * z / fx
+        h = -(0.5 * (box[1] + box[3]) - cy) * z / fy
+        rel = out.size_range_error
+        half = out.face_width / 2
+        return _vision.Box3D(
+            center=(z, y, h),
+            extent=(0.0, out.face_width, out.face_width),
+            error=(rel * z, half + rel * abs(y), half + rel * abs(h)),
+            median_depth=z,
+        )
 
     def locate(
         self,
@@ -53,7 +75,8 @@ class FaceLocator:
         if intrinsics is None:
             raise VisionInputError("no_intrinsics", "faces without camera intrinsics cannot be located")
         k = check_intrinsics(intrinsics_tuple(intrinsics))
-        d = check_depth(depth, depth_scale)  # type: ignore[arg-type]
+        by_size = self.config.output.without_depth == "size"
+        d = None if depth is None and by_size else check_depth(depth, depth_scale)  # type: ignore[arg-type]
         out: list[tuple[Object3D, str]] = []
         dropped: dict[str, int] = {}
         for box, identity, score in faces:
@@ -68,7 +91,10 @@ class FaceLocator:
             if s < self.config.output.min_score:
                 dropped["low_score"] = dropped.get("low_score", 0) + 1
                 continue
-            found = _vision.extract_box(d, float(depth_scale), k, b, self.params)
+            found = None if d is None else _vision.extract_box(d, float(depth_scale), k, b, self.params)
+            if found is None and by_size:
+                found = self.from_size(b, k)
+                self.located_by_size += 1
             if found is None:
                 dropped["no_depth_object"] = dropped.get("no_depth_object", 0) + 1
                 continue
@@ -149,12 +175,15 @@ class FaceComponent(Component[FacesConfig]):
         intrinsics: CameraIntrinsics | None,
     ) -> None:
         locator, mount = where
+        by_size = locator.located_by_size
         try:
             found, dropped = locator.locate(faces, depth, depth_scale, intrinsics)
         except VisionInputError as err:
             raise Rejected(err.reason, str(err)) from err
         for reason, n in dropped.items():
             self.count(f"dropped_{reason}", n)
+        if locator.located_by_size > by_size:
+            self.count("located_by_size", locator.located_by_size - by_size)
         if not found:
             return
         out = self.config.output

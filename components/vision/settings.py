@@ -194,6 +194,11 @@ class FaceOutputSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True
     id_confidence: Fraction = 1.0  # C_id = faceprint score x this
     type_confidence: Fraction = 1.0  # C_type = faceprint score x this (a face is a person's)
     min_score: Fraction = 0.0  # faces scored below are not published (counted)
+    # A face with no depth (a face-ID device without a depth image, or holes in it) is located from its
+    # box's size: range = fx x face_width / box width ("size"), or rejected ("reject").
+    without_depth: Literal["size", "reject"] = "size"
+    face_width: Positive = 0.16  # metres: an adult face's width as face detectors box it
+    size_range_error: Fraction = 0.25  # relative error of the range from size (faces differ, boxes jitter)
     require_odometry: bool = True
     odom_max_age: NonNegative = 0.5
 

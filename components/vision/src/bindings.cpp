@@ -173,6 +173,18 @@ PYBIND11_MODULE(_vision, m) {
       .def_readwrite("depth_noise_b", &BoxParams::depth_noise_b);
 
   py::class_<Box3D>(m, "Box3D")
+      .def(py::init([](std::array<double, 3> center, std::array<double, 3> extent, std::array<double, 3> error,
+                       double median_depth, int points) {
+             Box3D b;
+             b.center = center;
+             b.extent = extent;
+             b.error = error;
+             b.median_depth = median_depth;
+             b.points = points;
+             return b;
+           }),
+           py::arg("center"), py::arg("extent"), py::arg("error"), py::arg("median_depth") = 0.0,
+           py::arg("points") = 0, "A box made elsewhere (e.g. from a face's size), for to_world.")
       .def_readonly("center", &Box3D::center)
       .def_readonly("extent", &Box3D::extent)
       .def_readonly("error", &Box3D::error)
