@@ -110,7 +110,8 @@ function drawTop(view) {
     el("rect", { class: "uncertainty", x: cx - bw / 2, y: cy - bh / 2, width: bw, height: bh,
                  fill: color(o.type), stroke: color(o.type) }, g);
     el("circle", { cx, cy, r: 3, fill: color(o.type) }, g);
-    const label = `${o.obj_type}${o.obj_id ? " " + o.obj_id : ""} #${o.uid} (${Number(o.c_type).toFixed(2)})`;
+    const who = o.obj_id && o.obj_id !== "unknown" ? " " + o.obj_id : "";
+    const label = `${o.obj_type}${who} #${o.uid} (${Number(o.c_type).toFixed(2)})`;
     el("text", { class: "label", x: cx + bw / 2 + 3, y: cy + 4 }, g).textContent = label;
     g.addEventListener("click", () => showDetails(o));
   }
