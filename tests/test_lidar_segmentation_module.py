@@ -55,3 +55,30 @@ def test_segments_a_real_bag():
                 break
     assert len(counts) == 21
     assert min(counts) >= 2  # a room seen by a 270-degree scanner is never one segment
+
+
+def test_features_and_committed_model_on_real_bags():
+    pos_bag = BAGS / "training_scans_res_0.33" / "positive_7_extracted.bag"
+    neg_bag = BAGS / "training_scans_res_0.33" / "negative_2.bag"
+    if not (pos_bag.exists() and neg_bag.exists()):
+        pytest.skip(f"real laser data not found under {BAGS}")
+    from components.lidar_legs_cpp import LegClassifier, feature_names
+    from components.lidar_legs_cpp.bags import iter_scans
+    from components.lidar_legs_cpp.dataset import labelled_scans, match_segments, scan_features
+    from components.lidar_legs_cpp.detector import DEFAULT_MODEL
+
+    clf = LegClassifier.load(str(DEFAULT_MODEL))
+    legs = []
+    for ls in labelled_scans(pos_bag)[::5]:
+        feats, cents = scan_features(ls.scan, 0.13, 3)
+        assert feats.shape == (len(cents), len(feature_names())) and np.isfinite(feats).all()
+        legs.extend(feats[i] for i in match_segments(cents, ls.labels, 0.03) if i >= 0)
+    background = [scan_features(s, 0.13, 3)[0] for s in list(iter_scans(neg_bag, "/rear_scan"))[-40:]]
+    leg_margins = clf.margins(np.stack(legs))
+    bg_margins = clf.margins(np.concatenate(background))
+    assert len(legs) > 50
+    # a held-out bag (positive_7) and held-out background scans (the end of negative_2)
+    assert (leg_margins > clf.threshold).mean() > 0.5
+    assert (bg_margins > clf.threshold).mean() < 0.05
+    width = feature_names().index("width")
+    assert 0.05 < np.median(np.stack(legs)[:, width]) < 0.3  # a leg is about a hand's breadth wide

@@ -305,7 +305,8 @@ def markdown(r: dict) -> str:
         + ".",
         "",
         f"Threshold {s['threshold']:.3f}, calibrated on the training data alone "
-        f"({r['calibration']['folds']}-fold, one positive bag and a time block of negatives out per fold) for "
+        f"({r['calibration']['folds']}-fold, one positive bag and a time block of negatives out per fold) "
+        "for "
         f"{p['target_false_per_scan']} false legs per people-free scan: there it gave recall "
         f"{r['calibration']['validation_recall']:.3f} at {r['calibration']['validation_false_per_scan']:.3f} "
         "false legs per scan.",

@@ -158,6 +158,16 @@ PYBIND11_MODULE(_lidar_legs, m) {
             return py::array_t<double>(static_cast<py::ssize_t>(out.size()), out.data());
           },
           py::arg("features"), "The boosted sum F(x) of each row (F > 0: leg).")
+      .def(
+          "opencv_margins",
+          [](const LegClassifier& c, const FloatArray& features) {
+            const std::vector<FeatureVector> x = features_from_numpy(features);
+            py::array_t<double> out(static_cast<py::ssize_t>(x.size()));
+            auto o = out.mutable_unchecked<1>();
+            for (std::size_t i = 0; i < x.size(); ++i) o(static_cast<py::ssize_t>(i)) = c.opencv_margin(x[i]);
+            return out;
+          },
+          py::arg("features"), "The same sums through cv::ml::StatModel::predict (for checks and benchmarks).")
       .def_static("score_of_margin", &LegClassifier::score_of_margin, py::arg("margin"))
       .def_property("threshold", &LegClassifier::threshold, &LegClassifier::set_threshold,
                     "The calibrated margin threshold saved with the model (a leg: margin > threshold).")

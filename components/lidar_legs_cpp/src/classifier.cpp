@@ -42,7 +42,31 @@ std::array<bool, kFeatureCount> used_mask(const std::vector<std::string>& ignore
 }  // namespace
 
 LegClassifier::LegClassifier(cv::Ptr<cv::ml::Boost> boost, BoostParams params)
-    : boost_(std::move(boost)), params_(std::move(params)), used_(used_mask(params_.ignored_features)) {}
+    : boost_(std::move(boost)), params_(std::move(params)), used_(used_mask(params_.ignored_features)) {
+  flatten();
+}
+
+void LegClassifier::flatten() {
+  const std::vector<cv::ml::DTrees::Node>& nodes = boost_->getNodes();
+  const std::vector<cv::ml::DTrees::Split>& splits = boost_->getSplits();
+  nodes_.assign(nodes.size(), FlatNode{});
+  for (std::size_t i = 0; i < nodes.size(); ++i) {
+    FlatNode& f = nodes_[i];
+    f.value = nodes[i].value;
+    f.left = nodes[i].left;
+    f.right = nodes[i].right;
+    if (nodes[i].split < 0) continue;
+    const cv::ml::DTrees::Split& sp = splits.at(static_cast<std::size_t>(nodes[i].split));
+    // every feature is trained as VAR_ORDERED (train()), so every split is a threshold on one feature
+    if (sp.varIdx < 0 || sp.varIdx >= static_cast<int>(kFeatureCount)) {
+      throw ModelError("leg model: a tree splits on variable " + std::to_string(sp.varIdx) + ", not a feature");
+    }
+    f.var = sp.varIdx;
+    f.c = sp.c;
+    f.inversed = sp.inversed;
+  }
+  roots_ = boost_->getRoots();
+}
 
 LegClassifier LegClassifier::train(const std::vector<FeatureVector>& features, const std::vector<int>& labels,
                                    const BoostParams& params) {
@@ -181,6 +205,24 @@ void LegClassifier::save(const std::string& path) const {
 }
 
 double LegClassifier::margin(const FeatureVector& features) const {
+  FeatureVector x = features;
+  for (std::size_t k = 0; k < kFeatureCount; ++k) {
+    if (!used_[k]) x[k] = 0.0f;
+  }
+  double sum = 0.0;
+  for (int root : roots_) {
+    int n = root;
+    while (nodes_[static_cast<std::size_t>(n)].var >= 0) {
+      const FlatNode& node = nodes_[static_cast<std::size_t>(n)];
+      const bool left = (x[static_cast<std::size_t>(node.var)] <= node.c) != node.inversed;
+      n = left ? node.left : node.right;
+    }
+    sum += nodes_[static_cast<std::size_t>(n)].value;
+  }
+  return sum;
+}
+
+double LegClassifier::opencv_margin(const FeatureVector& features) const {
   FeatureVector x = features;
   for (std::size_t k = 0; k < kFeatureCount; ++k) {
     if (!used_[k]) x[k] = 0.0f;

@@ -222,3 +222,38 @@ TEST(Classifier, CalibratedThresholdIsSavedAndUsedByDefault) {
   explicit_threshold.margin_threshold = 0.0;
   EXPECT_EQ(Detector(back, explicit_threshold).detect(s).legs.size(), 1u);
 }
+
+TEST(Classifier, BatchMarginsEqualOneByOne) {
+  std::vector<FeatureVector> x;
+  std::vector<int> y;
+  toy_set(x, y);
+  BoostParams p;
+  p.weak_count = 10;
+  p.ignored_features = {"width"};
+  const LegClassifier c = LegClassifier::train(x, y, p);
+  const std::vector<double> batch = c.margins(x);
+  ASSERT_EQ(batch.size(), x.size());
+  for (std::size_t i = 0; i < x.size(); i += 7) EXPECT_DOUBLE_EQ(batch[i], c.margin(x[i]));
+  EXPECT_TRUE(c.margins({}).empty());
+}
+
+TEST(Classifier, TreeWalkGivesOpenCVsSumExactly) {
+  std::vector<FeatureVector> x;
+  std::vector<int> y;
+  toy_set(x, y);
+  for (const std::string& type : {"gentle", "real", "discrete"}) {
+    BoostParams p;
+    p.type = type;
+    p.weak_count = 30;
+    p.max_depth = 4;
+    const LegClassifier c = LegClassifier::train(x, y, p);
+    for (std::size_t i = 0; i < x.size(); ++i) {
+      ASSERT_NEAR(c.margin(x[i]), c.opencv_margin(x[i]), 1e-4 * (1.0 + std::fabs(c.opencv_margin(x[i]))))
+          << type << " row " << i;
+    }
+    const std::string path = tmp_path("walk_" + type + ".yml.gz");
+    c.save(path);
+    const LegClassifier back = LegClassifier::load(path);
+    for (std::size_t i = 0; i < x.size(); i += 5) ASSERT_NEAR(back.margin(x[i]), c.margin(x[i]), 1e-5);
+  }
+}

@@ -63,9 +63,12 @@ class LegClassifier {
   // Writes the model (format chosen by the extension, ".gz" compresses). Throws ModelError on failure.
   void save(const std::string& path) const;
 
-  // The boosted sum F(x) for one segment / for each segment (F > 0: leg).
+  // The boosted sum F(x) for one segment / for each segment (F > 0: leg). Evaluated by walking the
+  // trained cv::ml::Boost's own trees (getRoots/getNodes/getSplits), which gives OpenCV's sum exactly
+  // (tested) at a fraction of StatModel::predict's per-call cost; opencv_margin() is that call.
   double margin(const FeatureVector& features) const;
   std::vector<double> margins(const std::vector<FeatureVector>& features) const;
+  double opencv_margin(const FeatureVector& features) const;
 
   // score = 1 / (1 + exp(-2 F)).
   static double score_of_margin(double margin);
@@ -84,6 +87,18 @@ class LegClassifier {
   BoostParams params_;
   std::array<bool, kFeatureCount> used_{};  // false for ignored features
   double threshold_ = 0.0;
+  // The trees flattened for evaluation: node i splits on `var` at `c` (x <= c goes left, unless
+  // `inversed`), or is a leaf (var < 0) worth `value`.
+  struct FlatNode {
+    int var = -1;
+    float c = 0.0f;
+    bool inversed = false;
+    int left = -1, right = -1;
+    double value = 0.0;
+  };
+  std::vector<FlatNode> nodes_;
+  std::vector<int> roots_;
+  void flatten();
 };
 
 }  // namespace lidar_legs
