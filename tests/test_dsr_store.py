@@ -57,3 +57,14 @@ def test_replica_counts_bad_messages() -> None:
     assert r.stats.decode_errors == 2 and "unknown schema version 2" in r.stats.last_rejection
     r.handle("delta", encode(DeltaBatch(graph="other", sender=2, ops=[])))  # another graph: ignored
     assert r.stats.batches_received == 0
+
+
+def test_two_participants_with_one_agent_id_are_told_apart() -> None:
+    net = InProcNetwork()
+    a = Replica(Graph(5, "w"), net.endpoint("a"))
+    b = Replica(Graph(5, "w"), net.endpoint("b"))  # a copied config
+    c = Replica(Graph(6, "w"), net.endpoint("c"))
+    for r in (a, b, c):
+        r.send_digest()
+    net.pump()
+    assert a.stats.agent_id_clashes == 1 and b.stats.agent_id_clashes == 1 and c.stats.agent_id_clashes == 0

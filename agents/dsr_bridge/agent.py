@@ -226,6 +226,8 @@ class DsrBridge(Component[BridgeConfig]):
         self._counts["dsr_ops_received"] = st.ops_received
         self._counts["dsr_committed"] = self.dsr.store.committed if self.dsr.store else 0
         self._counts["dsr_pending"] = self.dsr.graph.pending
+        if st.agent_id_clashes:
+            self._rejected["dsr agent_id clash"] = st.agent_id_clashes
         for reason, n in st.rejected.items():
             self._rejected[f"dsr {reason}"] = n
 

@@ -82,6 +82,7 @@ class Digest(msgspec.Struct, tag="dsr_digest", kw_only=True):
     sender: int
     buckets: list[int]  # XOR of the 64-bit hashes of each bucket's registers
     registers: int  # how many registers the sender holds
+    instance: int = 0  # random per participant: two with one agent id tell each other apart by it
 
 
 class Ack(msgspec.Struct, tag="dsr_ack", kw_only=True):

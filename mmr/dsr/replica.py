@@ -16,6 +16,7 @@ A `Replica` joins a `Graph` to a transport (`transport.py`: in-process for tests
 from __future__ import annotations
 
 import logging
+import random
 import threading
 import time
 from collections.abc import Callable
@@ -47,6 +48,7 @@ class ReplicaStats:
     repairs_sent: int = 0
     repair_ops_sent: int = 0
     decode_errors: int = 0
+    agent_id_clashes: int = 0
     rejected: dict[str, int] = field(default_factory=dict)
     last_rejection: str = ""
 
@@ -63,6 +65,7 @@ class Replica:
         self.on_ack: Callable[[Ack], None] | None = None
         self.on_rejection: Callable[[Rejection], None] | None = None
         self._last_diff: dict[int, set[int]] = {}
+        self.instance = random.getrandbits(63) | 1
         self._snapshot: tuple[int, bytes] = (-1, b"")
         self._send_lock = threading.Lock()
         transport.set_receiver(self.handle)
@@ -88,7 +91,7 @@ class Replica:
 
     def send_digest(self) -> None:
         d = Digest(graph=self.graph.name, sender=self.graph.agent_id, buckets=self.graph.digest(),
-                   registers=self.graph.registers)
+                   registers=self.graph.registers, instance=self.instance)
         self.transport.publish("digest", encode(d))
         self.stats.digests_sent += 1
 
@@ -133,7 +136,15 @@ class Replica:
             self.stats.last_rejection = str(err)
             log.warning("dsr %s: %s", self.graph.name, err)
             return
-        if msg.graph != self.graph.name or msg.sender == self.graph.agent_id:
+        if msg.graph != self.graph.name:
+            return
+        if msg.sender == self.graph.agent_id:
+            if isinstance(msg, Digest) and msg.instance != self.instance:
+                self.stats.agent_id_clashes += 1
+                if self.stats.agent_id_clashes <= 3:
+                    log.error("dsr %s: another participant uses agent id %d: node ids and stamps will "
+                              "collide; give each participant its own [dsr] agent_id", self.graph.name,
+                              self.graph.agent_id)
             return
         if isinstance(msg, DeltaBatch):
             self.stats.batches_received += 1

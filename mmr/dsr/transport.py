@@ -144,7 +144,9 @@ class ZenohTransport:
         own = f"/{self.agent_id}"
 
         def cb(sample: Any) -> None:
-            if str(sample.key_expr).endswith(own):
+            # our own key: our own messages, or those of another participant misconfigured with our agent
+            # id; digests still go through, so that the replica can tell (Digest.instance)
+            if channel != "digest" and str(sample.key_expr).endswith(own):
                 return
             self.received += 1
             self._queue.put((channel, sample.payload.to_bytes()))
