@@ -214,6 +214,19 @@ def test_signals_fire_for_local_and_remote_changes() -> None:
     assert ("node", p, "person") in seen and ("edge", root, p, "RT") in seen
     assert ("deleted", p, "person") in seen and ("edge deleted", root, p, "RT") in seen
     assert kinds.index("deleted") > kinds.index("edge")
+    # attribute removals have their own signals
+    gone: list[tuple] = []
+    b.node_attr_deleted.connect(lambda nid, name: gone.append(("node", nid, name)))
+    b.edge_attr_deleted.connect(lambda s, d, t, name: gone.append(("edge", s, d, t, name)))
+    q = a.insert_node("person", "q", {"x": 1})
+    a.insert_or_assign_edge(root, q, "sees", {"w": 0.5})
+    a.remove_node_attr(q, "x")
+    a.remove_edge_attr(root, q, "sees", "w")
+    b.apply(a.take_outbox())
+    assert gone == [("node", q, "x"), ("edge", root, q, "sees", "w")]
+    assert "x" not in b.get_node(q).attrs and b.get_edge(root, q, "sees").attrs == {}
+    with pytest.raises(DsrError, match="no attribute 'x'"):
+        a.remove_node_attr(q, "x")
     # a failing listener is counted, and does not stop the others
     b.node_updated.connect(lambda *_: 1 / 0)
     a.insert_node("chair", "c")

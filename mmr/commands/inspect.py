@@ -224,6 +224,9 @@ def _watch(graph: Any, duration: float) -> int:
     graph.edge_attrs_updated.connect(lambda s, d, t, attrs: say(f"edge {name(s)} -{t}-> {name(d)}: "
                                                                  f"{', '.join(attrs)}"))
     graph.edge_deleted.connect(lambda s, d, t: say(f"edge {name(s)} -{t}-> {name(d)} deleted"))
+    graph.node_attr_deleted.connect(lambda nid, attr: say(f"node {name(nid)}: {attr} removed"))
+    graph.edge_attr_deleted.connect(lambda s, d, t, attr: say(f"edge {name(s)} -{t}-> {name(d)}: {attr} "
+                                                              "removed"))
     say(f"watching graph {graph.name!r}: {len(graph)} nodes")
     _wait(duration)
     return 0

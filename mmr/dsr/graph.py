@@ -171,6 +171,8 @@ class Graph:
         self.edge_updated = Signal("edge_updated")  # (src, dst, type)
         self.edge_attrs_updated = Signal("edge_attrs_updated")  # (src, dst, type, [names])
         self.edge_deleted = Signal("edge_deleted")  # (src, dst, type)
+        self.node_attr_deleted = Signal("node_attr_deleted")  # (id, name)
+        self.edge_attr_deleted = Signal("edge_attr_deleted")  # (src, dst, type, name)
         self._events: list[tuple[Signal, tuple[Any, ...]]] = []
         self._attr_events: dict[int, list[str]] = {}
 
@@ -373,9 +375,10 @@ class Graph:
         if cur is None:
             attrs = self._nattrs.get(nid)
             if attrs:
-                for name in attrs:
+                for name, r in attrs.items():
                     self._pending.pop(("na", nid, name), None)
-                    self._note_attr(nid, name)
+                    if r[4]:
+                        self._note_attr(nid, name)
             for k in self._adj.get(nid, ()):
                 if k[0] not in self._nodes or k[1] not in self._nodes:
                     continue  # still waiting for its other end
@@ -475,6 +478,9 @@ class Graph:
         if nid in self._nodes:
             if name == "parent" or name == "level":
                 self.rt_version += 1
+            if not op.present:
+                self._events.append((self.node_attr_deleted, (nid, name)))
+                return None
             names = self._attr_events.get(nid)  # _note_attr, inlined
             if names is None:
                 names = self._attr_events[nid] = []
@@ -543,7 +549,10 @@ class Graph:
         if e is not None and e[2] and op.src in self._nodes and op.dst in self._nodes:
             if op.type == RT:
                 self.rt_version += 1
-            self._events.append((self.edge_attrs_updated, (*k, [op.name])))
+            if op.present:
+                self._events.append((self.edge_attrs_updated, (*k, [op.name])))
+            else:
+                self._events.append((self.edge_attr_deleted, (*k, op.name)))
         return None
 
     def expire_pending(self, max_age: float, *, now: float | None = None) -> list[Rejection]:
@@ -642,10 +651,20 @@ class Graph:
     def remove_node_attr(self, node: int | str, name: str) -> None:
         with self.lock:
             nid = self._resolve(node)
-            if name not in self._nattrs.get(nid, {}):
+            r = self._nattrs.get(nid, {}).get(name)
+            if r is None or not r[4]:
                 raise DsrError(f"node {nid} has no attribute {name!r}")
             t, a = self._stamp()
             self._local([NodeAttrOp(nid, name, t, a, 0, None, False)])
+
+    def remove_edge_attr(self, src: int | str, dst: int | str, type: str, name: str) -> None:
+        with self.lock:
+            s, d = self._resolve(src, "edge from"), self._resolve(dst, "edge to")
+            r = self._eattrs.get((s, d, type), {}).get(name)
+            if not self._visible_edge((s, d, type)) or r is None or not r[4]:
+                raise DsrError(f"{type} edge {s}->{d} has no attribute {name!r}")
+            t, a = self._stamp()
+            self._local([EdgeAttrOp(s, d, type, name, t, a, 0, None, False)])
 
     def delete_node(self, node: int | str) -> None:
         with self.lock:
