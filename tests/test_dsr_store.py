@@ -68,3 +68,14 @@ def test_two_participants_with_one_agent_id_are_told_apart() -> None:
         r.send_digest()
     net.pump()
     assert a.stats.agent_id_clashes == 1 and b.stats.agent_id_clashes == 1 and c.stats.agent_id_clashes == 0
+
+
+def test_a_corrupt_store_is_a_clear_error(tmp_path: Path) -> None:
+    import pytest
+
+    from mmr.dsr.store import StoreError
+
+    bad = tmp_path / "bad.sqlite"
+    bad.write_bytes(b"this is not a database" * 100)
+    with pytest.raises(StoreError, match=r"bad\.sqlite"):
+        Store(bad).restore(Graph(1, "w"))

@@ -16,6 +16,8 @@ import threading
 from pathlib import Path
 from typing import Any
 
+import msgspec
+
 from mmr.dsr.graph import Graph
 from mmr.dsr.ops import Op, decode_op, encode_op
 
@@ -50,9 +52,13 @@ class Store:
 
     def restore(self, graph: Graph) -> int:
         """Applies every stored register to `graph` (before attaching); returns how many."""
-        rows = self._db.execute("SELECT op FROM regs").fetchall()
-        ops: list[Op] = [decode_op(r[0]) for r in rows]
-        graph.apply(ops)
+        try:
+            rows = self._db.execute("SELECT op FROM regs").fetchall()
+            ops: list[Op] = [decode_op(r[0]) for r in rows]
+        except (sqlite3.Error, msgspec.DecodeError) as err:
+            raise StoreError(f"store {self.path}: cannot restore: {err}") from None
+        for r in graph.apply(ops):
+            raise StoreError(f"store {self.path}: a stored register is invalid: {r.reason}")
         return len(ops)
 
     def marks(self) -> dict[str, int]:
