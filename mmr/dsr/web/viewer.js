@@ -91,6 +91,7 @@ function drawTop(view) {
   const grid = el("g", { class: "grid" }, svg);
   for (let x = Math.ceil(xmin); x <= xmax; x++) { const a = px(x, ymin), b = px(x, ymax); el("line", { x1: a[0], y1: a[1], x2: b[0], y2: b[1] }, grid); }
   for (let y = Math.ceil(ymin); y <= ymax; y++) { const a = px(xmin, y), b = px(xmax, y); el("line", { x1: a[0], y1: a[1], x2: b[0], y2: b[1] }, grid); }
+  el("text", { x: 6, y: h - 6, fill: "#999" }, svg).textContent = "grid 1 m; x (red) forward, y (green) left";
   const o0 = px(0, 0), ox = px(1, 0), oy = px(0, 1);
   el("line", { class: "axis", x1: o0[0], y1: o0[1], x2: ox[0], y2: ox[1], stroke: "#c33" }, svg);
   el("line", { class: "axis", x1: o0[0], y1: o0[1], x2: oy[0], y2: oy[1], stroke: "#3a3" }, svg);
@@ -112,7 +113,9 @@ function drawTop(view) {
     el("circle", { cx, cy, r: 3, fill: color(o.type) }, g);
     const who = o.obj_id && o.obj_id !== "unknown" ? " " + o.obj_id : "";
     const label = `${o.obj_type}${who} #${o.uid} (${Number(o.c_type).toFixed(2)})`;
-    el("text", { class: "label", x: cx + bw / 2 + 3, y: cy + 4 }, g).textContent = label;
+    const right = cx + bw / 2 + 3 + 6.5 * label.length < w;  // else the label goes left of the box
+    el("text", { class: "label", x: right ? cx + bw / 2 + 3 : cx - bw / 2 - 3, y: cy + 4,
+                 "text-anchor": right ? "start" : "end" }, g).textContent = label;
     g.addEventListener("click", () => showDetails(o));
   }
 }
