@@ -861,9 +861,6 @@ class Graph:
             return (len(self._dead) + len(self._nodes) + sum(len(a) for a in self._nattrs.values())
                     + len(self._edges) + sum(len(a) for a in self._eattrs.values()))
 
-    def iter_live_ids(self) -> Iterator[int]:
-        with self.lock:
-            yield from list(self._nodes)
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,6 @@ import logging
 import queue
 import random
 import threading
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -119,7 +118,6 @@ class ZenohTransport:
                  queue_size: int = 10_000) -> None:
         import zenoh
 
-        self._zenoh = zenoh
         self.session = session
         self.base = f"{prefix}/{graph}"
         self.agent_id = agent_id
@@ -164,10 +162,6 @@ class ZenohTransport:
                     log.exception("dsr: applying a received %s message failed", item[0])
             self.processed += 1
 
-    @property
-    def backlog(self) -> int:
-        return self._queue.qsize()
-
     def _on_query(self, query: Any) -> None:
         if self.provider is None:
             return
@@ -192,15 +186,6 @@ class ZenohTransport:
             if reply.ok is not None and not str(reply.ok.key_expr).endswith(f"/{self.agent_id}"):
                 out.append(reply.ok.payload.to_bytes())
         return out
-
-    def wait_idle(self, timeout: float = 5.0) -> bool:
-        """Waits until every message received so far has been applied (for tests and benchmarks)."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if self.processed >= self.received:
-                return True
-            time.sleep(0.002)
-        return False
 
     def close(self) -> None:
         for s in self._subs:
