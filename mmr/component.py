@@ -164,6 +164,7 @@ class Component(Generic[C]):
         self._rejected: dict[str, int] = {}
         self._subs: list[_Subscription[Any]] = []
         self._items: deque[tuple[_Subscription[Any], str, bytes]] = deque()
+        self._batch_left = 0  # items of the batch the worker holds that it has not dispatched yet
         self._cond = threading.Condition()
         self._stop = threading.Event()
         self._inputs_closed = False
@@ -239,7 +240,7 @@ class Component(Generic[C]):
     def status(self) -> ComponentStatus:
         """The current `ComponentStatus` (what the heartbeat publishes)."""
         counts = dict(self._counts)
-        counts["queued"] = len(self._items)
+        counts["queued"] = len(self._items) + self._batch_left
         try:
             counts.update(self.extra_counters())
         except Exception as err:  # a status must never fail because of a counter
@@ -288,6 +289,7 @@ class Component(Generic[C]):
             if not self._items and not self._stop.is_set():
                 self._cond.wait(timeout)
             batch, self._items = self._items, deque()
+            self._batch_left = len(batch)
             if batch:
                 for sub in self._subs:
                     sub.queued = 0
@@ -323,6 +325,7 @@ class Component(Generic[C]):
                         break
                 batch = self._take(max(0.0, min(next_step - now, 0.2)))
                 for sub, key, payload in batch:
+                    self._batch_left -= 1
                     if time.monotonic() > drain_until:
                         self._counts["dropped"] += 1
                         continue

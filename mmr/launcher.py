@@ -250,7 +250,12 @@ class Launcher:
                         self._died(child, code, now, dep.restart)
                     elif child.restart_at is not None and now >= child.restart_at:
                         child.restarts += 1
-                        self._spawn(child)
+                        try:
+                            self._spawn(child)
+                        except OSError as err:  # e.g. the log folder vanished: say so, try again later
+                            child.restart_at = now + max(child.backoff, 1.0)
+                            self._event(f"{child.entry.name}: cannot start ({err}); trying again in "
+                                        f"{child.restart_at - now:.1f} s")
 
     def _died(self, child: _Child, code: int, now: float, restart: bool) -> None:
         reason = _exit_reason(code)

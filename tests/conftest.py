@@ -13,8 +13,10 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 
-# The runtime's tests own ports 17100-17199; other areas use their own ranges (see their tests).
-_RUNTIME_PORTS = iter(range(17100, 17200))
+# The runtime's tests own ports 17100-17199; other areas use their own ranges (see their tests). Each
+# pytest process starts at its own offset, so that two test runs at once rarely pick the same port.
+_OFFSET = os.getpid() % 100
+_RUNTIME_PORTS = iter([17100 + (_OFFSET + i) % 100 for i in range(100)])
 
 
 def _free(port: int) -> bool:

@@ -110,8 +110,13 @@ def test_stop_drains_what_is_queued(runtime_port: int) -> None:
         wait_for(lambda: pub.matching_status.matching, 5, "the subscriber")
         for seq in range(200):
             pub.put(payload(seq))
-        wait_for(lambda: comp.status().counters["received"] > 0, 5, "the first input")
-        comp.stop()  # with most of the 200 still queued (1 s of work)
+        def arrived() -> int:
+            c = comp.status().counters
+            return c["received"] + c["queued"]
+
+        wait_for(lambda: arrived() == 200, 10, "all 200 in the component")
+        assert comp.status().counters["queued"] > 0
+        comp.stop()  # with many of the 200 still queued (1 s of work)
         assert comp.join(30) == 0
     st = comp.status()
     assert comp.got == list(range(len(comp.got)))
