@@ -47,7 +47,7 @@ class TrainParams:
     # Synthetic leg pairs drawn into each training negative scan (synthetic.py). They cost some recall
     # on the real held-out bags (whose legs stand in cut-out empty space) and are what makes the model
     # find legs among furniture, as in the simulator (see the report's variants).
-    synthetic_per_scan: float = 0.5
+    synthetic_per_scan: float = 0.3
     seed: int = 0
     # The decision threshold is calibrated by cross-validation on the training data only (each fold
     # holds out one positive bag and a time block of the negative scans) to give this many false legs

@@ -48,7 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--synthetic-per-scan",
         type=float,
         default=None,
-        help="synthetic leg pairs drawn into each training background scan (default 0.5)",
+        help="synthetic leg pairs drawn into each training background scan (default 0.3)",
     )
     t.add_argument(
         "--ignore-jumps", action="store_true", help="keep the classifier off the jump-distance features"
