@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from components.vision import _vision
-from components.vision.odometry import OdometryError, Poses
 from components.vision.pipeline import (
     ModelMissingError,
     ObjectPipeline,
@@ -24,6 +23,7 @@ from components.vision.settings import BoxSection, DetectorSection, FacesConfig,
 from components.vision.synthetic import pixel_box, render
 from mmr.config import ComponentSection, ConfigError, load
 from mmr.messages import Header, Odometry
+from mmr.odometry import OdometryError, PoseHistory
 
 ROOT = Path(__file__).resolve().parents[1]
 K = (525.0, 525.0, 319.5, 239.5)
@@ -130,7 +130,7 @@ def test_camera_up_and_world_frame() -> None:
 
 
 def test_odometry_poses() -> None:
-    poses = Poses("world", max_age=0.2)
+    poses = PoseHistory("world", max_age=0.2)
     for i in range(5):
         poses.add(
             Odometry(header=Header(stamp=i * 0.1, frame_id="world"), x=i * 0.1, y=0.0, yaw=3.1 + i * 0.02)

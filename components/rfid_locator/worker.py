@@ -23,9 +23,9 @@ from dataclasses import dataclass, field
 
 from components.rfid_locator.locator import GridLocator, summarise
 from components.rfid_locator.model import ReaderModel
-from components.rfid_locator.odometry import OdometryError, PoseBuffer
 from components.rfid_locator.settings import RfidLocatorConfig
 from mmr.messages import DetectedObjects, Header, ObjectMsg, Odometry, RfidRead, RfidReads
+from mmr.odometry import OdometryError, PoseHistory
 
 MAX_UNKNOWN_EPCS = 10_000  # distinct unknown EPCs remembered for the report (a warehouse has many)
 
@@ -56,7 +56,7 @@ class RfidWorker:
         self._on_reject, self._on_count = on_reject, on_count
         self.model = ReaderModel(config.reader.antennas, config.path_loss)
         self.locator = GridLocator(self.model, config.grid)
-        self.poses = PoseBuffer(config.output.frame, config.output.odom_max_age_s)
+        self.poses = PoseHistory(config.output.frame, config.output.odom_max_age_s)
         self.people = {normalise_epc(epc): pid for epc, pid in config.people.items()}
         self.counters: Counter[str] = Counter()
         self.rejected: Counter[str] = Counter()
@@ -218,7 +218,7 @@ class RfidWorker:
         """Locates a closed window; one whose odometry has not arrived yet waits for it (not `final`)."""
         t = max(r.t for r in window.reads)
         out = self.config.output
-        pose = self.poses.pose_at(t)
+        pose = self.poses.at(t)
         if pose is None and out.require_odometry:
             # odometry and reads travel separately: wait while odometry has not reached t yet
             if not final and self.poses.latest_t < t and len(self._waiting) < 1000:

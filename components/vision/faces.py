@@ -21,7 +21,6 @@ from collections.abc import Sequence
 
 from components.vision import _vision
 from components.vision.objects import UNKNOWN, array, intrinsics_tuple, mount_pose, world_objects
-from components.vision.odometry import OdometryError, Poses
 from components.vision.pipeline import (
     Object3D,
     VisionInputError,
@@ -34,6 +33,7 @@ from components.vision.pipeline import (
 from components.vision.settings import FacesConfig, Mount, resolve
 from mmr.component import Component, Rejected
 from mmr.messages import CameraIntrinsics, DetectedObjects, FaceIdResult, Header, Odometry, RGBDFrame
+from mmr.odometry import OdometryError, PoseHistory
 
 
 class FaceLocator:
@@ -122,7 +122,7 @@ class FaceComponent(Component[FacesConfig]):
     def setup(self) -> None:
         cfg = self.config
         self.device = (FaceLocator(cfg, cfg.camera.mount), mount_pose(cfg.camera.mount))
-        self.poses = Poses(cfg.output.frame, cfg.output.odom_max_age)
+        self.poses = PoseHistory(cfg.output.frame, cfg.output.odom_max_age)
         self.recogniser = None
         if cfg.recogniser.enabled:
             from components.vision.facerec import FaceRecogniser

@@ -21,7 +21,6 @@ from collections.abc import Callable, Iterable, Sequence
 import numpy as np
 
 from components.vision import _vision
-from components.vision.odometry import OdometryError, Poses
 from components.vision.pipeline import Located, Object3D, ObjectPipeline, VisionInputError
 from components.vision.settings import Mount, VisionConfig
 from mmr.component import Component, Rejected
@@ -35,6 +34,7 @@ from mmr.messages import (
     Odometry,
     RGBDFrame,
 )
+from mmr.odometry import OdometryError, PoseHistory
 
 UNKNOWN = "unknown"
 
@@ -97,7 +97,7 @@ class VisionObjects(Component[VisionConfig]):
         # The network is loaded only when frames are to be detected; a missing model fails here, by name.
         self.pipeline = ObjectPipeline(cfg, with_detector=cfg.camera.frames)
         self.mount = mount_pose(cfg.camera.mount)
-        self.poses = Poses(cfg.output.frame, cfg.output.odom_max_age)
+        self.poses = PoseHistory(cfg.output.frame, cfg.output.odom_max_age)
         self.out = self.publisher(self.key("objects", cfg.output.generator), block=True)
         cam = cfg.camera.name
         if cfg.camera.frames:
