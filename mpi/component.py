@@ -11,7 +11,8 @@ burst: when the inbound queue has been emptied (`on_idle`), or after `max_coales
 long burst. At a paced rate every input is its own burst, so each one gets its FusedSet at once; at
 saturation one FusedSet carries the result of many inputs (its `header.seq` is the number of inputs
 processed so far). The burst's events go out together in one FusedEvents: every creation and removal,
-and each object's latest state (repeated updates of one object within a burst are folded into one).
+and each object's latest state (repeated updates of one object within a burst are folded into one, at
+the place of the last), in the core's order.
 The whole set is also re-published every `republish_period` seconds for late joiners.
 
 Rejected inputs are counted by reason in the status (`invalid c_type`, `invalid pose`, `frame`,
@@ -96,7 +97,8 @@ class Mpi(Component[MpiConfig]):
         self.integrator = Integrator.from_settings(self.settings)
         self.period = config.mpi.tick_period
         self._msgs: dict[int, tuple[FusedObject, FusedObjectMsg]] = {}  # uid -> converted message
-        self._events: list[FusedEvent | tuple[str, int, FusedObject]] = []  # until the next publication
+        # events until the next publication (None: an entry moved to the end by a later state)
+        self._events: list[FusedEvent | tuple[str, int, FusedObject] | None] = []
         self._open_events: dict[int, int] = {}  # uid -> index in _events of its created/updated event
         self._dirty = False
         self._inputs = 0  # objects processed (valid or not)
@@ -154,9 +156,9 @@ class Mpi(Component[MpiConfig]):
 
     def _take_events(self, events: list[Event]) -> None:
         """Collects the core's events until the next publication. Within one burst, an object's later
-        states replace its earlier ones in place ("created" then "updated" stays one "created" with the
-        latest state; "updated" twice, one "updated"): a consumer sees every object that was created,
-        its latest state, and every removal, in the order they first happened."""
+        state replaces its earlier one ("created" then "updated" becomes one "created" with the latest
+        state; "updated" twice, one "updated"), and moves to the end: a consumer sees every creation,
+        every removal and each object's latest state, in the order the core produced them."""
         if not events:
             return
         self._dirty = True
@@ -169,16 +171,18 @@ class Mpi(Component[MpiConfig]):
                 pending.append(FusedEvent(kind="removed", uid=e.uid, reason=e.reason, into=e.into or 0))
                 continue
             index = open_.get(e.uid)
-            if index is None:
-                open_[e.uid] = len(pending)
-                pending.append((e.kind, e.uid, e.object))  # type: ignore[arg-type]
-            else:
-                kind = pending[index][0]  # type: ignore[index]
-                pending[index] = (kind, e.uid, e.object)  # type: ignore[call-overload]
+            kind = e.kind
+            if index is not None:
+                kind = pending[index][0]  # type: ignore[index]  # a "created" stays a "created"
+                pending[index] = None  # type: ignore[call-overload]
+            open_[e.uid] = len(pending)
+            pending.append((kind, e.uid, e.object))  # type: ignore[arg-type]
 
     def _event_messages(self) -> list[FusedEvent]:
         out = []
         for e in self._events:
+            if e is None:
+                continue
             if isinstance(e, FusedEvent):
                 out.append(e)
             else:

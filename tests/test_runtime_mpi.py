@@ -115,3 +115,44 @@ def test_mpi_config_typo_in_fusion_table_names_key_and_line(tmp_path: Path, runt
     line = next(i for i, ln in enumerate(text.splitlines(), 1) if ln.startswith("merge_duplicate "))
     with pytest.raises(ConfigError, match=rf"mpi.toml:{line}: key 'fusion.merge_duplicate': unknown key"):
         load(path, MpiConfig)
+
+
+class _Capture:
+    def __init__(self) -> None:
+        self.messages: list = []
+
+    def put(self, message: object) -> None:
+        self.messages.append(message)
+
+
+def test_a_burst_folds_repeated_updates_in_the_cores_order(runtime_port: int) -> None:
+    from mmr.messages import DetectedObjects, ObjectMsg
+    from mpi.component import Mpi, MpiConfig
+
+    cfg = load(ROOT / "etc" / "mpi.toml", MpiConfig)
+    mpi = Mpi(cfg)  # not run: its handlers are fed directly, its publishers captured
+    mpi.out_set, mpi.out_events = _Capture(), _Capture()
+
+    from mpi import Integrator
+
+    core = Integrator.from_settings(cfg.fusion)  # the oracle: the core fed the same inputs
+
+    def feed(x: float, t: float) -> None:
+        o = ObjectMsg(id="unknown", c_id=0.0, type="person", c_type=0.5, pose=(x, 0.0, 0.0, 0.0, 0.0, 0.0),
+                      pose_err=(0.2, 0.2, -1.0, -1.0, -1.0, -1.0), t=t, source="s")
+        mpi.on_objects(DetectedObjects(header=Header(stamp=t, frame_id="world"), objects=[o]), "k")
+        core.process(o)
+
+    feed(0.0, 1.0)   # P created
+    feed(10.0, 1.1)  # Q created
+    feed(0.05, 1.2)  # P updated: folded into P's "created", moved after Q
+    mpi.on_idle()
+    (batch,) = mpi.out_events.messages
+    p_uid, q_uid = (o.uid for o in sorted(core.objects, key=lambda o: o.pose[0]))
+    assert [(e.kind, e.uid) for e in batch.events] == [("created", q_uid), ("created", p_uid)]
+    assert batch.events[1].object.pose == core.get(p_uid).pose and batch.events[1].object.t == 1.2
+    assert mpi.out_set.messages[-1].header.seq == 3
+    feed(0.0, 1.3)
+    mpi.on_idle()
+    assert [e.kind for e in mpi.out_events.messages[-1].events] == ["updated"]
+    assert len(mpi.out_set.messages) == 2 and len(mpi.out_set.messages[-1].objects) == 2
