@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     result = run_with_progress(opts, err, before_stop=export_graph)
     if result is None:
         return 1
-    print_report(result.evaluation, args.scenario, result.duration, console, result.missing)
+    print_report(result.evaluation, args.scenario, result.duration, console, result.missing, result.deaths)
     (out / "results.json").write_text(json.dumps(result.evaluation.to_json(), indent=2))
     plots = write_plots(result.evaluation, out / "plots", args.scenario)
     n = write_mcap(out / "recording.mcap", result.records)

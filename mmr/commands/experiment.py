@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     result = run_with_progress(opts, err)
     if result is None:
         return 1
-    print_report(result.evaluation, args.scenario, result.duration, console, result.missing)
+    print_report(result.evaluation, args.scenario, result.duration, console, result.missing, result.deaths)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result.evaluation.to_json(), indent=2))

@@ -39,7 +39,7 @@ def table(ev: Evaluation, row: str, title: str, paper: dict | None = None) -> Ta
 
 
 def print_report(ev: Evaluation, scenario: str, duration: float, console: Console | None = None,
-                 missing: list[str] | None = None) -> None:
+                 missing: list[str] | None = None, deaths: list[str] | None = None) -> None:
     console = console or Console()
     paper = PAPER.get(scenario, {})
     for row in ev.tables:
@@ -57,3 +57,5 @@ def print_report(ev: Evaluation, scenario: str, duration: float, console: Consol
     gaps = list(x.get("missing_columns", [])) + list(missing or [])
     if gaps:
         console.print(f"[yellow]missing sources: {', '.join(gaps)}[/yellow]")
+    for d in deaths or []:
+        console.print(f"[yellow]during the run: {d}[/yellow]")

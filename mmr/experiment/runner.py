@@ -64,6 +64,7 @@ class ExperimentResult:
     records: list[Record]
     launched: list[str]
     missing: list[str]  # entries that could not be launched, with why
+    deaths: list[str]  # the launcher's reports of components that died during the run
     events: list[str]  # the launcher's events (starts, deaths, restarts)
     duration: float
     logs: Path
@@ -187,8 +188,9 @@ def run_experiment(opts: ExperimentOptions, *, progress: Callable[[float, float]
         launcher.stop()
     records = recorder.snapshot()
     ev = evaluate_records(records, opts.scenario, duration, gate=opts.gate, mot_period=opts.mot_period)
+    deaths = [e for e in events if "Restarting in" in e or "Not restarted" in e]
     return ExperimentResult(evaluation=ev, records=records, launched=[e.name for e in entries],
-                            missing=missing, events=events, duration=duration, logs=logs)
+                            missing=missing, deaths=deaths, events=events, duration=duration, logs=logs)
 
 
 def evaluate_records(records: list[Record], scenario: str, duration: float, *, gate: float = 1.0,

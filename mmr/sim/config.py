@@ -26,7 +26,9 @@ class LaserConfig(_C):
     fov: float = 4.71238898  # radians, centred on the laser's x axis
     range_min: float = 0.05  # metres
     range_max: float = 25.0  # metres
-    range_noise: float = 0.01  # metres, standard deviation of each reading
+    range_noise: float = 0.02  # metres, std of each reading (a UTM-30LX class scanner: +-30 mm); the leg
+    #                           detector's person error is then 0.06-0.07 m (paper: 0.09); 0.03 gives
+    #                           0.08 but more false persons on walls and corners
     dropout: float = 0.002  # probability that a beam returns nothing (NaN)
 
 
@@ -58,7 +60,8 @@ class DetectorConfig(_C):
         default_factory=lambda: {"person": 0.45, "chair": 0.92, "table": 0.6})  # per frame, if visible
     min_pixels: int = 60  # visible pixels an object needs to be detectable
     score_mean: dict[str, float] = msgspec.field(
-        default_factory=lambda: {"person": 0.99, "chair": 0.94, "table": 0.9})
+        default_factory=lambda: {"person": 0.99, "chair": 0.94, "table": 0.7})
+    # person and chair: the paper's objDetect confidences; table: the OIDv4 SSD's desk score (~0.65)
     score_std: float = 0.02
     jitter: float = 0.04  # standard deviation of each box edge, as a fraction of the box's size
     p_confuse: float = 0.01  # probability that a detection carries the wrong label

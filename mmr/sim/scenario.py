@@ -83,10 +83,12 @@ class Person(_S):
     leg_length: float = 0.85  # metres, the height of the hips
     leg_spread: float = 0.2  # metres between the legs' centres, side to side
     stride: float = 0.45  # metres between the legs, fore and aft, at full swing (at laser height)
-    body_radius: float = 0.2  # metres (an upright cylinder from the hips to the shoulders)
+    body_radius: float = 0.15  # metres (an upright cylinder, hips to shoulders: a 30 cm deep torso)
     height: float = 1.75  # metres
     head_radius: float = 0.1  # metres
     sway: float = 0.02  # metres: amplitude of the slow swaying of a standing person
+    leg_jitter: float = 0.0  # metres: amplitude of each leg's own slow wandering about its place (weight
+    #                          shifting, knees, clothes), at 0.2-0.7 Hz; the body's centre stays put
     track: bool = True  # evaluated by the experiment
 
 

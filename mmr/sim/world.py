@@ -181,6 +181,12 @@ class World:
         swing = (p.stride / 2) * math.sin(math.pi * dist / p.stride) if speed > 1e-6 else 0.0
         lx, ly = _rot(heading, swing, p.leg_spread / 2)
         rx, ry = _rot(heading, -swing, -p.leg_spread / 2)
+        if p.leg_jitter > 0:  # each leg wanders on its own, at incommensurate slow frequencies
+            j, w = p.leg_jitter, 2 * math.pi * t
+            lx += j * math.sin(0.37 * w + phase0)
+            ly += j * math.sin(0.23 * w + 1.3 * phase0)
+            rx += j * math.sin(0.53 * w + 2.1 * phase0)
+            ry += j * math.sin(0.29 * w + 0.7 * phase0)
         return PersonState(x, y, heading, speed, ((x + lx, y + ly), (x + rx, y + ry)))
 
     def robot_pose(self, t: float) -> tuple[float, float, float]:
