@@ -6,6 +6,8 @@ component (`mmr.relay`) in place of the MPI.
   congestion control lets it; objects/s = N / (last output's arrival - first publication). No loss
   means the last output accounts for all N inputs (the MPI's FusedSet `header.seq`, the relay's message
   count) and the component's `dropped` and `rejected` counters are 0.
+- The highest paced rate (of RAMP) sustained: no loss, and the last output within MAX_LAG of the
+  last input (the component kept up instead of queueing).
 - Latency at a paced 1,000 objects/s: publication (the object's `t`, the wall clock when it was sent)
   to the arrival of the output that contains it, p50/p99.
 
@@ -31,6 +33,9 @@ SATURATION_N = 60_000
 PACED_RATE = 1000.0
 PACED_SECONDS = 4.0
 PLACES = 50
+RAMP = (15_000.0, 20_000.0, 25_000.0, 30_000.0)  # paced rates, objects/s
+RAMP_SECONDS = 2.0
+MAX_LAG = 0.1  # s: a paced rate is sustained when the last output arrives within this of the last input
 
 
 def sink(port: int, key: str, kind: str, expect: int, timeout: float) -> None:
@@ -131,6 +136,7 @@ def run_pipeline(which: str, port: int, count: int, rate: float, workdir: Path) 
         "sent": g["sent"], "send_rate": g["rate"], "accounted": s["accounted"], "outputs": s["messages"],
         "throughput": g["sent"] / max(1e-9, s["last"] - g["t_start"]),
         "lost": g["sent"] - s["accounted"], "dropped": c.get("dropped", 0),
+        "lag": s["last"] - g["t_end"],  # how far behind the generator the last output arrived
         "rejected": c.get("rejected", 0), "received": c.get("received", 0),
         "p50_ms": 1000 * statistics.median(lat) if lat else float("nan"),
         "p99_ms": 1000 * lat[min(len(lat) - 1, int(0.99 * len(lat)))] if lat else float("nan"),
@@ -166,6 +172,8 @@ def main() -> None:
         work = Path(tmp)
         for i, which in enumerate(("relay", "mpi")):
             results[which] = {
+                "ramp": {rate: run_pipeline(which, PORTS[2 * i], int(rate * RAMP_SECONDS), rate, work)
+                         for rate in (RAMP if which == "mpi" else RAMP[-1:])},
                 "saturation": run_pipeline(which, PORTS[2 * i], SATURATION_N, 0.0, work),
                 "paced": run_pipeline(which, PORTS[2 * i + 1], int(PACED_RATE * PACED_SECONDS), PACED_RATE,
                                       work),
@@ -177,7 +185,20 @@ def main() -> None:
         print(f"{label:24}{fmt.format(a):>18}{fmt.format(b):>14}{ratio:>14.2f}")
 
     r, m = results["relay"], results["mpi"]
-    row("sustained objects/s", r["saturation"]["throughput"], m["saturation"]["throughput"])
+
+    def kept_up(x: dict) -> bool:
+        return x["lost"] == 0 and x["dropped"] == 0 and x["lag"] <= MAX_LAG
+
+    for rate, x in m["ramp"].items():
+        print(f"  mpi paced at {rate:>6.0f}/s: sent at {x['send_rate']:>6.0f}/s, last output "
+              f"{1000 * x['lag']:6.1f} ms after the last input, lost {x['lost']}: "
+              f"{'kept up' if kept_up(x) else 'fell behind'}")
+    for rate, x in r["ramp"].items():
+        print(f"  relay paced at {rate:>6.0f}/s: last output {1000 * x['lag']:6.1f} ms after the last input, "
+              f"lost {x['lost']}: {'kept up' if kept_up(x) else 'fell behind'}")
+    best = max([rate for rate, x in m["ramp"].items() if kept_up(x)], default=0.0)
+    print()
+    row("saturation objects/s", r["saturation"]["throughput"], m["saturation"]["throughput"])
     row("generator send rate/s", r["saturation"]["send_rate"], m["saturation"]["send_rate"])
     print(f"{'outputs at saturation':24}{r['saturation']['outputs']:>18}{m['saturation']['outputs']:>14}"
           "   (the MPI coalesces bursts into one FusedSet)")
@@ -189,8 +210,10 @@ def main() -> None:
     row("lost @1000/s", r["paced"]["lost"], m["paced"]["lost"])
     core = core_only()
     print(f"{'fusion core alone /s':24}{'':>18}{core:>14.0f}   (in-process ceiling, remedies on)")
-    ok_rate = m["saturation"]["throughput"] >= 20_000
-    ok_loss = all(x["lost"] == 0 and x["dropped"] == 0 for x in m.values())
+    print(f"{'mpi sustained (paced)':24}{'':>18}{best:>14.0f}   (highest of {list(map(int, RAMP))} kept up)")
+    ok_rate = best >= 20_000
+    runs = [m["saturation"], m["paced"], *m["ramp"].values()]
+    ok_loss = all(x["lost"] == 0 and x["dropped"] == 0 for x in runs)
     ok_p99 = m["paced"]["p99_ms"] < 2.0
     print(f"\ngoals: >= 20,000 objects/s {'MET' if ok_rate else 'NOT MET'}; zero loss "
           f"{'MET' if ok_loss else 'NOT MET'}; p99 < 2 ms at 1,000/s {'MET' if ok_p99 else 'NOT MET'}")

@@ -1,13 +1,13 @@
 """An object-stream generator for tests and benchmarks: `python -m mmr.loadgen --port P --count N ...`.
 
 Publishes `DetectedObjects` (one object each) on `<robot>/objects/<source>`, as fast as BLOCK congestion
-control allows or paced at `--rate` objects/s. The objects are persons standing at `--places` spots 10 m
-apart, with a little noise, so the fused set holds one object per spot. Each object's `t` is the wall
-clock at publication (time.time()), so a subscriber can measure publication-to-arrival latency from the
-fused set's `header.stamp`. `--bad-every K` replaces every K-th message by a bad one, cycling through
-truncated bytes, an unknown schema version, a NaN pose and a confidence of 1.5. Prints one JSON line
-at the end: {"sent": messages, "valid": valid objects, "bad": {...}, "seconds": ..., "rate": ...,
-"t_start": wall time of the first message, "t_end": of the last}.
+control allows or paced at `--rate` objects/s (above 2,000/s in 1 ms chunks). The objects are persons
+standing at `--places` spots 10 m apart, with a little noise, so the fused set holds one object per spot.
+Each object's `t` is the wall clock at publication (time.time()), so a subscriber can measure
+publication-to-arrival latency from the fused set's `header.stamp`. `--bad-every K` replaces every K-th
+message by a bad one, cycling through truncated bytes, an unknown schema version, a NaN pose and a
+confidence of 1.5. Prints one JSON line at the end: {"sent": messages, "valid": valid objects,
+"bad": {...}, "seconds": ..., "rate": ..., "t_start": wall time of the first message, "t_end": of the last}.
 """
 
 from __future__ import annotations
@@ -78,12 +78,14 @@ def main(argv: list[str] | None = None) -> int:
         t_start = time.time()
         start = time.perf_counter()
         period = 1.0 / args.rate if args.rate > 0 else 0.0
+        # above 2,000/s messages leave in 1 ms chunks (sleeping between them, not spinning)
+        early = 0.001 if 0 < period < 0.0005 else 0.0
         for seq in range(args.count):
             if period:
-                target = start + seq * period
+                target = start + seq * period - early
                 while (now := time.perf_counter()) < target:
-                    if target - now > 0.0005:
-                        time.sleep(target - now - 0.0003)
+                    if target - now > 0.0005 or early:
+                        time.sleep(max(0.0, target - now - (0.0 if early else 0.0003)))
             msg = make(seq, args.places, rng, args.source, time.time())
             if args.bad_every and seq % args.bad_every == args.bad_every - 1:
                 kind = BAD_KINDS[(seq // args.bad_every) % len(BAD_KINDS)]
