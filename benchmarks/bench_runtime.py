@@ -91,7 +91,7 @@ def _wait_running(port: int, component: str, timeout: float = 30.0) -> dict:
     raise RuntimeError(f"{component} did not report running on port {port} within {timeout} s")
 
 
-def run_pipeline(which: str, port: int, count: int, rate: float, workdir: Path) -> dict:
+def run_pipeline(which: str, port: int, count: int, rate: float, workdir: Path, clock: str = "wall") -> dict:
     """Starts the component (MPI or relay), a sink and a generator; returns the figures of one run."""
     if which == "mpi":
         cmd = ["-m", "mpi", str(ROOT / "etc" / "mpi.toml"), "--port", str(port)]
@@ -114,9 +114,9 @@ def run_pipeline(which: str, port: int, count: int, rate: float, workdir: Path) 
         assert sinkp.stdout is not None
         if sinkp.stdout.readline().strip() != "ready":
             raise RuntimeError("the sink did not start")
-        gen = subprocess.run([sys.executable, "-m", "mmr.loadgen", "--port", str(port), "--count", str(count),
-                              "--rate", str(rate), "--places", str(PLACES)], cwd=ROOT, capture_output=True,
-                             text=True, timeout=timeout)
+        cmd = [sys.executable, "-m", "mmr.loadgen", "--port", str(port), "--count", str(count),
+               "--rate", str(rate), "--places", str(PLACES), "--clock", clock]
+        gen = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
         if gen.returncode != 0:
             raise RuntimeError(f"generator failed: {gen.stderr}")
         g = json.loads(gen.stdout)
@@ -178,6 +178,8 @@ def main() -> None:
                 "paced": run_pipeline(which, PORTS[2 * i + 1], int(PACED_RATE * PACED_SECONDS), PACED_RATE,
                                       work),
             }
+        n = int(RAMP[1] * RAMP_SECONDS)
+        results["mpi"]["sim_clock"] = run_pipeline("mpi", PORTS[2], n, RAMP[1], work, clock="sim")
     print(f"\n{'':24}{'relay (baseline)':>18}{'mpi':>14}{'mpi/baseline':>14}")
 
     def row(label: str, a: float, b: float, fmt: str = "{:.0f}") -> None:
@@ -196,6 +198,10 @@ def main() -> None:
     for rate, x in r["ramp"].items():
         print(f"  relay paced at {rate:>6.0f}/s: last output {1000 * x['lag']:6.1f} ms after the last input, "
               f"lost {x['lost']}: {'kept up' if kept_up(x) else 'fell behind'}")
+    x = m["sim_clock"]
+    print(f"  mpi paced at {RAMP[1]:>6.0f}/s with simulation-clock times (t from 0): last output "
+          f"{1000 * x['lag']:6.1f} ms after the last input, lost {x['lost']}: "
+          f"{'kept up' if kept_up(x) else 'fell behind'}")
     best = max([rate for rate, x in m["ramp"].items() if kept_up(x)], default=0.0)
     print()
     row("saturation objects/s", r["saturation"]["throughput"], m["saturation"]["throughput"])

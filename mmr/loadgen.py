@@ -60,6 +60,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--places", type=int, default=50, help="distinct persons (spots 10 m apart)")
     p.add_argument("--bad-every", type=int, default=0, help="every K-th message is a bad one (0: none)")
     p.add_argument("--wait-match", type=float, default=10.0, help="seconds to wait for a subscriber")
+    p.add_argument("--clock", choices=("wall", "sim"), default="wall",
+                   help="object times: wall clock (epoch seconds), or seconds since the first message "
+                        "(a simulation's clock)")
     p.add_argument("--seed", type=int, default=1)
     args = p.parse_args(argv)
 
@@ -86,7 +89,8 @@ def main(argv: list[str] | None = None) -> int:
                 while (now := time.perf_counter()) < target:
                     if target - now > 0.0005 or early:
                         time.sleep(max(0.0, target - now - (0.0 if early else 0.0003)))
-            msg = make(seq, args.places, rng, args.source, time.time())
+            stamp = time.time() if args.clock == "wall" else time.perf_counter() - start
+            msg = make(seq, args.places, rng, args.source, stamp)
             if args.bad_every and seq % args.bad_every == args.bad_every - 1:
                 kind = BAD_KINDS[(seq // args.bad_every) % len(BAD_KINDS)]
                 bad[kind] += 1
