@@ -209,3 +209,32 @@ def test_components_stop_when_the_launcher_is_killed(tmp_path: Path, runtime_por
         os.kill(p, signal.SIGKILL)
     assert not left, "components outlived their launcher"
     assert "the launcher (pid" in (tmp_path / "logs" / "a.log").read_text()
+
+
+def test_status_book_rates_staleness_and_restarts() -> None:
+    from mmr.messages import ComponentStatus
+    from mmr.status_view import StatusBook, render_table
+
+    def beat(t: float, received: int, pid: int = 10, state: str = "running") -> ComponentStatus:
+        return ComponentStatus(component="mpi", state=state, t=t, period=0.0,
+                               counters={"received": received, "published": received // 2, "dropped": 1},
+                               rejected={"malformed": 2}, pid=pid)
+
+    book = StatusBook(heartbeat_timeout=0.2)
+    book.update("r/status/mpi", beat(100.0, 1000))
+    book.update("r/status/mpi", beat(101.0, 3000))
+    v = book.view("r/status/mpi", name="mpi", pid=10)
+    assert (v.rate_in, v.rate_out, v.received, v.dropped) == (2000.0, 1000.0, 3000, 1)
+    assert v.state == "running" and v.rejected_by == {"malformed": 2}
+    assert book.view("r/status/mpi", pid=11).state == "starting"  # a heartbeat of an earlier process
+    book.update("r/status/mpi", beat(102.0, 10, pid=11))  # restarted: counters start again
+    assert book.view("r/status/mpi").rate_in == 0.0
+    time.sleep(0.25)
+    assert book.view("r/status/mpi").state == "stale"
+    assert book.view("r/status/other").state == "no heartbeat"
+    from rich.console import Console
+
+    console = Console(width=200, record=True)
+    console.print(render_table([book.view("r/status/mpi", name="mpi")]))
+    text = console.export_text()
+    assert "mpi" in text and "stale" in text and "malformed 2" in text
