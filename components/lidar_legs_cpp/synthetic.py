@@ -30,13 +30,16 @@ def cast_circle(scan: ScanRecord, cx: float, cy: float, r: float) -> np.ndarray:
 
 
 def add_leg_pair(
-    scan: ScanRecord, rng: np.random.Generator, max_distance: float = 5.0, noise: float = 0.01
+    scan: ScanRecord,
+    rng: np.random.Generator,
+    max_distance: float = 5.0,
+    noise: tuple[float, float] = (0.005, 0.025),
 ) -> tuple[ScanRecord, np.ndarray]:
     """A copy of `scan` with one person's two legs drawn in front of what it saw, and the legs' centres.
 
     The person stands in the scanner's field of view between 0.5 m and `max_distance`; each leg is a
-    circle of radius 5-8 cm, the legs 10-45 cm apart centre to centre; `noise` is the range noise
-    (standard deviation, metres) added to the legs' readings.
+    circle of radius 5-8 cm, the legs 10-45 cm apart centre to centre; the range noise added to the
+    legs' readings has a standard deviation drawn from `noise` (metres): scanners differ (1-3 cm).
     """
     fov = scan.angle_increment * (len(scan.ranges) - 1)
     lo, hi = sorted((scan.angle_min, scan.angle_min + fov))
@@ -56,5 +59,5 @@ def add_leg_pair(
     for cx, cy in centres:
         ranges = cast_circle(replace(scan, ranges=ranges), cx, cy, rng.uniform(0.05, 0.08))
     changed = ranges != before
-    ranges[changed] += rng.normal(0.0, noise, int(changed.sum()))
+    ranges[changed] += rng.normal(0.0, rng.uniform(*noise), int(changed.sum()))
     return replace(scan, ranges=ranges.astype(np.float32)), centres
