@@ -33,8 +33,9 @@ SATURATION_N = 60_000
 PACED_RATE = 1000.0
 PACED_SECONDS = 4.0
 PLACES = 50
-RAMP = (15_000.0, 20_000.0, 25_000.0, 30_000.0)  # paced rates, objects/s
+RAMP = (10_000.0, 12_500.0, 15_000.0, 20_000.0, 25_000.0)  # paced rates, objects/s
 RAMP_SECONDS = 2.0
+SIM_CLOCK_RATE = 20_000.0  # the paced rate of the run with simulation-clock object times
 MAX_LAG = 0.1  # s: a paced rate is sustained when the last output arrives within this of the last input
 
 
@@ -178,8 +179,8 @@ def main() -> None:
                 "paced": run_pipeline(which, PORTS[2 * i + 1], int(PACED_RATE * PACED_SECONDS), PACED_RATE,
                                       work),
             }
-        n = int(RAMP[1] * RAMP_SECONDS)
-        results["mpi"]["sim_clock"] = run_pipeline("mpi", PORTS[2], n, RAMP[1], work, clock="sim")
+        n = int(SIM_CLOCK_RATE * RAMP_SECONDS)
+        results["mpi"]["sim_clock"] = run_pipeline("mpi", PORTS[2], n, SIM_CLOCK_RATE, work, clock="sim")
     print(f"\n{'':24}{'relay (baseline)':>18}{'mpi':>14}{'mpi/baseline':>14}")
 
     def row(label: str, a: float, b: float, fmt: str = "{:.0f}") -> None:
@@ -199,7 +200,7 @@ def main() -> None:
         print(f"  relay paced at {rate:>6.0f}/s: last output {1000 * x['lag']:6.1f} ms after the last input, "
               f"lost {x['lost']}: {'kept up' if kept_up(x) else 'fell behind'}")
     x = m["sim_clock"]
-    print(f"  mpi paced at {RAMP[1]:>6.0f}/s with simulation-clock times (t from 0): last output "
+    print(f"  mpi paced at {SIM_CLOCK_RATE:>6.0f}/s with simulation-clock times (t from 0): last output "
           f"{1000 * x['lag']:6.1f} ms after the last input, lost {x['lost']}: "
           f"{'kept up' if kept_up(x) else 'fell behind'}")
     best = max([rate for rate, x in m["ramp"].items() if kept_up(x)], default=0.0)
