@@ -10,9 +10,9 @@ Coalescing: every object is processed and counted one by one, but the fused set 
 burst: when the inbound queue has been emptied (`on_idle`), or after `max_coalesce` inputs within one
 long burst. At a paced rate every input is its own burst, so each one gets its FusedSet at once; at
 saturation one FusedSet carries the result of many inputs (its `header.seq` is the number of inputs
-processed so far). The burst's events go out together in one FusedEvents: every creation and removal,
-and each object's latest state (repeated updates of one object within a burst are folded into one, at
-the place of the last), in the core's order.
+processed so far). The burst's events go out together in one FusedEvents, every one of them in the
+core's order (with `fold_updates`, repeated updates of one object within a burst are folded into its
+latest state, at the place of the last).
 The whole set is also re-published every `republish_period` seconds for late joiners.
 
 Rejected inputs are counted by reason in the status (`invalid c_type`, `invalid pose`, `frame`,
@@ -70,6 +70,10 @@ class MpiSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """Seconds between re-publications of an unchanged fused set (late joiners); 0 turns them off."""
     max_coalesce: Annotated[int, msgspec.Meta(ge=1)] = 1000
     """Inputs after which a fused set is published even within a burst (bounds the latency)."""
+    fold_updates: bool = False
+    """False: FusedEvents carry every event of the core, one per iteration (a fused output per input, as
+    the paper counts them). True: repeated updates of one object within a burst are folded into its
+    latest state (fewer, larger-grained events for consumers that only want the state)."""
     queue_size: Annotated[int, msgspec.Meta(ge=1)] = 1_000_000
     """Bound of the input queue, in messages; overflow is dropped and counted (`dropped`)."""
 
@@ -155,14 +159,23 @@ class Mpi(Component[MpiConfig]):
             self._publish()
 
     def _take_events(self, events: list[Event]) -> None:
-        """Collects the core's events until the next publication. Within one burst, an object's later
-        state replaces its earlier one ("created" then "updated" becomes one "created" with the latest
-        state; "updated" twice, one "updated"), and moves to the end: a consumer sees every creation,
-        every removal and each object's latest state, in the order the core produced them."""
+        """Collects the core's events until the next publication, all of them in the core's order. With
+        `[mpi] fold_updates`, an object's later state within one burst replaces its earlier one
+        ("created" then "updated" becomes one "created" with the latest state; "updated" twice, one
+        "updated") and moves to the end: a consumer still sees every creation, every removal and each
+        object's latest state, in the order the core produced them."""
         if not events:
             return
         self._dirty = True
         pending = self._events
+        if not self.config.mpi.fold_updates:
+            for e in events:
+                if e.kind == "removed":
+                    self._msgs.pop(e.uid, None)
+                    pending.append(FusedEvent(kind="removed", uid=e.uid, reason=e.reason, into=e.into or 0))
+                else:
+                    pending.append((e.kind, e.uid, e.object))  # type: ignore[arg-type]
+            return
         open_ = self._open_events
         for e in events:
             if e.kind == "removed":

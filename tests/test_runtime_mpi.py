@@ -10,6 +10,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import msgspec
 import pytest
 
 from mmr import messages
@@ -130,6 +131,8 @@ def test_a_burst_folds_repeated_updates_in_the_cores_order(runtime_port: int) ->
     from mpi.component import Mpi, MpiConfig
 
     cfg = load(ROOT / "etc" / "mpi.toml", MpiConfig)
+    assert not cfg.mpi.fold_updates  # the system's default: every event of the core goes out
+    cfg = msgspec.structs.replace(cfg, mpi=msgspec.structs.replace(cfg.mpi, fold_updates=True))
     mpi = Mpi(cfg)  # not run: its handlers are fed directly, its publishers captured
     mpi.out_set, mpi.out_events = _Capture(), _Capture()
 
@@ -156,3 +159,25 @@ def test_a_burst_folds_repeated_updates_in_the_cores_order(runtime_port: int) ->
     mpi.on_idle()
     assert [e.kind for e in mpi.out_events.messages[-1].events] == ["updated"]
     assert len(mpi.out_set.messages) == 2 and len(mpi.out_set.messages[-1].objects) == 2
+
+
+def test_by_default_every_event_of_the_core_is_published_in_order(runtime_port: int) -> None:
+    from mmr.messages import DetectedObjects, ObjectMsg
+    from mpi import Integrator
+    from mpi.component import Mpi, MpiConfig
+
+    cfg = load(ROOT / "etc" / "mpi.toml", MpiConfig)
+    mpi = Mpi(cfg)
+    mpi.out_set, mpi.out_events = _Capture(), _Capture()
+    core = Integrator.from_settings(cfg.fusion)
+    expected = []
+    for i, x in enumerate([0.0, 10.0, 0.05, 10.1, 0.0, 20.0]):
+        o = ObjectMsg(id="unknown", c_id=0.0, type="person", c_type=0.5, pose=(x, 0.0, 0.0, 0.0, 0.0, 0.0),
+                      pose_err=(0.2, 0.2, -1.0, -1.0, -1.0, -1.0), t=1.0 + 0.1 * i, source="s")
+        mpi.on_objects(DetectedObjects(header=Header(stamp=o.t, frame_id="world"), objects=[o]), "k")
+        core.process(o)
+        expected += [(e.kind, e.uid, e.object.pose) for e in core.events]
+    mpi.on_idle()  # one burst of six inputs
+    (batch,) = mpi.out_events.messages
+    assert [(e.kind, e.uid, e.object.pose) for e in batch.events] == expected
+    assert [k for k, _, _ in expected] == ["created", "created", "updated", "updated", "updated", "created"]
