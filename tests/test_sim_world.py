@@ -90,7 +90,8 @@ def test_walking_legs_swing_and_standing_legs_do_not() -> None:
     seps = [np.subtract(*world.at(t).people[idx].legs)[0] for t in np.arange(28.2, 31.0, 0.1)]
     assert max(seps) - min(seps) > 0.3  # fore-aft offset changes sign while walking
     still = [np.subtract(*world.at(t).people[idx].legs)[0] for t in np.arange(40, 42, 0.1)]
-    assert max(np.abs(still)) < 2 * 0.05 + 1e-9  # only the legs' own wandering (leg_jitter)
+    jitter = world.scenario.people[0].leg_jitter
+    assert 0 < max(np.abs(still)) < 2 * jitter + 1e-9  # only the legs' own wandering
     steady = World(msgspec.structs.replace(
         world.scenario, people=[msgspec.structs.replace(p, leg_jitter=0.0) for p in world.scenario.people]))
     still = [np.subtract(*steady.at(t).people[idx].legs)[0] for t in np.arange(40, 42, 0.1)]

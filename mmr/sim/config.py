@@ -26,9 +26,8 @@ class LaserConfig(_C):
     fov: float = 4.71238898  # radians, centred on the laser's x axis
     range_min: float = 0.05  # metres
     range_max: float = 25.0  # metres
-    range_noise: float = 0.02  # metres, std of each reading (a UTM-30LX class scanner: +-30 mm); the leg
-    #                           detector's person error is then 0.06-0.07 m (paper: 0.09); 0.03 gives
-    #                           0.08 but more false persons on walls and corners
+    range_noise: float = 0.015  # metres, std of each reading (a UTM-30LX class scanner: +-30 mm); 2-3 cm
+    #                            made the leg detector see false persons on walls at grazing angles
     dropout: float = 0.002  # probability that a beam returns nothing (NaN)
 
 
