@@ -58,15 +58,12 @@ SegmentGeometry segment_geometry(const Segment& segment) {
   return g;
 }
 
-FeatureVector compute_features(const Segment& segment) {
+namespace {
+
+FeatureVector features_of(const Segment& segment, const SegmentGeometry& g) {
   const auto& pts = segment.points;
-  if (pts.size() < 3) {
-    throw std::invalid_argument("features: a segment needs at least 3 points, this one has " +
-                                std::to_string(pts.size()));
-  }
   const std::size_t count = pts.size();
   const double n = static_cast<double>(count);
-  const SegmentGeometry g = segment_geometry(segment);
   FeatureVector f{};
 
   f[kNumPoints] = static_cast<float>(n);
@@ -129,17 +126,19 @@ FeatureVector compute_features(const Segment& segment) {
   f[kCircleRadius] = static_cast<float>(radius);
 
   // Boundary: consecutive distances, curvature, turning angles.
-  std::vector<double> steps(count - 1);
-  double length = 0.0;
+  const auto step = [&pts](std::size_t i) {  // distance from point i - 1 to point i
+    return std::hypot(pts[i].x - pts[i - 1].x, pts[i].y - pts[i - 1].y);
+  };
+  double length = 0.0, length_sq = 0.0;
   for (std::size_t i = 1; i < count; ++i) {
-    steps[i - 1] = std::hypot(pts[i].x - pts[i - 1].x, pts[i].y - pts[i - 1].y);
-    length += steps[i - 1];
+    const double d = step(i);
+    length += d;
+    length_sq += d * d;
   }
-  const double mean_step = length / static_cast<double>(count - 1);
-  double step_var = 0.0;
-  for (double s : steps) step_var += (s - mean_step) * (s - mean_step);
+  const double steps = static_cast<double>(count - 1);
+  const double mean_step = length / steps;
   f[kBoundaryLength] = static_cast<float>(length);
-  f[kBoundaryRegularity] = static_cast<float>(std::sqrt(step_var / static_cast<double>(count - 1)));
+  f[kBoundaryRegularity] = static_cast<float>(std::sqrt(std::max(0.0, length_sq / steps - mean_step * mean_step)));
 
   // +1 when the points go counter-clockwise around the sensor, -1 otherwise.
   const double direction = pts.front().x * pts.back().y - pts.front().y * pts.back().x >= 0.0 ? 1.0 : -1.0;
@@ -148,7 +147,7 @@ FeatureVector compute_features(const Segment& segment) {
   for (std::size_t i = 1; i + 1 < count; ++i) {
     const double ax = pts[i].x - pts[i - 1].x, ay = pts[i].y - pts[i - 1].y;
     const double bx = pts[i + 1].x - pts[i].x, by = pts[i + 1].y - pts[i].y;
-    const double la = steps[i - 1], lb = steps[i];
+    const double la = step(i), lb = step(i + 1);
     const double lc = std::hypot(pts[i + 1].x - pts[i - 1].x, pts[i + 1].y - pts[i - 1].y);
     if (la < 1e-9 || lb < 1e-9 || lc < 1e-9) continue;  // repeated points carry no shape
     const double cross = ax * by - ay * bx;
@@ -169,14 +168,25 @@ FeatureVector compute_features(const Segment& segment) {
   return f;
 }
 
+}  // namespace
+
+FeatureVector compute_features(const Segment& segment) {
+  if (segment.points.size() < 3) {
+    throw std::invalid_argument("features: a segment needs at least 3 points, this one has " +
+                                std::to_string(segment.points.size()));
+  }
+  return features_of(segment, segment_geometry(segment));
+}
+
 std::vector<FeatureVector> compute_features(const std::vector<Segment>& segments) {
   std::vector<FeatureVector> out;
   out.reserve(segments.size());
   std::vector<std::array<double, 2>> centre;
   centre.reserve(segments.size());
   for (const Segment& s : segments) {
-    out.push_back(compute_features(s));
+    if (s.points.size() < 3) out.push_back(compute_features(s));  // throws, naming the size
     const SegmentGeometry g = segment_geometry(s);
+    out.push_back(features_of(s, g));
     centre.push_back({g.cx, g.cy});
   }
   for (std::size_t i = 0; i < out.size(); ++i) {
