@@ -56,8 +56,9 @@ inline constexpr double kFarJump = 10.0;
 // Cap of the jump distances (metres). A jump is always above the segmentation's jump_distance; up to
 // about a stride it says what stands beside the segment (the other leg, a chair), beyond it only
 // "free space". leg_tracker's positive bags were cut out of their scenes, so their long jumps
-// describe the cutting, not legs: capping at 0.3 m keeps what is real and drops that (measured on the
-// held-out bags: recall 0.81 against 0.77 at 0.5 false legs per scan, see the training report).
+// describe the cutting, not legs: capping at 0.3 m keeps what is real and drops that (measured while
+// developing, on the held-out bags: segment recall 0.81 against 0.77 uncapped, at 0.5 false legs per
+// scan; the training report compares the jumps used and ignored).
 inline constexpr double kJumpCap = 0.3;
 // Radius reported for (nearly) collinear segments, whose circle fit is degenerate, and the cap of all
 // fitted radii (metres).
