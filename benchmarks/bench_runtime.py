@@ -116,8 +116,8 @@ def run_pipeline(which: str, port: int, count: int, rate: float, workdir: Path, 
         if sinkp.stdout.readline().strip() != "ready":
             raise RuntimeError("the sink did not start")
         cmd = [sys.executable, "-m", "mmr.loadgen", "--port", str(port), "--count", str(count),
-               "--rate", str(rate), "--places", str(PLACES), "--clock", clock]
-        gen = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+               "--rate", str(rate), "--places", str(PLACES), "--clock", clock, "--wait-for", name]
+        gen = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout + 70.0)
         if gen.returncode != 0:
             raise RuntimeError(f"generator failed: {gen.stderr}")
         g = json.loads(gen.stdout)

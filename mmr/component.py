@@ -418,6 +418,7 @@ class Component(Generic[C]):
         if not failed:
             self._call(self.teardown)
         self._heartbeat()
+        time.sleep(0.2)  # the last publications leave: Zenoh drops what is still queued at close
         self._close()
         self.log.info("stopped: received %d, published %d, dropped %d, rejected %s",
                       self._counts["received"], self._counts["published"], self._counts["dropped"],

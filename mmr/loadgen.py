@@ -50,6 +50,21 @@ def bad_payload(kind: str, good: DetectedObjects) -> bytes:
     return messages.encode(msgspec.structs.replace(good, objects=[o]))
 
 
+def _delivered(tr: Transport, status_key: str, count: int, timeout: float) -> bool:
+    """Waits until the component's status counts `count` received messages (True) or `timeout` passes."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for sample in tr.get(status_key, timeout=1.0):
+            try:
+                st = messages.decode(sample.payload.to_bytes(), messages.ComponentStatus)
+            except messages.MessageError:
+                continue
+            if st.counters.get("received", 0) + st.counters.get("dropped", 0) >= count:
+                return True
+        time.sleep(0.05)
+    return False
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m mmr.loadgen", description=__doc__.splitlines()[0])
     p.add_argument("--port", type=int, default=7447)
@@ -63,6 +78,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--clock", choices=("wall", "sim"), default="wall",
                    help="object times: wall clock (epoch seconds), or seconds since the first message "
                         "(a simulation's clock)")
+    p.add_argument("--wait-for", metavar="COMPONENT",
+                   help="before closing, wait until <robot>/status/COMPONENT has received every message "
+                        "(Zenoh drops what is still queued for a slow receiver when a session closes)")
+    p.add_argument("--linger", type=float, default=60.0, help="at most this long (s) for --wait-for")
     p.add_argument("--seed", type=int, default=1)
     args = p.parse_args(argv)
 
@@ -100,7 +119,12 @@ def main(argv: list[str] | None = None) -> int:
                 pub.put(messages.encode(msg))
         seconds = time.perf_counter() - start
         t_end = time.time()
-        time.sleep(0.1)  # let the last samples leave before the session closes
+        if args.wait_for:
+            if not _delivered(tr, f"{args.robot}/status/{args.wait_for}", args.count, args.linger):
+                print(f"loadgen: {args.wait_for} did not receive all {args.count} messages within "
+                      f"{args.linger} s", file=sys.stderr)
+        else:
+            time.sleep(0.1)  # let the last samples leave before the session closes
     print(json.dumps({"sent": args.count, "valid": valid, "bad": bad, "seconds": seconds,
                       "rate": args.count / seconds if seconds > 0 else 0.0, "t_start": t_start,
                       "t_end": t_end}), flush=True)
