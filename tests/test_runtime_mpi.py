@@ -70,7 +70,8 @@ def test_mpi_fuses_a_generator_stream_and_counts_bad_inputs(tmp_path: Path, runt
         wait_for(lambda: out.status is not None and out.status.state == "running", 30, "the MPI to run")
         gen = subprocess.run(
             [sys.executable, "-m", "mmr.loadgen", "--port", str(runtime_port), "--robot", "m1",
-             "--count", "400", "--rate", "2000", "--places", "5", "--bad-every", "50", "--source", "gen"],
+             "--count", "400", "--rate", "2000", "--places", "5", "--bad-every", "50", "--source", "gen",
+             "--wait-for", "mpi", "--linger", "20"],
             cwd=ROOT, capture_output=True, text=True, timeout=60)
         assert gen.returncode == 0, gen.stderr
         report = json.loads(gen.stdout)
