@@ -64,8 +64,8 @@ def run(args: argparse.Namespace) -> int:
     console.print(f"results:   {out / 'results.json'}")
     console.print(f"plots:     {', '.join(str(p) for p in plots)}")
     rec = out / "recording.mcap"
-    console.print(f"recording: {rec} ({n} messages; replay with `mmr replay {rec} --port 7460` while "
-                  "`mmr launch etc/paper.toml` runs without its sim)")
+    console.print(f"recording: {rec} ({n} messages; `mmr replay {rec} --streams objects --port P` feeds "
+                  "its objects to the MPI of a running deployment, see docs/experiment.md)")
     console.print(f"logs:      {result.logs}/")
     if has_inspect:
         if graph_file.exists():
