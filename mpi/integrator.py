@@ -142,7 +142,7 @@ class Integrator:
                     counters["dropped_old"] += 1
                     return list(index.by_uid.values())
         # 2. forget stale objects
-        if t >= self._expiry_lb - 1e-9 * (1.0 + abs(self._expiry_lb)):
+        if t >= self._expiry_lb - _rounding_slack(self._expiry_lb):
             self._forget(t, events)
         # 3-4. order the candidates and try to fuse
         if r.type not in self._bounds:
@@ -181,7 +181,7 @@ class Integrator:
         if not math.isfinite(now):
             raise ValueError(f"tick: now must be finite, got {now!r}")
         self.counters["ticks"] += 1
-        if now >= self._expiry_lb - 1e-9 * (1.0 + abs(self._expiry_lb)):
+        if now >= self._expiry_lb - _rounding_slack(self._expiry_lb):
             self._forget(now, events)
             if events:
                 self.iteration += 1
@@ -269,3 +269,11 @@ def _excluding(attempt: Callable[[FusedObject, FusedObject], Fusion | None], u: 
     def try_pair(c: FusedObject) -> Fusion | None:
         return None if c.uid == u.uid else attempt(c, u)
     return try_pair
+
+
+def _rounding_slack(x: float) -> float:
+    """How far below the expiry bound `x` a time may lie and still trigger the forgetting scan: a
+    few hundred ulps of `x`, the rounding of `t_E + horizon`. A relative 1e-9 would be 1.8 s at Unix
+    epoch times, longer than a forgetting horizon, and would run the scan on every input."""
+    return 256.0 * math.ulp(x) if math.isfinite(x) else 0.0
+
