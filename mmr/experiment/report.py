@@ -57,5 +57,7 @@ def print_report(ev: Evaluation, scenario: str, duration: float, console: Consol
     gaps = list(x.get("missing_columns", [])) + list(missing or [])
     if gaps:
         console.print(f"[yellow]missing sources: {', '.join(gaps)}[/yellow]")
+    if x.get("left_out"):
+        console.print(f"left out (--sensors): {', '.join(x['left_out'])}")
     for d in deaths or []:
         console.print(f"[yellow]during the run: {d}[/yellow]")

@@ -120,6 +120,7 @@ def run_experiment(opts: ExperimentOptions, *, progress: Callable[[float, float]
     scenario = load_scenario(opts.scenario)
     duration = opts.duration if opts.duration else scenario.duration
     dep, where, missing = available_entries(opts.deployment)
+    dep_all = dep
     if "sim" not in where:
         raise RuntimeError(f"{opts.deployment}: no runnable 'sim' entry ({missing})")
     if "mpi" not in where:
@@ -189,6 +190,10 @@ def run_experiment(opts: ExperimentOptions, *, progress: Callable[[float, float]
     records = recorder.snapshot()
     ev = evaluate_records(records, opts.scenario, duration, gate=opts.gate, mot_period=opts.mot_period)
     deaths = [e for e in events if "Restarting in" in e or "Not restarted" in e]
+    left_out = [SENSOR_ENTRIES[e.name] for e in dep_all.component
+                if e.name in SENSOR_ENTRIES and e.name in where and not _wanted(e.name, opts.sensors)]
+    ev.extra["left_out"] = left_out
+    ev.extra["missing_columns"] = [c for c in ev.extra["missing_columns"] if c not in left_out]
     return ExperimentResult(evaluation=ev, records=records, launched=[e.name for e in entries],
                             missing=missing, deaths=deaths, events=events, duration=duration, logs=logs)
 
