@@ -3,39 +3,24 @@
 from __future__ import annotations
 
 import os
-import socket
 import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from support import PortPool
 
 ROOT = Path(__file__).resolve().parent.parent
 
-# The runtime's tests own ports 17100-17199; other areas use their own ranges (see their tests). Each
-# pytest process starts at its own offset, so that two test runs at once rarely pick the same port.
-_OFFSET = os.getpid() % 100
-_RUNTIME_PORTS = iter([17100 + (_OFFSET + i) % 100 for i in range(100)])
-
-
-def _free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
+# The runtime's tests own ports 17100-17199; other areas use their own ranges (see their tests).
+_RUNTIME_PORTS = PortPool(17100, 17199)
 
 
 @pytest.fixture
 def runtime_port() -> int:
     """A loopback port of the runtime's range (17100-17199), free now and not handed out before."""
-    for port in _RUNTIME_PORTS:
-        if _free(port):
-            return port
-    raise RuntimeError("the runtime tests' ports 17100-17199 are all used up")
+    return _RUNTIME_PORTS.take()
 
 
 class ComponentProcess:

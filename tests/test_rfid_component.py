@@ -5,14 +5,13 @@ from __future__ import annotations
 
 import math
 import signal
-import socket
 import threading
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
+from support import PortPool, wait_for
 
 from components.rfid_locator.model import default_model, robot_from_world, simulate_reads
 from mmr import messages
@@ -21,27 +20,14 @@ from mmr.transport import Transport, TransportConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 EPC = "E2801160600002084E6A4C11"
-_PORTS = iter(range(17300, 17350))  # the RFID tests' Zenoh ports (test_rfid_sources: 17350-17399)
+_PORTS = PortPool(17300, 17349)  # the RFID tests' Zenoh ports (test_rfid_sources: 17350-17399)
 
 
 @pytest.fixture
 def rfid_port() -> int:
-    for port in _PORTS:
-        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-            try:
-                s.bind(("127.0.0.1", port))
-            except OSError:
-                continue
-        return port
-    raise RuntimeError("the RFID component tests' ports 17300-17349 are all used up")
+    return _PORTS.take()
 
 
-def wait_for(predicate: Callable[[], bool], timeout: float, what: str) -> None:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-        time.sleep(0.02)
 
 
 def test_component_locates_identifies_and_counts_bad_reads(tmp_path: Path, rfid_port: int, spawn) -> None:

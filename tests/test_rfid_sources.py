@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import csv
 import json
-import socket
 import subprocess
 import sys
 import threading
@@ -14,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support import PortPool
 
 from components.rfid_locator.model import default_model, shadowing_offsets, simulate_reads
 from components.rfid_locator.sources import CsvReadSource, SourceError, pump
@@ -79,16 +79,11 @@ def test_locate_offline(tmp_path: Path) -> None:
     assert report["unknown_epcs"] == {"E20000000000000000000099": 1}
 
 
+_PORTS = PortPool(17350, 17399)  # this file's share of the RFID tests' range
+
+
 def free_port() -> int:
-    """A free port of 17350-17399 (this file's share of the RFID tests' range)."""
-    for port in range(17350, 17400):
-        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-            try:
-                s.bind(("127.0.0.1", port))
-            except OSError:
-                continue
-        return port
-    raise RuntimeError("ports 17350-17399 are all in use")
+    return _PORTS.take()
 
 
 def test_publish_drives_a_running_locator(tmp_path: Path, spawn) -> None:

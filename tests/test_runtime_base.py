@@ -3,23 +3,15 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 
 import pytest
+from support import wait_for
 
 from mmr import messages
 from mmr.component import Component, Rejected
 from mmr.config import ComponentConfig, ComponentSection
 from mmr.messages import ComponentStatus, DetectedObjects, Header
 from mmr.transport import Transport, TransportConfig
-
-
-def wait_for(predicate: Callable[[], bool], timeout: float, what: str) -> None:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-        time.sleep(0.01)
 
 
 def config(port: int, name: str = "c") -> ComponentConfig:

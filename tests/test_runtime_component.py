@@ -6,11 +6,11 @@ import math
 import signal
 import threading
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import msgspec
 import pytest
+from support import wait_for
 
 from mmr import messages
 from mmr.messages import ComponentStatus, DetectedObjects, Header, ObjectMsg
@@ -28,12 +28,6 @@ def objects(i: int, **changes: object) -> DetectedObjects:
     return DetectedObjects(header=header, objects=[obj(i, **changes)])
 
 
-def wait_for(predicate: Callable[[], bool], timeout: float, what: str) -> None:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-        time.sleep(0.02)
 
 
 def relay_config(tmp_path: Path, port: int, robot: str = "r1") -> Path:

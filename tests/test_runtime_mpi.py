@@ -6,12 +6,11 @@ import json
 import subprocess
 import sys
 import threading
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import msgspec
 import pytest
+from support import wait_for
 
 from mmr import messages
 from mmr.config import ConfigError, load
@@ -23,12 +22,6 @@ ROOT = Path(__file__).resolve().parent.parent
 pytest.importorskip("mpi.integrator", reason="the fusion core (issue 9) is not in this tree")
 
 
-def wait_for(predicate: Callable[[], bool], timeout: float, what: str) -> None:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-        time.sleep(0.02)
 
 
 def mpi_config(tmp_path: Path, port: int, clock: str = "odom") -> Path:

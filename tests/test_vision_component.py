@@ -6,14 +6,12 @@ from __future__ import annotations
 
 import math
 import signal
-import socket
 import threading
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
+from support import PortPool, wait_for
 
 from components.vision.synthetic import pixel_box, render
 from mmr import messages
@@ -37,27 +35,14 @@ DATA = ROOT.parent / "shared" / "data" / "rgbd"
 MODEL = ROOT / "models" / "ssd_mobilenetv2_oidv4.onnx"
 K = CameraIntrinsics(fx=525.0, fy=525.0, cx=319.5, cy=239.5)
 CHAIR = ((1.8, -0.15, -0.5), (2.2, 0.35, 0.1))
-_PORTS = iter(range(17400, 17500))  # the vision tests' Zenoh ports
+_PORTS = PortPool(17400, 17499)  # the vision tests' Zenoh ports
 
 
 @pytest.fixture
 def port() -> int:
-    for p in _PORTS:
-        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-            try:
-                s.bind(("127.0.0.1", p))
-            except OSError:
-                continue
-        return p
-    raise RuntimeError("the vision tests' ports 17400-17499 are all used up")
+    return _PORTS.take()
 
 
-def wait_for(predicate: Callable[[], bool], timeout: float, what: str) -> None:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-        time.sleep(0.02)
 
 
 def write_config(tmp_path: Path, name: str, port: int, robot: str, **replace: str) -> Path:
