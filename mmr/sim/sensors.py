@@ -257,6 +257,9 @@ def build_sensors(cfg: SimConfig, world: World, seed: int) -> tuple[list[Sensor]
 
     sensors: list[Sensor] = []
     notes: list[str] = []
+    # odometry first: the earliest phase, so that the first scan or frame already has a robot pose
+    if cfg.odometry.enabled:
+        sensors.append(Odom(cfg.odometry.rate, cfg.sim.world_frame))
     camera = DepthCamera(cfg.camera)
     if cfg.laser.enabled:
         sensors.append(Laser(cfg.laser, rng(1)))
@@ -270,8 +273,6 @@ def build_sensors(cfg: SimConfig, world: World, seed: int) -> tuple[list[Sensor]
             sensors.append(RfidReader(cfg.rfid, world, rng(4)))
         except (ImportError, OSError, ValueError) as err:
             notes.append(f"rfid: not simulated ({err})")
-    if cfg.odometry.enabled:
-        sensors.append(Odom(cfg.odometry.rate, cfg.sim.world_frame))
     if cfg.ground_truth.enabled:
         sensors.append(GroundTruthSensor(cfg.ground_truth.rate, world, cfg.sim.world_frame))
     return sensors, notes
