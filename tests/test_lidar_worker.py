@@ -11,10 +11,11 @@ import pytest
 from components.lidar_legs_cpp.bags import ScanRecord
 from components.lidar_legs_cpp.settings import LidarLegsConfig
 from components.lidar_legs_cpp.synthetic import cast_circle
-from components.lidar_legs_cpp.worker import LidarWorker, PoseHistory, ros2_scan_to_message
+from components.lidar_legs_cpp.worker import LidarWorker, ros2_scan_to_message
 from mmr.component import Rejected
 from mmr.config import ComponentSection
 from mmr.messages import Array, Header, LaserScan, MessageError, Odometry
+from mmr.odometry import PoseHistory
 
 FOV = 4.71238898
 N = 768
@@ -110,7 +111,7 @@ def test_bad_scans_are_rejected_by_reason() -> None:
 
 
 def test_pose_history_rejects_bad_odometry() -> None:
-    h = PoseHistory("world")
+    h = PoseHistory("world", max_age=0.5)
     with pytest.raises(Rejected, match="odom_wrong_frame"):
         h.add(odom(1.0, 0, 0, 0, frame="odom"))
     with pytest.raises(Rejected, match="odom_not_finite"):

@@ -8,7 +8,6 @@ component counts; nothing here crashes on data.
 
 from __future__ import annotations
 
-import bisect
 import functools
 import math
 from pathlib import Path
@@ -19,45 +18,9 @@ from components.lidar_legs_cpp.detector import DEFAULT_MODEL, LegDetector
 from components.lidar_legs_cpp.settings import LidarLegsConfig
 from mmr.component import Rejected
 from mmr.messages import Array, DetectedObjects, Header, LaserScan, MessageError, ObjectMsg, Odometry
+from mmr.odometry import PoseHistory
 
 UNKNOWN_ID = "unknown"
-
-
-class PoseHistory:
-    """The robot's poses (t, x, y, yaw) in the fused frame, time-ordered, the last `horizon` s kept."""
-
-    def __init__(self, frame: str, horizon: float = 10.0) -> None:
-        self.frame, self.horizon = frame, horizon
-        self._t: list[float] = []
-        self._p: list[tuple[float, float, float]] = []
-
-    def add(self, odom: Odometry) -> None:
-        values = (odom.header.stamp, odom.x, odom.y, odom.yaw)
-        if not all(math.isfinite(v) for v in values):
-            raise Rejected("odom_not_finite", f"odometry at t={odom.header.stamp}: a non-finite value")
-        if odom.header.frame_id != self.frame:
-            raise Rejected(
-                "odom_wrong_frame", f"odometry in frame {odom.header.frame_id!r}, expected {self.frame!r}"
-            )
-        t = odom.header.stamp
-        if self._t and t < self._t[-1]:
-            raise Rejected("odom_time_backwards", f"odometry at t={t} after t={self._t[-1]}")
-        self._t.append(t)
-        self._p.append((odom.x, odom.y, odom.yaw))
-        cut = bisect.bisect_left(self._t, t - self.horizon)
-        if cut > 0:
-            del self._t[:cut], self._p[:cut]
-
-    @property
-    def empty(self) -> bool:
-        return not self._t
-
-    def latest_at(self, t: float, max_age: float) -> tuple[float, float, float] | None:
-        """The latest pose at or before t, if it is at most max_age seconds older than t."""
-        i = bisect.bisect_right(self._t, t) - 1
-        if i < 0 or t - self._t[i] > max_age:
-            return None
-        return self._p[i]
 
 
 @functools.lru_cache(maxsize=1)
@@ -105,7 +68,7 @@ class LidarWorker:
             lone_leg_error=d.lone_leg_error,
             min_error=d.min_error,
         )
-        self.poses = PoseHistory(config.output.frame)
+        self.poses = PoseHistory(config.output.frame, config.output.odom_max_age)
         self.counts = {"scans": 0, "empty_scans": 0, "legs": 0, "persons": 0}
         self._seq = 0
 
