@@ -204,7 +204,7 @@ def evaluate(run: RunData, tracked: Mapping[str, str], columns: Mapping[str, str
     order = list(dict.fromkeys([*column_order, *(o.source for o in srcs)]))
     order = [c for c in order if c != FUSED] + [FUSED]
     tables: dict[str, dict[str, dict[str, object]]] = {}
-    series: dict[str, object] = {"errors": {}, "fused": fused, "gt": gt}
+    series: dict[str, object] = {"errors": {}, "fused": fused, "gt": gt, "tracked": dict(tracked)}
     attributed: dict[int, list[tuple[Output, float]]] = {}
     for o in [*srcs, *fused]:
         i, d = gt.attribute(o, gate)

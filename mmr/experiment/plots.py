@@ -34,15 +34,21 @@ def write_plots(ev: Evaluation, out_dir: str | Path, title: str = "") -> list[Pa
         ax.annotate(f"{name} ({gt.types[i]})", xy[-1], textcoords="offset points", xytext=(5, 5), fontsize=8)
     uids = sorted({o.uid for o in fused})
     cmap = plt.get_cmap("tab10")
-    for k, uid in enumerate(uids):
+    evaluated = {gt.types[gt.index(n)] for n in ev.series.get("tracked", {}).values()} or {"person", "chair"}
+    k = 0
+    for uid in uids:
         track = [o for o in fused if o.uid == uid]
-        xs, ys = [o.x for o in track], [o.y for o in track]
-        ax.plot(xs, ys, ".", ms=2, color=cmap(k % 10), label=f"uid {uid} ({track[-1].type}, {track[-1].id})"
-                if len(track) > 20 or k < 8 else None)
-        for o in track[:: max(1, len(track) // 8)]:
-            if o.err_x >= 0 and o.err_y >= 0:
-                ax.add_patch(Rectangle((o.x - o.err_x, o.y - o.err_y), 2 * o.err_x, 2 * o.err_y, fill=False,
-                                       ec=cmap(k % 10), lw=0.8, alpha=0.7))
+        main = track[-1].type in evaluated and len(track) >= 20
+        color = cmap(k % 10) if main else "0.6"
+        k += main
+        ax.plot([o.x for o in track], [o.y for o in track], ".", ms=2 if main else 1, color=color,
+                label=f"uid {uid} ({track[-1].type}, {track[-1].id}, {len(track)} outputs)" if main else None)
+        if main:  # uncertainty boxes of the tracks that matter, at a few instants
+            for o in track[:: max(1, len(track) // 8)]:
+                if o.err_x >= 0 and o.err_y >= 0:
+                    ax.add_patch(Rectangle((o.x - o.err_x, o.y - o.err_y), 2 * o.err_x, 2 * o.err_y,
+                                           fill=False, ec=color, lw=0.8, alpha=0.7))
+    ax.plot([], [], ".", color="0.6", label="other fused objects")
     ax.plot(0, 0, "b^", ms=10, label="robot")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
