@@ -30,7 +30,8 @@ class Event(NamedTuple):
     into: int | None = None
 
 
-COUNTERS = ("inputs", "rejected", "dropped_old", "created", "fused", "forgotten", "merged", "ticks")
+COUNTERS = ("inputs", "rejected", "dropped_old", "created", "fused", "forgotten", "merged", "ticks",
+            "tentative", "confirmed", "unconfirmed")
 
 
 class Integrator:
@@ -42,7 +43,7 @@ class Integrator:
         growth: f_u strategy; default a `LinearGrowth` from the growth settings.
         **settings: the fields of `FusionSettings` (theta, match, growth_position, growth_angle,
             growth_per_type, require_position, merge_duplicates, min_pose_err, min_angle_err,
-            max_distance); the defaults are the paper's literal algorithm.
+            max_distance, confirm_below); the defaults are the paper's literal algorithm.
 
     Raises:
         InvalidSettings: an unknown setting, or a value of the wrong type or range.
@@ -80,6 +81,8 @@ class Integrator:
         self.rules = FusionRules(self.growth, s.require_position, s.min_pose_err, s.min_angle_err,
                                  None if math.isinf(s.max_distance) else s.max_distance)
         self.merge_duplicates = s.merge_duplicates
+        self.confirm_below = float(s.confirm_below)
+        self._tentative: set[int] = set()  # uids of objects not confirmed yet (confirm_below)
         # grid cell about the query half-width (theta + the errors), see mpi.index
         self._index = GridIndex(cell=self.theta + 1.0 if math.isfinite(self.theta) else 1e9)
         self._bounds: dict[str, float] = {}
@@ -98,7 +101,13 @@ class Integrator:
     @property
     def objects(self) -> list[FusedObject]:
         """The fused set O_i, in set order (oldest first)."""
-        return list(self._index.by_uid.values())
+        return self._fused_set()
+
+    def _fused_set(self) -> list[FusedObject]:
+        tentative = self._tentative
+        if not tentative:
+            return list(self._index.by_uid.values())
+        return [o for o in self._index.by_uid.values() if o.uid not in tentative]
 
     def __len__(self) -> int:
         return len(self._index)
@@ -140,7 +149,7 @@ class Integrator:
                 self._max_t = newest
                 if newest > t and measure(r.type, newest - t) > self.theta:
                     counters["dropped_old"] += 1
-                    return list(index.by_uid.values())
+                    return self._fused_set()
         # 2. forget stale objects
         if t >= self._expiry_lb - _rounding_slack(self._expiry_lb):
             self._forget(t, events)
@@ -155,7 +164,7 @@ class Integrator:
             fused = fusion.fused
             index.replace(fusion.candidate, fused)
             counters["fused"] += 1
-            events.append(Event("updated", fused.uid, fused))
+            self._updated(fused, events)
             self._note(fused)
             if self.merge_duplicates:
                 self._merge(fused, events)
@@ -168,10 +177,14 @@ class Integrator:
             new = make_fused(r.id, r.c_id, r.type, r.c_type, r.pose, err, t, r.source, uid,
                              (r.source,) if r.source else ())
             index.add(new)
-            counters["created"] += 1
-            events.append(Event("created", uid, new))
+            if r.c_id < self.confirm_below and r.c_type < self.confirm_below:
+                self._tentative.add(uid)
+                counters["tentative"] += 1
+            else:
+                counters["created"] += 1
+                events.append(Event("created", uid, new))
             self._note(new)
-        return list(index.by_uid.values())
+        return self._fused_set()
 
     def tick(self, now: float) -> list[FusedObject]:
         """Forgetting without input (MPI.md section 2 [decision]): removes every object E with
@@ -185,7 +198,7 @@ class Integrator:
             self._forget(now, events)
             if events:
                 self.iteration += 1
-        return list(self._index.by_uid.values())
+        return self._fused_set()
 
     # --- helpers ---------------------------------------------------------------------------------
 
@@ -225,7 +238,7 @@ class Integrator:
         stale = [o for o in index.by_uid.values() if o.t < t and measure(o.type, t - o.t) > theta]
         for o in stale:
             index.remove(o)
-            events.append(Event("removed", o.uid, o, "forgotten"))
+            self._removed(o, events, "forgotten")
         self.counters["forgotten"] += len(stale)
         if stale:
             index.refresh_bound()
@@ -236,6 +249,26 @@ class Integrator:
             if e < lb:
                 lb = e
         self._expiry_lb = lb
+
+    def _updated(self, o: FusedObject, events: list[Event]) -> None:
+        """An object changed: "updated", or "created" when this confirms a tentative object."""
+        tentative = self._tentative
+        if tentative and o.uid in tentative:
+            tentative.discard(o.uid)
+            self.counters["confirmed"] += 1
+            self.counters["created"] += 1
+            events.append(Event("created", o.uid, o))
+        else:
+            events.append(Event("updated", o.uid, o))
+
+    def _removed(self, o: FusedObject, events: list[Event], reason: str, into: int | None = None) -> None:
+        """An object left the set: "removed", or nothing for a tentative object nobody saw."""
+        tentative = self._tentative
+        if tentative and o.uid in tentative:
+            tentative.discard(o.uid)
+            self.counters["unconfirmed"] += 1
+        else:
+            events.append(Event("removed", o.uid, o, reason, into))
 
     def _merge(self, u: FusedObject, events: list[Event]) -> None:
         """merge_duplicates: fuses `u` with every other object it has become fusable with."""
@@ -248,7 +281,9 @@ class Integrator:
             if found is None:
                 return
             other = found.candidate
-            if other.uid < current.uid:
+            # the older uid survives, unless it is tentative: `current` was just confirmed by
+            # `_updated`, and a confirmed (perhaps identified) object keeps its uid
+            if other.uid < current.uid and other.uid not in self._tentative:
                 survivor, merged, gone = other, found.fused, current
             else:
                 f = attempt(current, other)
@@ -258,8 +293,8 @@ class Integrator:
             index.remove(gone)
             index.replace(survivor, merged)
             self.counters["merged"] += 1
-            events.append(Event("removed", gone.uid, gone, "merged", merged.uid))
-            events.append(Event("updated", merged.uid, merged))
+            self._removed(gone, events, "merged", merged.uid)
+            self._updated(merged, events)
             self._note(merged)
             u = merged
 

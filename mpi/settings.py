@@ -30,6 +30,7 @@ from mpi.errors import InvalidSettings
 NonNegative = Annotated[float, msgspec.Meta(ge=0.0)]  # inf allowed
 FiniteNonNegative = Annotated[float, msgspec.Meta(ge=0.0, le=sys.float_info.max)]
 Positive = Annotated[float, msgspec.Meta(gt=0.0)]  # inf allowed
+Confidence = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
 
 
 class TypeGrowth(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
@@ -80,6 +81,13 @@ class FusionSettings(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     max_distance: NonNegative = math.inf
     """Remedy, gating (dimensionless): a pair fuses only if its normalised distance
     ``sum_k (d_k / e_k)^2`` over coordinates known in both is at most this. inf = no gate (paper)."""
+
+    confirm_below: Confidence = 0.0
+    """Remedy, confirmation ([0, 1]; 0 = off, the paper). A new object whose input has both C_id and
+    C_type below this is *tentative*: it is kept and later inputs fuse with it as usual, but it is not
+    in the fused set the Integrator returns and makes no event until a second input fuses with it
+    (then "created"); forgotten while tentative, it leaves no trace. A one-off false detection of a
+    weak detector (a leg-like table leg) then never becomes a fused object."""
 
 
 def settings_from_mapping(table: Mapping[str, Any], where: str = "fusion") -> FusionSettings:

@@ -126,7 +126,9 @@ def test_a_burst_folds_repeated_updates_in_the_cores_order(runtime_port: int) ->
 
     cfg = load(ROOT / "etc" / "mpi.toml", MpiConfig)
     assert not cfg.mpi.fold_updates  # the system's default: every event of the core goes out
-    cfg = msgspec.structs.replace(cfg, mpi=msgspec.structs.replace(cfg.mpi, fold_updates=True))
+    # the publishing policy under test, without the confirmation remedy (which holds single inputs back)
+    cfg = msgspec.structs.replace(cfg, mpi=msgspec.structs.replace(cfg.mpi, fold_updates=True),
+                                  fusion=msgspec.structs.replace(cfg.fusion, confirm_below=0.0))
     mpi = Mpi(cfg)  # not run: its handlers are fed directly, its publishers captured
     mpi.out_set, mpi.out_events = _Capture(), _Capture()
 
@@ -161,6 +163,7 @@ def test_by_default_every_event_of_the_core_is_published_in_order(runtime_port: 
     from mpi.component import Mpi, MpiConfig
 
     cfg = load(ROOT / "etc" / "mpi.toml", MpiConfig)
+    cfg = msgspec.structs.replace(cfg, fusion=msgspec.structs.replace(cfg.fusion, confirm_below=0.0))
     mpi = Mpi(cfg)
     mpi.out_set, mpi.out_events = _Capture(), _Capture()
     core = Integrator.from_settings(cfg.fusion)

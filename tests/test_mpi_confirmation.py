@@ -1,0 +1,63 @@
+"""The confirmation remedy (`confirm_below`): one-off weak detections never become fused objects."""
+
+from __future__ import annotations
+
+from mpi import DetectedObject, Integrator, UNKNOWN
+
+ERR = (0.1, 0.1, -1.0, -1.0, -1.0, -1.0)
+
+
+def leg(x: float, t: float, c_type: float = 0.18) -> DetectedObject:
+    return DetectedObject(UNKNOWN, 0.0, "person", c_type, (x, 0.0, 0.0, 0.0, 0.0, 0.0), ERR, t, "lidar")
+
+
+def tag(x: float, t: float) -> DetectedObject:
+    return DetectedObject("ale", 1.0, "person", 1.0, (x, 0.0, 0.0, 0.0, 0.0, 0.0), ERR, t, "rfid")
+
+
+def test_off_by_default_a_single_detection_is_a_fused_object() -> None:
+    m = Integrator()
+    assert len(m.process(leg(1.0, 0.0))) == 1
+    assert [e.kind for e in m.events] == ["created"]
+
+
+def test_a_weak_detection_waits_for_a_second_one_then_is_created() -> None:
+    m = Integrator(confirm_below=0.5)
+    assert m.process(leg(1.0, 0.0)) == [] and m.events == []
+    fused = m.process(leg(1.05, 0.05))
+    assert len(fused) == 1
+    assert [(e.kind, e.uid) for e in m.events] == [("created", 1)]  # the tentative object's uid
+    m.process(leg(1.1, 0.10))
+    assert [e.kind for e in m.events] == ["updated"]
+    assert m.counters["tentative"] == 1 and m.counters["confirmed"] == 1
+
+
+def test_a_strong_detection_is_created_at_once() -> None:
+    m = Integrator(confirm_below=0.5)
+    assert len(m.process(tag(1.0, 0.0))) == 1
+    assert [e.kind for e in m.events] == ["created"]
+
+
+def test_a_one_off_weak_detection_is_forgotten_without_a_trace() -> None:
+    m = Integrator(confirm_below=0.5)
+    m.process(tag(1.0, 0.0))
+    m.process(leg(4.0, 0.1))  # a false leg far from the person: tentative
+    assert len(m.objects) == 1
+    m.process(tag(1.0, 0.9))
+    m.process(tag(1.0, 1.8))  # 1.7 s after the false leg: its error grew past theta
+    assert [e.kind for e in m.events] == ["updated"]  # no "removed" for what was never published
+    assert m.counters["unconfirmed"] == 1
+    m.tick(10.0)
+    assert [e.kind for e in m.events] == ["removed"]
+
+
+def test_merging_keeps_the_confirmed_uid_over_an_older_tentative_one() -> None:
+    m = Integrator(confirm_below=0.5, merge_duplicates=True)
+    m.process(leg(2.0, 0.0))  # uid 1, tentative
+    m.process(tag(1.0, 0.0))  # uid 2: too far from uid 1's box to fuse (0.2 m boxes, 1 m apart)
+    # an input that fuses with uid 2 and reaches uid 1 after growth merges them
+    m.process(tag(1.5, 0.5))
+    uids = [o.uid for o in m.objects]
+    assert uids == [2]
+    assert all(e.uid == 2 for e in m.events if e.kind != "removed")
+    assert not [e for e in m.events if e.kind == "removed"]
