@@ -41,6 +41,14 @@ def test_training_is_reproducible_and_reports_held_out_figures(tmp_path: Path) -
     assert not set(ra["params"]["train_bags"]) & set(ra["params"]["holdout_bags"])
     # even a small model separates legs from background on data it never saw
     assert seg["recall"] > 0.3 and seg["precision"] > 0.5
+    # the operating points come from the same cross-validation: the model's threshold is the one of its
+    # target, and allowing more false legs lowers the threshold and never loses a held-out leg
+    points = ra["operating_points"]
+    assert [o["target_false_per_scan"] for o in points] == [0.25, 0.5, 1.0]
+    assert points[2]["threshold"] == pytest.approx(ma.threshold)
+    assert points[0]["threshold"] >= points[1]["threshold"] >= points[2]["threshold"]
+    assert points[0]["recall"] <= points[1]["recall"] <= points[2]["recall"]
+    assert points[0]["false_per_negative_scan"] <= points[2]["false_per_negative_scan"]
     report = json.loads((tmp_path / "a" / "m_report.json").read_text())
     assert report["params"]["weak_count"] == 15
     assert "precision" in (tmp_path / "a" / "m_report.md").read_text()

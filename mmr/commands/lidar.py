@@ -36,8 +36,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     t.add_argument(
         "--boost-type", choices=["gentle", "real", "discrete"], default=None, help="default gentle"
     )
-    t.add_argument("--weak-count", type=int, default=None, help="boosting rounds (default 100)")
-    t.add_argument("--max-depth", type=int, default=None, help="depth of each weak tree (default 4)")
+    t.add_argument("--weak-count", type=int, default=None, help="boosting rounds (default 200)")
+    t.add_argument("--max-depth", type=int, default=None, help="depth of each weak tree (default 6)")
     t.add_argument(
         "--positive-weight",
         type=float,
@@ -49,6 +49,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=float,
         default=None,
         help="synthetic leg pairs drawn into each training background scan (default 0.3)",
+    )
+    t.add_argument(
+        "--target-false-per-scan",
+        type=float,
+        default=None,
+        help="false legs per people-free scan, in cross-validation on the training data, that the "
+        "calibrated threshold allows (default 1.0)",
     )
     t.add_argument(
         "--ignore-jumps", action="store_true", help="keep the classifier off the jump-distance features"
@@ -79,7 +86,14 @@ def _train(args: argparse.Namespace) -> int:
     from components.lidar_legs_cpp.training import DEFAULT_DATA, DEFAULT_MODEL, TrainParams, run
 
     p = TrainParams()
-    for name in ("boost_type", "weak_count", "max_depth", "positive_weight", "synthetic_per_scan"):
+    for name in (
+        "boost_type",
+        "weak_count",
+        "max_depth",
+        "positive_weight",
+        "synthetic_per_scan",
+        "target_false_per_scan",
+    ):
         if getattr(args, name) is not None:
             setattr(p, name, getattr(args, name))
     if args.ignore_jumps:
