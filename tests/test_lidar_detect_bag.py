@@ -66,8 +66,15 @@ def test_ros2_bag_gives_one_line_per_scan_with_legs_and_persons(tmp_path: Path) 
     assert [ln["t"] for ln in lines] == pytest.approx([t for t, _, _ in scans])
     for i, ln in enumerate(lines[:5]):
         assert set(ln) == {"t", "legs", "persons"}
-        assert len(ln["legs"]) == 2 and len(ln["persons"]) == 1, ln
-        person = ln["persons"][0]
+        # the person's two legs and one person between them; at the calibrated operating point (about
+        # one false leg per unseen people-free scan) the piece of this bare circular wall seen between
+        # the legs' shadows may come out as a leg too, never near the person
+        def near(g: dict, x: float = 1.0 + 0.2 * i) -> bool:
+            return math.hypot(g["x"] - x, g["y"] - 0.3) < 0.3
+
+        assert sum(map(near, ln["legs"])) == 2 and sum(map(near, ln["persons"])) == 1, ln
+        assert len(ln["legs"]) <= 3, ln
+        person = next(q for q in ln["persons"] if near(q))
         assert person["x"] == pytest.approx(1.0 + 0.2 * i - 0.045, abs=0.04)
         assert person["y"] == pytest.approx(0.3, abs=0.03)
         assert all(0.5 < g["score"] <= 1.0 and set(g) == {"x", "y", "score"} for g in ln["legs"])

@@ -19,6 +19,7 @@ def small_params() -> TrainParams:
         max_depth=2,
         calibration_folds=2,
         synthetic_per_scan=0.1,
+        target_false_per_scan=0.5,  # the small model's precision floor below is for this operating point
     )
 
 
@@ -45,7 +46,7 @@ def test_training_is_reproducible_and_reports_held_out_figures(tmp_path: Path) -
     # target, and allowing more false legs lowers the threshold and never loses a held-out leg
     points = ra["operating_points"]
     assert [o["target_false_per_scan"] for o in points] == [0.25, 0.5, 1.0]
-    assert points[2]["threshold"] == pytest.approx(ma.threshold)
+    assert points[1]["threshold"] == pytest.approx(ma.threshold)
     assert points[0]["threshold"] >= points[1]["threshold"] >= points[2]["threshold"]
     assert points[0]["recall"] <= points[1]["recall"] <= points[2]["recall"]
     assert points[0]["false_per_negative_scan"] <= points[2]["false_per_negative_scan"]

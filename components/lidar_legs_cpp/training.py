@@ -39,10 +39,10 @@ class TrainParams:
     jump_distance: float = 0.13  # metres (segmentation)
     min_points: int = 3
     boost_type: str = "gentle"
-    weak_count: int = 200
+    weak_count: int = 150
     max_depth: int = 6
     weight_trim_rate: float = 0.95
-    positive_weight: float = 3.0
+    positive_weight: float = 1.0
     ignored_features: list[str] = field(default_factory=list)
     # Synthetic leg pairs drawn into each training negative scan (synthetic.py). They cost some recall
     # on the real held-out bags (whose legs stand in cut-out empty space) and are what makes the model

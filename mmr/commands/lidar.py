@@ -36,13 +36,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     t.add_argument(
         "--boost-type", choices=["gentle", "real", "discrete"], default=None, help="default gentle"
     )
-    t.add_argument("--weak-count", type=int, default=None, help="boosting rounds (default 200)")
+    t.add_argument("--weak-count", type=int, default=None, help="boosting rounds (default 150)")
     t.add_argument("--max-depth", type=int, default=None, help="depth of each weak tree (default 6)")
     t.add_argument(
         "--positive-weight",
         type=float,
         default=None,
-        help="weight of a leg sample relative to a background one (default 3)",
+        help="weight of a leg sample relative to a background one (default 1)",
     )
     t.add_argument(
         "--synthetic-per-scan",

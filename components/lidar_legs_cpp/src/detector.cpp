@@ -31,7 +31,10 @@ Detection Detector::detect(const Scan& scan) const {
     leg.sx = std::sqrt(g.sxx);
     leg.sy = std::sqrt(g.syy);
     leg.margin = m;
-    leg.score = LegClassifier::score_of_margin(m);
+    // relative to the threshold: 0.5 at the decision boundary, towards 1 the surer the vote, whatever
+    // threshold the model was calibrated at (a calibrated threshold below 0 would otherwise give a
+    // barely detected leg a score near 0, and a person's confidence c_type x score with it)
+    leg.score = LegClassifier::score_of_margin(m - params_.margin_threshold);
     leg.segment = i;
     out.legs.push_back(leg);
   }

@@ -95,6 +95,15 @@ TEST(Classifier, TrainsSavesLoadsAndSeparatesToyLegs) {
   EXPECT_NEAR(d.legs[0].y, 0.5, 0.05);
   ASSERT_EQ(d.persons.size(), 1u);
   EXPECT_EQ(d.persons[0].leg_b, -1);
+
+  // the score is relative to the threshold: a threshold just below the leg's margin gives it a score
+  // just above 0.5, however negative that threshold is
+  DetectorParams low;
+  low.margin_threshold = d.legs[0].margin - 0.01;
+  const Detection dl = Detector(back, low).detect(s);
+  ASSERT_EQ(dl.legs.size(), 1u);
+  EXPECT_NEAR(dl.legs[0].score, LegClassifier::score_of_margin(0.01), 1e-12);
+  EXPECT_GT(dl.legs[0].score, 0.5);
 }
 
 TEST(Classifier, TrainingRejectsBadInput) {

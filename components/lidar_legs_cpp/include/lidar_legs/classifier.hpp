@@ -70,7 +70,7 @@ class LegClassifier {
   std::vector<double> margins(const std::vector<FeatureVector>& features) const;
   double opencv_margin(const FeatureVector& features) const;
 
-  // score = 1 / (1 + exp(-2 F)).
+  // score = 1 / (1 + exp(-2 F)); the Detector passes F - threshold, so a detected leg scores in (0.5, 1].
   static double score_of_margin(double margin);
 
   // The decision threshold on the margin that training calibrated (a leg: F > threshold), saved with

@@ -16,7 +16,7 @@ struct Leg {
   double x = 0.0, y = 0.0;    // segment centroid (or median, see DetectorParams::use_median)
   double sx = 0.0, sy = 0.0;  // standard deviation of the segment's points along x and y
   double margin = 0.0;        // the classifier's boosted sum (> threshold: a leg)
-  double score = 0.0;         // LegClassifier::score_of_margin(margin), [0, 1]
+  double score = 0.0;         // LegClassifier::score_of_margin(margin - threshold), (0.5, 1]
   std::size_t segment = 0;    // index of its segment among the scan's segments
 };
 
