@@ -155,7 +155,10 @@ _BOX_FIELDS = (
     "merge_distance",
     "depth_noise_a",
     "depth_noise_b",
+    "visible_quantile",
 )
+# `[box.types.X]` keys whose BoxParams field has another name
+_OVERRIDE_NAMES = {"depth": "prior_depth"}
 
 
 def box_params(
@@ -170,7 +173,7 @@ def box_params(
         for name in override.__struct_fields__:
             value = getattr(override, name)
             if value is not None:
-                setattr(p, name, value)
+                setattr(p, _OVERRIDE_NAMES.get(name, name), value)
     p.up = [float(v) for v in up]
     return p
 

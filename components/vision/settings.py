@@ -94,6 +94,11 @@ class BoxOverride(msgspec.Struct, kw_only=True, forbid_unknown_fields=True, omit
     min_cluster_points: int | None = None
     centre_weight: float | None = None
     floor_min_fraction: float | None = None
+    # Metres: the type's typical extent along the viewing ray (a person's torso 0.3, a chair 0.5, a table
+    # 0.8). A depth camera sees the near surface only; when the visible extent along the ray is smaller,
+    # the centre moves back along the ray by half the missing depth and the box is completed to this depth
+    # (box3d.hpp, step 8). Unset or 0: no completion, the visible box as it is.
+    depth: Annotated[float, msgspec.Meta(ge=0.0)] | None = None
 
 
 class BoxSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
@@ -120,6 +125,9 @@ class BoxSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     merge_distance: NonNegative = 0.0  # metres: clusters this close to the object join it (0: off)
     depth_noise_a: NonNegative = 0.005  # depth noise (1 sigma) at range z: a + b z^2 metres (Kinect v1)
     depth_noise_b: NonNegative = 0.0015
+    # Completion with a type's `depth` prior: the visible extent along the ray is the span of the points'
+    # ranges between this quantile and 1 - this (with the depth noise taken out)
+    visible_quantile: Annotated[float, msgspec.Meta(gt=0.0, lt=0.5)] = 0.05
     types: dict[str, BoxOverride] = msgspec.field(default_factory=dict)  # per output type
 
 

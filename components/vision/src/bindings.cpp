@@ -170,7 +170,9 @@ PYBIND11_MODULE(_vision, m) {
       .def_readwrite("centre_weight", &BoxParams::centre_weight)
       .def_readwrite("merge_distance", &BoxParams::merge_distance)
       .def_readwrite("depth_noise_a", &BoxParams::depth_noise_a)
-      .def_readwrite("depth_noise_b", &BoxParams::depth_noise_b);
+      .def_readwrite("depth_noise_b", &BoxParams::depth_noise_b)
+      .def_readwrite("prior_depth", &BoxParams::prior_depth)
+      .def_readwrite("visible_quantile", &BoxParams::visible_quantile);
 
   py::class_<Box3D>(m, "Box3D")
       .def(py::init([](std::array<double, 3> center, std::array<double, 3> extent, std::array<double, 3> error,
@@ -189,7 +191,9 @@ PYBIND11_MODULE(_vision, m) {
       .def_readonly("extent", &Box3D::extent)
       .def_readonly("error", &Box3D::error)
       .def_readonly("median_depth", &Box3D::median_depth)
-      .def_readonly("points", &Box3D::points);
+      .def_readonly("points", &Box3D::points)
+      .def_readonly("visible_depth", &Box3D::visible_depth)
+      .def_readonly("completed_depth", &Box3D::completed_depth);
 
   m.def(
       "extract_box",

@@ -49,6 +49,10 @@ void validate(const DepthView& d, const Intrinsics& k, const BoxParams& p, doubl
   if (!(p.floor_min_fraction >= 0.0 && p.floor_min_fraction <= 1.0 && p.floor_max_below >= 0.0 && p.floor_distance > 0.0 && p.floor_min_depth_span >= 0.0 && p.floor_max_gap > 0.0 &&
         p.floor_max_tilt >= 0.0 && p.floor_search_fraction > 0.0 && p.floor_search_fraction <= 1.0))
     throw std::invalid_argument("box3d: floor_min_fraction in [0, 1], floor_search_fraction in (0, 1], floor_max_below >= 0, floor_distance > 0 required");
+  if (!(p.prior_depth >= 0.0 && std::isfinite(p.prior_depth)))
+    throw std::invalid_argument("box3d: prior_depth must be a finite number >= 0 (metres; 0: no completion)");
+  if (!(p.visible_quantile > 0.0 && p.visible_quantile < 0.5))
+    throw std::invalid_argument("box3d: visible_quantile must lie in (0, 0.5)");
   const double up = std::hypot(p.up[0], p.up[1], p.up[2]);
   if (!(up > 1e-9 && std::isfinite(up))) throw std::invalid_argument("box3d: `up` must be a finite non-zero vector");
 }
@@ -215,6 +219,69 @@ std::vector<std::vector<int>> kdtree_clusters(const Cloud& cloud, const std::vec
   return clusters;
 }
 
+// z with P(N(0, 1) > z) = q, for q in (0, 0.5): bisection on erfc (no inverse in the standard library).
+double normal_upper_quantile(double q) {
+  double lo = 0.0, hi = 10.0;
+  for (int i = 0; i < 80; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (0.5 * std::erfc(mid / std::sqrt(2.0)) > q ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+// Step 8 of box3d.hpp: completes `box` (the visible points' box) along the viewing ray with the depth prior.
+void complete_along_ray(Box3D& box, const Cloud& cloud, const std::vector<int>& chosen, const BoxParams& p,
+                        double noise) {
+  if (chosen.size() < 4) return;
+  // the viewing ray through the middle of the points' image footprint (their pixel box): the silhouette of
+  // a round body is symmetric about the ray through its axis, where the metric box's centre is not (its
+  // lateral middle lies at the near surface's range, at a wider angle)
+  double ay0 = std::numeric_limits<double>::max(), ay1 = -ay0, az0 = ay0, az1 = -ay0;
+  for (int i : chosen) {
+    const auto& q = cloud[static_cast<std::size_t>(i)];
+    const double ay = q.y / q.x, az = q.z / q.x;
+    ay0 = std::min(ay0, ay);
+    ay1 = std::max(ay1, ay);
+    az0 = std::min(az0, az);
+    az1 = std::max(az1, az);
+  }
+  const Eigen::Vector3d ray = Eigen::Vector3d(1.0, 0.5 * (ay0 + ay1), 0.5 * (az0 + az1)).normalized();
+  if (!ray.allFinite()) return;
+  // ... taken horizontally (perpendicular to `up`): objects stand upright, what the camera misses lies
+  // behind them, and an upright body's height must not count as depth along a ray that looks down at it
+  const Eigen::Vector3d up = Eigen::Vector3d(p.up[0], p.up[1], p.up[2]).normalized();
+  Eigen::Vector3d r = ray - ray.dot(up) * up;
+  if (r.norm() < 0.2) return;  // looking (nearly) straight down: no horizontal viewing direction
+  r.normalize();
+  // the points' ranges along the ray
+  const std::size_t n = chosen.size();
+  std::vector<double> res(n);
+  for (std::size_t k = 0; k < n; ++k)
+    res[k] = cloud[static_cast<std::size_t>(chosen[k])].getVector3fMap().cast<double>().dot(r);
+  const auto quantile = [&](double f) {
+    const auto at = static_cast<std::size_t>(std::lround(f * static_cast<double>(n - 1)));
+    std::nth_element(res.begin(), res.begin() + static_cast<long>(at), res.end());
+    return res[at];
+  };
+  const double lo = quantile(p.visible_quantile), hi = quantile(1.0 - p.visible_quantile);
+  const double span = hi - lo;
+  const double noise_span = 2.0 * normal_upper_quantile(p.visible_quantile) * noise;
+  const double visible = std::sqrt(std::max(0.0, span * span - noise_span * noise_span));
+  box.visible_depth = visible;
+  if (visible >= p.prior_depth) return;
+  // the near surface on the ray, noise-free: the ranges' middle minus half the visible extent
+  const double front = 0.5 * (lo + hi) - 0.5 * visible;
+  const double missing = p.prior_depth - visible;
+  // on the (horizontal) ray, at the visible box's height
+  const Eigen::Vector3d c(box.center[0], box.center[1], box.center[2]);
+  const Eigen::Vector3d centre = r * (front + 0.5 * p.prior_depth) + c.dot(up) * up;
+  for (std::size_t a = 0; a < 3; ++a) {
+    box.center[a] = centre[static_cast<long>(a)];
+    box.extent[a] += missing * std::abs(r[static_cast<long>(a)]);
+  }
+  box.completed_depth = missing;
+}
+
 }  // namespace
 
 std::optional<Box3D> extract_box(const DepthView& depth, const Intrinsics& intr, double x_min, double y_min,
@@ -348,6 +415,8 @@ std::optional<Box3D> extract_box(const DepthView& depth, const Intrinsics& intr,
     box.center[a] = 0.5 * (lo[a] + hi[a]);
     box.extent[a] = hi[a] - lo[a];
   }
+  // 8. completion along the viewing ray with the type's depth prior
+  if (p.prior_depth > 0.0) complete_along_ray(box, cloud, chosen, p, noise_at(box.center[0]));
   const double noise = noise_at(box.center[0]);
   for (std::size_t a = 0; a < 3; ++a) box.error[a] = 0.5 * box.extent[a] + noise;
   box.median_depth = median;

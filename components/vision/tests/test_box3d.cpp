@@ -206,3 +206,126 @@ TEST(Frames, ExtrinsicsAndRobotPose) {
   const WorldBox l = to_world(box, Pose6{0, 0, 0, M_PI / 2, 0, 0}, 0, 0, 0);
   EXPECT_NEAR(l.center[1], 2.0, 1e-9);
 }
+
+// --- step 8: completion along the viewing ray with a depth prior ---------------------------------------
+
+namespace {
+
+// An upright cylinder (a person's torso): axis at (x, y), radius r, from z0 to z1, in front of a wall, with
+// Gaussian depth noise of a + b z^2 metres (1 sigma), depth in millimetres.
+std::vector<std::uint16_t> render_cylinder(double x, double y, double r, double z0, double z1, double wall,
+                                           double a, double b, unsigned seed) {
+  std::vector<std::uint16_t> img(static_cast<std::size_t>(kW * kH));
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  for (int v = 0; v < kH; ++v)
+    for (int u = 0; u < kW; ++u) {
+      const double dy = -(u - kK.cx) / kK.fx, dz = -(v - kK.cy) / kK.fy;
+      // (t - x)^2 + (t dy - y)^2 = r^2 for the depth t along the ray (1, dy, dz)
+      const double qa = 1.0 + dy * dy, qb = -2.0 * (x + dy * y), qc = x * x + y * y - r * r;
+      const double disc = qb * qb - 4.0 * qa * qc;
+      double z = wall;
+      if (disc >= 0.0) {
+        const double t = (-qb - std::sqrt(disc)) / (2.0 * qa);
+        if (t * dz >= z0 && t * dz <= z1 && t < wall) z = t;
+      }
+      z += gauss(rng) * (a + b * z * z);
+      img[static_cast<std::size_t>(v * kW + u)] = static_cast<std::uint16_t>(std::lround(z * 1000.0));
+    }
+  return img;
+}
+
+// The cylinder's pixel box (its silhouette at the axis' range, which is a little loose).
+std::array<double, 4> cylinder_box(double x, double y, double r, double z0, double z1) {
+  const double near = x - r;
+  return {kK.cx - (y + r) * kK.fx / near, kK.cy - z1 * kK.fy / near, kK.cx - (y - r) * kK.fx / near,
+          kK.cy - z0 * kK.fy / near};
+}
+
+}  // namespace
+
+TEST(Box3DPrior, ABoxSeenFromTheFrontIsCompletedToItsTrueCentre) {
+  // 0.4 m deep, facing the camera: it sees the front face only, so without a prior the centre is the face's
+  const Scene s{{1.8, -0.27, -0.32}, {2.2, 0.23, 0.28}, 3.0, -10.0};
+  const auto img = render(s, 0.2, 7);
+  const auto b = pixel_box(s, 0.15);
+  BoxParams p;
+  p.shrink = 0.0;
+  const auto plain = extract_box(view(img), kK, b[0], b[1], b[2], b[3], p);
+  ASSERT_TRUE(plain.has_value());
+  EXPECT_NEAR(plain->center[0], s.lo[0], 0.02);  // the visible surface's bias: half the depth
+  EXPECT_EQ(plain->completed_depth, 0.0);
+  EXPECT_EQ(plain->visible_depth, -1.0);
+  p.prior_depth = s.hi[0] - s.lo[0];
+  const auto box = extract_box(view(img), kK, b[0], b[1], b[2], b[3], p);
+  ASSERT_TRUE(box.has_value());
+  for (std::size_t a = 0; a < 3; ++a) EXPECT_NEAR(box->center[a], 0.5 * (s.lo[a] + s.hi[a]), 0.02) << "axis " << a;
+  // a flat face facing the camera has no depth (seen obliquely it would show some: see box3d.hpp)
+  EXPECT_LT(box->visible_depth, 0.02);
+  EXPECT_NEAR(box->extent[0], s.hi[0] - s.lo[0], 0.02);
+  // lateral extents barely change (the sweep along the ray adds m |r_y|, m |r_z|)
+  EXPECT_NEAR(box->extent[1], plain->extent[1], 0.03);
+  EXPECT_NEAR(box->extent[2], plain->extent[2], 0.05);
+  // honest error: half the completed extent plus the noise at the new range
+  const double noise = p.depth_noise_a + p.depth_noise_b * box->center[0] * box->center[0];
+  for (std::size_t a = 0; a < 3; ++a) EXPECT_NEAR(box->error[a], 0.5 * box->extent[a] + noise, 1e-9);
+  EXPECT_GT(box->error[0], plain->error[0] + 0.15);
+  EXPECT_EQ(box->points, plain->points);
+}
+
+TEST(Box3DPrior, ANoisyCylinderIsCompletedWithTheNoiseTakenOut) {
+  // a 0.3 m deep torso at 2.5 m, to the right of the axis, with the simulator's depth noise (0.01 z^2: 6 cm)
+  const double x = 2.5, y = -0.3, r = 0.15, z0 = -0.6, z1 = 0.1;
+  const auto img = render_cylinder(x, y, r, z0, z1, 4.5, 0.0, 0.01, 5);
+  const auto b = cylinder_box(x, y, r, z0, z1);
+  BoxParams p;
+  p.depth_noise_a = 0.0;
+  p.depth_noise_b = 0.01;
+  p.floor_min_fraction = 0.0;
+  p.cluster_tolerance = 0.15;  // the noise would otherwise crumble the surface
+  const auto plain = extract_box(view(img), kK, b[0], b[1], b[2], b[3], p);
+  ASSERT_TRUE(plain.has_value());
+  const double range = std::hypot(x, y);
+  const double plain_range = std::hypot(plain->center[0], plain->center[1]);
+  EXPECT_GT(range - plain_range, 0.04);  // the bias the prior removes
+  p.prior_depth = 2 * r;
+  const auto box = extract_box(view(img), kK, b[0], b[1], b[2], b[3], p);
+  ASSERT_TRUE(box.has_value());
+  EXPECT_NEAR(box->center[0], x, 0.02);
+  EXPECT_NEAR(box->center[1], y, 0.02);
+  // the visible part of a cylinder's front half, without the noise's 0.2 m spread
+  EXPECT_LT(box->visible_depth, 0.12);
+  EXPECT_GT(box->completed_depth, 0.15);
+}
+
+TEST(Box3DPrior, NoCompletionWhenTheVisibleDepthExceedsThePrior) {
+  // a wide cylinder (0.5 m radius) shows 0.3+ m of depth; a 0.1 m prior changes nothing
+  const double x = 2.5, y = 0.0, r = 0.5, z0 = -0.5, z1 = 0.3;
+  const auto img = render_cylinder(x, y, r, z0, z1, 4.5, 0.002, 0.0, 9);
+  const auto b = cylinder_box(x, y, r, z0, z1);
+  BoxParams p;
+  p.floor_min_fraction = 0.0;
+  const auto plain = extract_box(view(img), kK, b[0], b[1], b[2], b[3], p);
+  p.prior_depth = 0.1;
+  const auto box = extract_box(view(img), kK, b[0], b[1], b[2], b[3], p);
+  ASSERT_TRUE(plain && box);
+  EXPECT_GT(box->visible_depth, 0.1);
+  EXPECT_EQ(box->completed_depth, 0.0);
+  for (std::size_t a = 0; a < 3; ++a) {
+    EXPECT_EQ(box->center[a], plain->center[a]);
+    EXPECT_EQ(box->extent[a], plain->extent[a]);
+    EXPECT_EQ(box->error[a], plain->error[a]);
+  }
+}
+
+TEST(Box3DPrior, RejectsBadPriors) {
+  const std::vector<std::uint16_t> img(static_cast<std::size_t>(kW * kH), 1000);
+  BoxParams p;
+  p.prior_depth = -0.1;
+  EXPECT_THROW(extract_box(view(img), kK, 0, 0, 10, 10, p), std::invalid_argument);
+  p.prior_depth = std::numeric_limits<double>::infinity();
+  EXPECT_THROW(extract_box(view(img), kK, 0, 0, 10, 10, p), std::invalid_argument);
+  p.prior_depth = 0.3;
+  p.visible_quantile = 0.5;
+  EXPECT_THROW(extract_box(view(img), kK, 0, 0, 10, 10, p), std::invalid_argument);
+}

@@ -22,7 +22,19 @@
 //  6. clusters nearer than merge_distance to the chosen one join it: holes in the depth (thin posts, black
 //     or shiny parts) split one object into parts, a chair into seat, back and base;
 //  7. its axis-aligned box in the camera frame gives the pose (the box centre) and the error per axis (half
-//     extent plus the depth sensor's noise at that range).
+//     extent plus the depth sensor's noise at that range);
+//  8. completion (only with a depth prior, prior_depth > 0): a depth camera sees the object's near surface
+//     only, so the box of step 7 is too shallow along the viewing ray and its centre lies in front of the
+//     object's (a person's by 8-9 cm). Along the ray r from the camera through the box's centre (the middle
+//     of the points' image footprint, which for a round body is the ray through its axis), taken
+//     horizontally (perpendicular to `up`: objects stand upright, what is hidden lies behind them, and a
+//     person's height seen from above must not count as depth), the span of the
+//     points' ranges s = p.r between the visible_quantile and 1 - visible_quantile quantiles, with the
+//     depth noise taken out in quadrature (span^2 - (2 z_q sigma)^2, z_q the normal quantile), is the
+//     visible extent along the ray. When it is smaller than the prior, the object's near surface (the
+//     middle of that span less half the visible extent) is taken as its front, and the centre is put
+//     on the ray prior/2 behind it (at the visible box's height); the box is completed by the missing depth m = prior - visible, swept
+//     back along r (extent[a] += m |r[a]|), and the error stays half the completed extent plus the noise.
 //
 // Frames: the camera frame here is REP-103 (x forward along the optical axis, y left, z up), metres.
 // Pixel (u, v) with depth d maps to x = d, y = -(u - cx) d / fx, z = -(v - cy) d / fy.
@@ -92,6 +104,12 @@ struct BoxParams {
   // (Khoshelham and Elberink 2012: 1.4 mm * z^2 plus quantisation).
   double depth_noise_a = 0.005;
   double depth_noise_b = 0.0015;
+  // Metres (step 8): the object's typical extent along the viewing ray (a person's torso 0.3, a chair 0.5,
+  // a table 0.8); set per type. 0: no completion, the visible box as it is.
+  double prior_depth = 0.0;
+  // Step 8: the visible extent along the ray is the span between this quantile of the points' residual
+  // ranges and 1 - this (extreme points are noise and flying pixels). In (0, 0.5).
+  double visible_quantile = 0.05;
 };
 
 // A 3D box in the camera frame (REP-103).
@@ -101,6 +119,8 @@ struct Box3D {
   std::array<double, 3> error{};    // per axis: half extent + depth noise at the centre's range, metres
   double median_depth = 0.0;        // median range (x) of the valid points in the box before clustering
   int points = 0;                   // sampled points of the chosen cluster
+  double visible_depth = -1.0;      // step 8: visible extent along the ray, metres (-1: not measured)
+  double completed_depth = 0.0;     // step 8: depth added behind the visible surface, metres (0: none)
 };
 
 // The 3D box of the object inside the pixel box [x_min, x_max) x [y_min, y_max) (pixels, may reach outside
