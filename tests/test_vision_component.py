@@ -13,8 +13,10 @@ import numpy as np
 import pytest
 from support import PortPool, wait_for
 
+from components.vision.settings import VisionConfig
 from components.vision.synthetic import pixel_box, render
 from mmr import messages
+from mmr.config import load
 from mmr.messages import (
     Array,
     CameraIntrinsics,
@@ -41,8 +43,6 @@ _PORTS = PortPool(17400, 17499)  # the vision tests' Zenoh ports
 @pytest.fixture
 def port() -> int:
     return _PORTS.take()
-
-
 
 
 def write_config(tmp_path: Path, name: str, port: int, robot: str, **replace: str) -> Path:
@@ -130,12 +130,19 @@ def test_detections_and_depth_give_objects_in_the_world(tmp_path: Path, port: in
         assert (obj.id, obj.c_id, obj.type, obj.source) == ("unknown", 0.0, "chair", "vision")
         assert obj.c_type == pytest.approx(0.9) and obj.t == 0.5
         # camera frame: front face at x = 1.8, centre y = 0.1, z = -0.2; mount (0.1, 0, 1.0); robot (1, 2, +y)
+        # the shipped chair prior (etc/vision.toml [box.types.chair] depth) puts the centre depth/2 behind
+        # the face, the only surface the camera sees
+        box_cfg = load(ROOT / "etc" / "vision.toml", VisionConfig).box
+        prior = box_cfg.types["chair"].depth or 0.0
         assert obj.pose[0] == pytest.approx(1.0 - 0.1, abs=0.03)
-        assert obj.pose[1] == pytest.approx(2.0 + 0.1 + 1.8, abs=0.05)
+        assert obj.pose[1] == pytest.approx(2.0 + 0.1 + 1.8 + prior / 2, abs=0.05)
         assert obj.pose[2] == pytest.approx(1.0 - 0.2, abs=0.03)
-        assert obj.pose_err[0] == pytest.approx(
-            0.25 + 0.005 + 0.0015 * 1.8**2, abs=0.03
-        )  # half the 0.5 m width
+        # half the 0.5 m width, widened by the completion's sweep along the ray (0.1 / 1.8 to the side),
+        # plus the depth noise at the completed centre's range
+        x = 1.8 + prior / 2
+        sweep = 0.5 * prior * 0.1 / math.hypot(1.8, 0.1)
+        noise = box_cfg.depth_noise_a + box_cfg.depth_noise_b * x**2
+        assert obj.pose_err[0] == pytest.approx(0.25 + sweep + noise, abs=0.01)
         assert obj.pose_err[3:] == (-1.0, -1.0, -1.0)
         proc.proc.send_signal(signal.SIGINT)
         assert proc.proc.wait(15) == 0, proc.output()

@@ -41,6 +41,9 @@ def test_depth_key_sets_the_prior_of_its_type_only() -> None:
     assert box_params(section, "chair").prior_depth == 0.0
     assert box_params(section, None).prior_depth == 0.0
     assert box_params(section, "chair").visible_quantile == pytest.approx(0.1)
+    assert box_params(section, "person").prior_depth_error < 0  # unset: the whole prior counts
+    spread = BoxSection(types={"person": BoxOverride(depth=0.3, depth_error=0.2)})
+    assert box_params(spread, "person").prior_depth_error == pytest.approx(0.2)
 
 
 def test_shipped_priors_and_bad_values_are_named(tmp_path: Path) -> None:
@@ -68,6 +71,10 @@ def test_a_body_seen_from_the_front_is_completed_to_its_centre() -> None:
     assert box.completed_depth == pytest.approx(0.3, abs=0.02)
     # honest along the ray: the true centre lies within the reported error of the reported centre
     assert box.error[0] >= 0.15 > abs(box.center[0] - TRUE_CENTRE[0])
+    # with the prior's spread (0.2-0.4 m deep bodies) the error along the ray is half that, plus noise
+    spread = locate(pipeline({"person": BoxOverride(depth=0.3, depth_error=0.2)}))
+    assert spread.center == pytest.approx(box.center, abs=1e-9)
+    assert 0.1 < spread.error[0] < 0.15 and spread.error[0] > abs(spread.center[0] - TRUE_CENTRE[0])
     # another type's prior changes nothing for a person
     other = locate(pipeline({"chair": BoxOverride(depth=0.5)}))
     assert other.center == pytest.approx(plain.center, abs=1e-9)

@@ -158,7 +158,7 @@ _BOX_FIELDS = (
     "visible_quantile",
 )
 # `[box.types.X]` keys whose BoxParams field has another name
-_OVERRIDE_NAMES = {"depth": "prior_depth"}
+_OVERRIDE_NAMES = {"depth": "prior_depth", "depth_error": "prior_depth_error"}
 
 
 def box_params(
@@ -283,7 +283,9 @@ class ObjectPipeline:
                 out.dropped["no_depth_object"] += 1
                 continue
             lim = self.config.limits.get(type_)
-            if lim is not None and not lim.min_extent <= max(found.extent) <= lim.max_extent:
+            # judged on what was seen: a depth prior's completion is assumed, and would let a 0.1 m deep
+            # poster pass for a person
+            if lim is not None and not lim.min_extent <= max(found.measured_extent) <= lim.max_extent:
                 out.dropped["implausible_size"] += 1
                 continue
             out.objects.append(

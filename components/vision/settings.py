@@ -99,6 +99,10 @@ class BoxOverride(msgspec.Struct, kw_only=True, forbid_unknown_fields=True, omit
     # the centre moves back along the ray by half the missing depth and the box is completed to this depth
     # (box3d.hpp, step 8). Unset or 0: no completion, the visible box as it is.
     depth: Annotated[float, msgspec.Meta(ge=0.0)] | None = None
+    # Metres: how much the type's depth varies (full width; a torso 0.2-0.4 m deep: 0.2). The completed
+    # box's error along the ray counts only this part of the prior as unknown. Unset: the whole prior
+    # (error = half the completed extent + depth noise).
+    depth_error: Annotated[float, msgspec.Meta(ge=0.0)] | None = None
 
 
 class BoxSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):

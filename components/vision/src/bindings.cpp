@@ -172,6 +172,7 @@ PYBIND11_MODULE(_vision, m) {
       .def_readwrite("depth_noise_a", &BoxParams::depth_noise_a)
       .def_readwrite("depth_noise_b", &BoxParams::depth_noise_b)
       .def_readwrite("prior_depth", &BoxParams::prior_depth)
+      .def_readwrite("prior_depth_error", &BoxParams::prior_depth_error)
       .def_readwrite("visible_quantile", &BoxParams::visible_quantile);
 
   py::class_<Box3D>(m, "Box3D")
@@ -180,6 +181,7 @@ PYBIND11_MODULE(_vision, m) {
              Box3D b;
              b.center = center;
              b.extent = extent;
+             b.measured_extent = extent;
              b.error = error;
              b.median_depth = median_depth;
              b.points = points;
@@ -192,6 +194,7 @@ PYBIND11_MODULE(_vision, m) {
       .def_readonly("error", &Box3D::error)
       .def_readonly("median_depth", &Box3D::median_depth)
       .def_readonly("points", &Box3D::points)
+      .def_readonly("measured_extent", &Box3D::measured_extent)
       .def_readonly("visible_depth", &Box3D::visible_depth)
       .def_readonly("completed_depth", &Box3D::completed_depth);
 

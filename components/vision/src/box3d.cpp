@@ -51,6 +51,8 @@ void validate(const DepthView& d, const Intrinsics& k, const BoxParams& p, doubl
     throw std::invalid_argument("box3d: floor_min_fraction in [0, 1], floor_search_fraction in (0, 1], floor_max_below >= 0, floor_distance > 0 required");
   if (!(p.prior_depth >= 0.0 && std::isfinite(p.prior_depth)))
     throw std::invalid_argument("box3d: prior_depth must be a finite number >= 0 (metres; 0: no completion)");
+  if (std::isnan(p.prior_depth_error))
+    throw std::invalid_argument("box3d: prior_depth_error is NaN (negative: the whole prior counts)");
   if (!(p.visible_quantile > 0.0 && p.visible_quantile < 0.5))
     throw std::invalid_argument("box3d: visible_quantile must lie in (0, 0.5)");
   const double up = std::hypot(p.up[0], p.up[1], p.up[2]);
@@ -230,8 +232,9 @@ double normal_upper_quantile(double q) {
 }
 
 // Step 8 of box3d.hpp: completes `box` (the visible points' box) along the viewing ray with the depth prior.
-void complete_along_ray(Box3D& box, const Cloud& cloud, const std::vector<int>& chosen, const BoxParams& p,
-                        double noise) {
+// `known_extent` gets, per axis, the part of the completed extent the prior fixes (see prior_depth_error).
+void complete_along_ray(Box3D& box, std::array<double, 3>& known_extent, const Cloud& cloud,
+                        const std::vector<int>& chosen, const BoxParams& p, double noise) {
   if (chosen.size() < 4) return;
   // the viewing ray through the middle of the points' image footprint (their pixel box): the silhouette of
   // a round body is symmetric about the ray through its axis, where the metric box's centre is not (its
@@ -280,6 +283,9 @@ void complete_along_ray(Box3D& box, const Cloud& cloud, const std::vector<int>& 
     box.extent[a] += missing * std::abs(r[static_cast<long>(a)]);
   }
   box.completed_depth = missing;
+  // the part of the completed extent that the prior fixes, and that the error therefore leaves out
+  const double known = p.prior_depth_error >= 0.0 ? std::max(0.0, p.prior_depth - p.prior_depth_error) : 0.0;
+  for (std::size_t a = 0; a < 3; ++a) known_extent[a] = known * std::abs(r[static_cast<long>(a)]);
 }
 
 }  // namespace
@@ -415,10 +421,12 @@ std::optional<Box3D> extract_box(const DepthView& depth, const Intrinsics& intr,
     box.center[a] = 0.5 * (lo[a] + hi[a]);
     box.extent[a] = hi[a] - lo[a];
   }
+  box.measured_extent = box.extent;
   // 8. completion along the viewing ray with the type's depth prior
-  if (p.prior_depth > 0.0) complete_along_ray(box, cloud, chosen, p, noise_at(box.center[0]));
+  std::array<double, 3> known{};
+  if (p.prior_depth > 0.0) complete_along_ray(box, known, cloud, chosen, p, noise_at(box.center[0]));
   const double noise = noise_at(box.center[0]);
-  for (std::size_t a = 0; a < 3; ++a) box.error[a] = 0.5 * box.extent[a] + noise;
+  for (std::size_t a = 0; a < 3; ++a) box.error[a] = 0.5 * std::max(0.0, box.extent[a] - known[a]) + noise;
   box.median_depth = median;
   box.points = static_cast<int>(chosen.size());
   return box;

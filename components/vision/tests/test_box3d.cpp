@@ -271,6 +271,15 @@ TEST(Box3DPrior, ABoxSeenFromTheFrontIsCompletedToItsTrueCentre) {
   for (std::size_t a = 0; a < 3; ++a) EXPECT_NEAR(box->error[a], 0.5 * box->extent[a] + noise, 1e-9);
   EXPECT_GT(box->error[0], plain->error[0] + 0.15);
   EXPECT_EQ(box->points, plain->points);
+  // with the prior's spread given (depths of 0.3-0.5 m), only that part counts in the error along the ray
+  p.prior_depth_error = 0.2;
+  const auto spread = extract_box(view(img), kK, b[0], b[1], b[2], b[3], p);
+  ASSERT_TRUE(spread.has_value());
+  EXPECT_EQ(spread->center, box->center);
+  EXPECT_EQ(spread->extent, box->extent);
+  EXPECT_NEAR(spread->error[0], 0.5 * 0.2 + noise, 0.02);
+  EXPECT_GT(spread->error[0], std::abs(spread->center[0] - 0.5 * (s.lo[0] + s.hi[0])));  // still holds the truth
+  EXPECT_NEAR(spread->error[1], box->error[1], 0.01);  // the sideways errors barely change
 }
 
 TEST(Box3DPrior, ANoisyCylinderIsCompletedWithTheNoiseTakenOut) {
@@ -326,6 +335,9 @@ TEST(Box3DPrior, RejectsBadPriors) {
   p.prior_depth = std::numeric_limits<double>::infinity();
   EXPECT_THROW(extract_box(view(img), kK, 0, 0, 10, 10, p), std::invalid_argument);
   p.prior_depth = 0.3;
+  p.prior_depth_error = std::nan("");
+  EXPECT_THROW(extract_box(view(img), kK, 0, 0, 10, 10, p), std::invalid_argument);
+  p.prior_depth_error = -1.0;
   p.visible_quantile = 0.5;
   EXPECT_THROW(extract_box(view(img), kK, 0, 0, 10, 10, p), std::invalid_argument);
 }

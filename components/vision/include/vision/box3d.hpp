@@ -34,7 +34,9 @@
 //     visible extent along the ray. When it is smaller than the prior, the object's near surface (the
 //     middle of that span less half the visible extent) is taken as its front, and the centre is put
 //     on the ray prior/2 behind it (at the visible box's height); the box is completed by the missing depth m = prior - visible, swept
-//     back along r (extent[a] += m |r[a]|), and the error stays half the completed extent plus the noise.
+//     back along r (extent[a] += m |r[a]|), and the error stays half the completed extent plus the noise;
+//     with prior_depth_error u in [0, prior), only u of the prior counts as unknown: the error is half of
+//     (extent[a] - (prior - u) |r[a]|) plus the noise.
 //
 // Frames: the camera frame here is REP-103 (x forward along the optical axis, y left, z up), metres.
 // Pixel (u, v) with depth d maps to x = d, y = -(u - cx) d / fx, z = -(v - cy) d / fy.
@@ -107,6 +109,10 @@ struct BoxParams {
   // Metres (step 8): the object's typical extent along the viewing ray (a person's torso 0.3, a chair 0.5,
   // a table 0.8); set per type. 0: no completion, the visible box as it is.
   double prior_depth = 0.0;
+  // Metres (step 8): how much the type's depth varies (full width: a torso 0.2-0.4 m deep gives 0.2). The
+  // error along the ray counts this part of the completed depth only; the rest of the prior is taken as
+  // known. Negative: the whole prior (error = half the completed extent plus the noise).
+  double prior_depth_error = -1.0;
   // Step 8: the visible extent along the ray is the span between this quantile of the points' residual
   // ranges and 1 - this (extreme points are noise and flying pixels). In (0, 0.5).
   double visible_quantile = 0.05;
@@ -119,6 +125,8 @@ struct Box3D {
   std::array<double, 3> error{};    // per axis: half extent + depth noise at the centre's range, metres
   double median_depth = 0.0;        // median range (x) of the valid points in the box before clustering
   int points = 0;                   // sampled points of the chosen cluster
+  std::array<double, 3> measured_extent{};  // the visible points' extent, before step 8 (size checks: the
+                                            // prior's depth is assumed, not seen), metres
   double visible_depth = -1.0;      // step 8: visible extent along the ray, metres (-1: not measured)
   double completed_depth = 0.0;     // step 8: depth added behind the visible surface, metres (0: none)
 };
