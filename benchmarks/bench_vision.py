@@ -126,6 +126,15 @@ def bench_boxes() -> None:
             " "
             f"numpy {n * 1e3:.1f} ms; numpy / C++ = {n / c:.1f}; centres agree to {worst * 100:.1f} cm"
         )
+        # the completion with a depth prior (step 8): its cost against the same boxes without one
+        q = box_params(BoxSection())
+        q.prior_depth = 0.3
+        with_prior = [
+            timed(lambda d=depth, s=scale, b=box: _vision.extract_box(d, s, K, b, q), 30)
+            for depth, scale, box, _ in boxes_and_depth()
+        ]
+        w = statistics.mean(with_prior)
+        print(f"  with a 0.3 m depth prior: {w * 1e3:.2f} ms per box; with / without = {w / c:.2f}")
 
 
 def bench_faces() -> None:
