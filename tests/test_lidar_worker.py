@@ -150,3 +150,18 @@ def test_ros2_cdr_scan_decodes_and_bad_cdr_is_a_message_error() -> None:
     assert np.array_equal(scan.ranges.to_numpy(), np.arange(201, dtype=np.float32))
     with pytest.raises(MessageError, match="CDR"):
         ros2_scan_to_message(b"\x00\x01\x00\x00garbage")
+
+
+def test_surface_offset_moves_the_person_to_the_legs_centres() -> None:
+    # legs of 7 cm radius seen at their near side: the centroid lies 2r/pi in front of the centre
+    plain = LidarWorker(config(require_odometry=False)).on_scan(person_scan(1.5, 0.0))
+    w = LidarWorker(config(require_odometry=False, surface_offset=0.07 * 2 / math.pi))
+    out = w.on_scan(person_scan(1.5, 0.0))
+    assert out is not None and plain is not None
+    moved = out.objects[0].pose[0] - plain.objects[0].pose[0]
+    assert moved == pytest.approx(0.07 * 2 / math.pi, abs=1e-3)  # along the bearing (here +x)
+    assert abs(out.objects[0].pose[0] - 1.5) < abs(plain.objects[0].pose[0] - 1.5) / 3
+    from components.lidar_legs_cpp.settings import OutputSection
+
+    with pytest.raises(msgspec.ValidationError, match="surface_offset"):
+        msgspec.convert({"surface_offset": -0.1}, OutputSection)

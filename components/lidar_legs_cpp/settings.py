@@ -77,6 +77,10 @@ class OutputSection(_S):
     """Seconds: the latest pose at or before a scan may be this much older than it."""
     publish_empty: bool = False
     """Also publish a DetectedObjects without objects for a scan with no person."""
+    surface_offset: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)] = 0.0
+    """Metres. Moves each person away from the laser along its bearing: a laser sees the near half of a
+    leg, and the centroid of that arc lies about 2r/pi in front of the leg's centre (0.04 m for a leg of
+    6 cm radius), so every LIDAR person is biased towards the robot. 0 keeps the centroid (leg_tracker)."""
 
 
 class LidarLegsConfig(ComponentConfig):

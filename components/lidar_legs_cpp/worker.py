@@ -140,7 +140,11 @@ class LidarWorker:
         yaw = ryaw + myaw
         c, s = math.cos(yaw), math.sin(yaw)
         out = []
+        offset = cfg.output.surface_offset
         for x, y, score, ex, ey in persons.tolist():  # Python floats: msgspec does not encode numpy's
+            r = math.hypot(x, y)
+            if offset and r > 0.0:
+                x, y = x * (1.0 + offset / r), y * (1.0 + offset / r)
             wx, wy = ox + c * x - s * y, oy + s * x + c * y
             # the error ellipse's axes rotate with the laser: the diagonal of R diag(ex^2, ey^2) R^T
             wex = math.sqrt((c * ex) ** 2 + (s * ey) ** 2)
