@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from mpi import DetectedObject, Integrator, UNKNOWN
+from mpi import UNKNOWN, DetectedObject, Integrator
 
 ERR = (0.1, 0.1, -1.0, -1.0, -1.0, -1.0)
 
