@@ -5,14 +5,13 @@ a clean stop on SIGINT."""
 from __future__ import annotations
 
 import signal
-import socket
 import threading
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
+from support import PortPool, wait_for
 
 from mmr import messages
 from mmr.messages import ComponentStatus, DetectedObjects, Header, Odometry
@@ -20,27 +19,12 @@ from mmr.transport import Transport, TransportConfig
 from tests.test_lidar_worker import person_scan
 
 ROOT = Path(__file__).resolve().parents[1]
-_PORTS = iter(range(17200, 17300))  # the LIDAR tests' Zenoh ports
+_PORTS = PortPool(17200, 17299)  # the LIDAR tests' Zenoh ports
 
 
 @pytest.fixture
 def lidar_port() -> int:
-    for port in _PORTS:
-        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-            try:
-                s.bind(("127.0.0.1", port))
-            except OSError:
-                continue
-        return port
-    raise RuntimeError("the LIDAR tests' ports 17200-17299 are all used up")
-
-
-def wait_for(predicate: Callable[[], bool], timeout: float, what: str) -> None:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-        time.sleep(0.02)
+    return _PORTS.take()
 
 
 def cdr_scan(person_x: float, t: float) -> bytes:

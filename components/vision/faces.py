@@ -98,18 +98,7 @@ class FaceLocator:
             if found is None:
                 dropped["no_depth_object"] = dropped.get("no_depth_object", 0) + 1
                 continue
-            obj = Object3D(
-                label="face",
-                type=self.config.output.type,
-                score=s,
-                box=b,
-                center=tuple(found.center),
-                extent=tuple(found.extent),
-                error=tuple(found.error),
-                median_depth=found.median_depth,
-                points=found.points,
-                box3d=found,
-            )
+            obj = Object3D.from_box3d("face", self.config.output.type, s, b, found)
             out.append((obj, identity))
         return out, dropped
 

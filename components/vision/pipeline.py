@@ -54,6 +54,13 @@ class Object3D:
     points: int
     box3d: object = field(repr=False, compare=False)  # the core's Box3D (for to_world)
 
+    @classmethod
+    def from_box3d(cls, label: str, type: str, score: float, box: Box2D, found: object) -> Object3D:
+        """A detection and the core's Box3D found for it (`found`: a `_vision.Box3D`)."""
+        return cls(label=label, type=type, score=score, box=box, center=tuple(found.center),
+                   extent=tuple(found.extent), error=tuple(found.error), median_depth=found.median_depth,
+                   points=found.points, box3d=found)
+
 
 @dataclass
 class Located:
@@ -289,18 +296,7 @@ class ObjectPipeline:
                 out.dropped["implausible_size"] += 1
                 continue
             out.objects.append(
-                Object3D(
-                    label=label,
-                    type=type_,
-                    score=s,
-                    box=b,
-                    center=tuple(found.center),
-                    extent=tuple(found.extent),
-                    error=tuple(found.error),
-                    median_depth=found.median_depth,
-                    points=found.points,
-                    box3d=found,
-                )
+                Object3D.from_box3d(label, type_, s, b, found)
             )
         return out
 
