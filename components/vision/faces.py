@@ -33,7 +33,7 @@ from components.vision.pipeline import (
 from components.vision.settings import FacesConfig, Mount, resolve
 from mmr.component import Component, Rejected
 from mmr.messages import CameraIntrinsics, DetectedObjects, FaceIdResult, Header, Odometry, RGBDFrame
-from mmr.odometry import OdometryError, PoseHistory
+from mmr.odometry import PoseHistory
 
 
 class FaceLocator:
@@ -128,10 +128,7 @@ class FaceComponent(Component[FacesConfig]):
             self.subscribe(self.key("odom"), Odometry, self.on_odometry)
 
     def on_odometry(self, msg: Odometry, key: str) -> None:
-        try:
-            self.poses.add(msg)
-        except OdometryError as err:
-            raise Rejected(err.reason, str(err)) from err
+        self.poses.add(msg)  # unusable odometry raises OdometryError, a Rejected: counted by reason
 
     def on_faces(self, msg: FaceIdResult, key: str) -> None:
         faces = [(f.box, f.identity, f.score) for f in msg.faces]

@@ -34,7 +34,7 @@ from mmr.messages import (
     Odometry,
     RGBDFrame,
 )
-from mmr.odometry import OdometryError, PoseHistory
+from mmr.odometry import PoseHistory
 
 UNKNOWN = "unknown"
 
@@ -113,10 +113,7 @@ class VisionObjects(Component[VisionConfig]):
             self.subscribe(self.key("odom"), Odometry, self.on_odometry)
 
     def on_odometry(self, msg: Odometry, key: str) -> None:
-        try:
-            self.poses.add(msg)
-        except OdometryError as err:
-            raise Rejected(err.reason, str(err)) from err
+        self.poses.add(msg)  # unusable odometry raises OdometryError, a Rejected: counted by reason
 
     def on_frame(self, msg: RGBDFrame, key: str) -> None:
         color = array(msg.color, "color")
