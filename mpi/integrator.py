@@ -43,7 +43,7 @@ class Integrator:
         growth: f_u strategy; default a `LinearGrowth` from the growth settings.
         **settings: the fields of `FusionSettings` (theta, match, growth_position, growth_angle,
             growth_per_type, require_position, merge_duplicates, min_pose_err, min_angle_err,
-            max_distance, confirm_below); the defaults are the paper's literal algorithm.
+            max_distance, confirm_below, confirm_inputs); the defaults are the paper's literal algorithm.
 
     Raises:
         InvalidSettings: an unknown setting, or a value of the wrong type or range.
@@ -82,7 +82,9 @@ class Integrator:
                                  None if math.isinf(s.max_distance) else s.max_distance)
         self.merge_duplicates = s.merge_duplicates
         self.confirm_below = float(s.confirm_below)
-        self._tentative: set[int] = set()  # uids of objects not confirmed yet (confirm_below)
+        self.confirm_inputs = int(s.confirm_inputs)
+        # uid -> inputs so far, of the objects not confirmed yet (confirm_below)
+        self._tentative: dict[int, int] = {}
         # grid cell about the query half-width (theta + the errors), see mpi.index
         self._index = GridIndex(cell=self.theta + 1.0 if math.isfinite(self.theta) else 1e9)
         self._bounds: dict[str, float] = {}
@@ -178,7 +180,7 @@ class Integrator:
                              (r.source,) if r.source else ())
             index.add(new)
             if r.c_id < self.confirm_below and r.c_type < self.confirm_below:
-                self._tentative.add(uid)
+                self._tentative[uid] = 1
                 counters["tentative"] += 1
             else:
                 counters["created"] += 1
@@ -251,10 +253,15 @@ class Integrator:
         self._expiry_lb = lb
 
     def _updated(self, o: FusedObject, events: list[Event]) -> None:
-        """An object changed: "updated", or "created" when this confirms a tentative object."""
+        """An object changed: "updated", or "created" when this confirms a tentative object (its
+        `confirm_inputs`-th input); a tentative object that is not confirmed yet makes no event."""
         tentative = self._tentative
         if tentative and o.uid in tentative:
-            tentative.discard(o.uid)
+            seen = tentative[o.uid] + 1
+            if seen < self.confirm_inputs:
+                tentative[o.uid] = seen
+                return
+            del tentative[o.uid]
             self.counters["confirmed"] += 1
             self.counters["created"] += 1
             events.append(Event("created", o.uid, o))
@@ -265,7 +272,7 @@ class Integrator:
         """An object left the set: "removed", or nothing for a tentative object nobody saw."""
         tentative = self._tentative
         if tentative and o.uid in tentative:
-            tentative.discard(o.uid)
+            del tentative[o.uid]
             self.counters["unconfirmed"] += 1
         else:
             events.append(Event("removed", o.uid, o, reason, into))
@@ -281,15 +288,20 @@ class Integrator:
             if found is None:
                 return
             other = found.candidate
-            # the older uid survives, unless it is tentative: `current` was just confirmed by
-            # `_updated`, and a confirmed (perhaps identified) object keeps its uid
-            if other.uid < current.uid and other.uid not in self._tentative:
+            # A confirmed (perhaps identified, published) object keeps its uid over a tentative one;
+            # between two of the same standing the older uid survives.
+            tentative = self._tentative
+            other_first = (other.uid in tentative, other.uid) < (current.uid in tentative, current.uid)
+            if other_first:
                 survivor, merged, gone = other, found.fused, current
             else:
                 f = attempt(current, other)
                 if f is None:  # fusability is symmetric; kept as a guard against a custom model
                     return
                 survivor, merged, gone = current, f.fused, other
+            if survivor.uid in tentative and gone.uid in tentative:
+                # two tentative objects pool their inputs; `_updated` below counts the merge as none
+                tentative[survivor.uid] += tentative[gone.uid] - 1
             index.remove(gone)
             index.replace(survivor, merged)
             self.counters["merged"] += 1

@@ -89,6 +89,12 @@ class FusionSettings(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     (then "created"); forgotten while tentative, it leaves no trace. A one-off false detection of a
     weak detector (a leg-like table leg) then never becomes a fused object."""
 
+    confirm_inputs: Annotated[int, msgspec.Meta(ge=2)] = 2
+    """With `confirm_below`: how many inputs a tentative object needs (its first included) before it is
+    confirmed and published. 2 confirms on the first repetition; 3 also keeps out a false detection that
+    two weak detectors happen to make once each at the same place (a detector's false box on a wall
+    where the leg detector sees a leg-like wall piece)."""
+
 
 def settings_from_mapping(table: Mapping[str, Any], where: str = "fusion") -> FusionSettings:
     """Validates a mapping (a parsed `[fusion]` table, or keyword settings) as FusionSettings.

@@ -61,3 +61,45 @@ def test_merging_keeps_the_confirmed_uid_over_an_older_tentative_one() -> None:
     assert uids == [2]
     assert all(e.uid == 2 for e in m.events if e.kind != "removed")
     assert not [e for e in m.events if e.kind == "removed"]
+
+
+def test_confirm_inputs_three_keeps_out_a_false_detection_seen_twice() -> None:
+    m = Integrator(confirm_below=0.5, confirm_inputs=3)
+    m.process(leg(4.0, 0.0))
+    m.process(leg(4.02, 0.05))  # a second, coinciding false detection: still tentative
+    assert m.objects == [] and m.events == []
+    m.tick(2.0)
+    assert m.events == [] and m.counters["unconfirmed"] == 1
+    m.process(leg(1.0, 3.0))
+    m.process(leg(1.02, 3.05))
+    assert m.objects == []
+    m.process(leg(1.04, 3.10))  # the third input confirms it
+    assert [e.kind for e in m.events] == ["created"] and len(m.objects) == 1
+
+
+def test_two_tentative_objects_that_merge_pool_their_inputs() -> None:
+    m = Integrator(confirm_below=0.5, confirm_inputs=3, merge_duplicates=True)
+    m.process(leg(1.0, 0.0))  # uid 1
+    m.process(leg(1.3, 0.0))  # uid 2: its 0.2 m box does not reach uid 1's
+    assert [o.uid for o in m.objects] == []
+    m.process(leg(1.15, 0.05))  # fuses with uid 1 (2 inputs), which then reaches uid 2: merged, 3 inputs
+    assert [(e.kind, e.uid) for e in m.events] == [("created", 1)]
+    assert [o.uid for o in m.objects] == [1]
+
+
+def test_a_tentative_object_never_absorbs_a_confirmed_one() -> None:
+    m = Integrator(confirm_below=0.5, confirm_inputs=3, merge_duplicates=True)
+    m.process(leg(2.0, 0.0))  # uid 1, tentative
+    m.process(tag(1.0, 0.0))  # uid 2, confirmed at once (full confidence)
+    m.process(leg(2.0, 0.5))  # uid 1's second input; grown, its box now reaches uid 2's
+    assert [o.uid for o in m.objects] == [2]
+    assert not [e for e in m.events if e.kind == "removed"]
+
+
+def test_confirm_inputs_below_two_is_refused() -> None:
+    import pytest
+
+    from mpi import InvalidSettings
+
+    with pytest.raises(InvalidSettings, match="confirm_inputs"):
+        Integrator(confirm_inputs=1)
