@@ -112,3 +112,29 @@ def test_replaying_the_objects_gives_the_same_fused_output(run: ExperimentResult
     # processes arrive, and so the folding within bursts, may differ)
     live = events_of(run.records)
     assert abs(len(live) - len(expected)) <= 0.05 * len(expected)
+
+
+def test_a_recording_is_scored_again_with_other_fusion_settings(run: ExperimentResult, tmp_path: Path,
+                                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from mmr.cli import main
+
+    path = tmp_path / "run.mcap"
+    write_mcap(path, run.records)
+    same, other = tmp_path / "same.json", tmp_path / "other.json"
+    assert main(["experiment", "paper", "--scenario", "away", "--from-recording", str(path),
+                 "--json", str(same)]) == 0
+    # the recorded objects through the core with the deployment's own settings: the live run's table
+    live = _person(run)["Fused"]
+    again = json.loads(same.read_text())["tables"]["person"]["Fused"]
+    assert abs(again["type_count"] - live["type_count"]) <= 0.02 * live["type_count"]
+    assert again["err_mean"] == pytest.approx(live["err_mean"], abs=0.005)
+    # forgetting after 0.05 s of growth cuts the person into many short tracks
+    assert main(["experiment", "paper", "--scenario", "away", "--from-recording", str(path),
+                 "--fusion", "theta=0.1", "--fusion", "confirm_below=0.0", "--json", str(other)]) == 0
+    mot = json.loads(other.read_text())["mot"]
+    assert mot["num_switches"] > json.loads(same.read_text())["mot"]["num_switches"]
+    capsys.readouterr()
+    assert main(["experiment", "paper", "--from-recording", str(path), "--fusion", "thetta=1"]) == 2
+    assert "thetta" in capsys.readouterr().err

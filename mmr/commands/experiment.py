@@ -5,6 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from rich.console import Console
+
+    from mmr.experiment.runner import ExperimentResult
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -29,27 +35,38 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--deployment", type=Path, default=None, help="deployment file (default etc/paper.toml)")
     p.add_argument("--out", type=Path, default=None, help="folder for logs (default out/experiment)")
     p.add_argument("--gate", type=float, default=1.0, help="attribution gate in metres (default 1.0)")
+    offline = p.add_argument_group(
+        "offline", "score a recorded run again, its recorded objects fused by the fusion core with other "
+                   "settings, instead of launching the system (seconds, deterministic)")
+    offline.add_argument("--from-recording", type=Path, default=None, metavar="MCAP",
+                         help="a recording of this experiment (--record, or the demo's); give its --scenario")
+    offline.add_argument("--mpi-config", type=Path, default=None,
+                         help="the MPI config whose [fusion] settings are used (default etc/mpi.toml)")
+    offline.add_argument("--fusion", action="append", default=[], metavar="KEY=VALUE",
+                         help="replace one [fusion] setting (a TOML value), e.g. --fusion confirm_inputs=3; "
+                              "repeatable")
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
-    from mmr.experiment.progress import run_with_progress
     from mmr.experiment.report import print_report
-    from mmr.experiment.runner import ExperimentOptions
 
     console = Console(width=max(Console().width, 120))
     err = Console(stderr=True)
-    opts = ExperimentOptions(scenario=args.scenario, duration=args.duration, speed=args.speed, port=args.port,
-                             sensors=args.sensors.split(",") if args.sensors else None, gate=args.gate)
-    if args.deployment is not None:
-        opts.deployment = args.deployment
-    if args.out is not None:
-        opts.out_dir = args.out
-    result = run_with_progress(opts, err)
-    if result is None:
-        return 1
+    if args.from_recording is not None:
+        result = _refused(args, err)
+        if result is None:
+            return 2
+    else:
+        if args.fusion or args.mpi_config is not None:
+            err.print("mmr experiment: --fusion and --mpi-config need --from-recording (a live run uses the "
+                      "deployment's configs)")
+            return 2
+        result = _launched(args, err)
+        if result is None:
+            return 1
     print_report(result.evaluation, args.scenario, result.duration, console, result.missing, result.deaths)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -66,3 +83,45 @@ def run(args: argparse.Namespace) -> int:
         n = write_mcap(args.record, result.records)
         err.print(f"recording: {args.record} ({n} messages)")
     return 0
+
+
+def _launched(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
+    from mmr.experiment.progress import run_with_progress
+    from mmr.experiment.runner import ExperimentOptions
+
+    opts = ExperimentOptions(scenario=args.scenario, duration=args.duration, speed=args.speed, port=args.port,
+                             sensors=args.sensors.split(",") if args.sensors else None, gate=args.gate)
+    if args.deployment is not None:
+        opts.deployment = args.deployment
+    if args.out is not None:
+        opts.out_dir = args.out
+    return run_with_progress(opts, err)
+
+
+def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
+    """The recording's objects fused again offline with the MPI config's (replaced) settings, scored."""
+    from mcap.exceptions import McapError
+
+    from mmr.config import ConfigError
+    from mmr.experiment.offline import fusion_overrides, load_mpi_config, refuse
+    from mmr.experiment.recording import read_mcap, recorded_duration
+    from mmr.experiment.runner import ROOT, ExperimentResult, evaluate_records
+    from mpi import InvalidSettings
+
+    mpi_config = args.mpi_config or ROOT / "etc" / "mpi.toml"
+    try:
+        cfg = load_mpi_config(mpi_config, fusion_overrides(args.fusion))
+        records = list(read_mcap(args.from_recording))
+    except (ValueError, OSError, McapError, ConfigError, InvalidSettings) as exc:
+        err.print(f"mmr experiment: {exc}", markup=False)
+        return None
+    duration = args.duration or recorded_duration(records)
+    if duration is None:
+        err.print(f"mmr experiment: {args.from_recording} has no ground truth to score against")
+        return None
+    records = refuse(records, cfg)
+    ev = evaluate_records(records, args.scenario, duration, gate=args.gate)
+    replaced = ", ".join(args.fusion) or "none"
+    err.print(f"re-fused {args.from_recording} with {mpi_config} (replaced: {replaced})")
+    return ExperimentResult(evaluation=ev, records=records, launched=[], missing=[], deaths=[], events=[],
+                            duration=duration, logs=None)

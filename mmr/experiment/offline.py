@@ -1,16 +1,24 @@
 """Fusing a recording offline: the recorded objects (and the odometry clock) through the fusion core in
-recorded order, with the settings of an MPI config. Because the MPI runs on perception time, this gives
-exactly what an MPI component outputs when the same inputs reach it in the same order (`mmr replay
---streams objects`), which the tests check."""
+recorded order, with the settings of an MPI config, some of them replaced if you like (`mmr experiment
+paper --from-recording F --fusion KEY=VALUE` scores a recorded run again under other fusion settings).
+Because the MPI runs on perception time, this gives exactly what an MPI component outputs when the same
+inputs reach it in the same order (`mmr replay --streams objects`), which the tests check."""
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import msgspec
+import tomllib
 
 from mmr import messages as m
 from mmr.config import load
 from mmr.experiment.recording import Record
+
+if TYPE_CHECKING:
+    from mpi.component import MpiConfig
 
 
 def event_signature(e: m.FusedEvent) -> tuple:
@@ -31,38 +39,101 @@ def events_of(records: Iterable[Record]) -> list[tuple]:
     return out
 
 
-def fuse_offline(records: Iterable[Record], mpi_config: str | Path) -> list[tuple]:
-    """Event signatures of the fusion core fed the records' objects (and ticked on their odometry)."""
-    from mpi import Integrator, InvalidObject
-    from mpi.component import MpiConfig, fused_to_msg
+def fusion_overrides(settings: Iterable[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` strings (TOML values: ``confirm_inputs=3``, ``match="best"``) as a [fusion] table."""
+    table: dict[str, Any] = {}
+    for item in settings:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(f"--fusion {item!r}: expected KEY=VALUE, e.g. confirm_inputs=3")
+        try:
+            table[key] = tomllib.loads(f"v = {value.strip()}")["v"]
+        except tomllib.TOMLDecodeError as err:
+            raise ValueError(f"--fusion {item!r}: {value!r} is not a TOML value ({err})") from err
+    return table
+
+
+def load_mpi_config(mpi_config: str | Path, overrides: Mapping[str, Any] | None = None) -> MpiConfig:
+    """An MPI config file with some [fusion] settings replaced; unknown or bad settings raise
+    `mpi.InvalidSettings` naming them."""
+    from mpi.component import MpiConfig
+    from mpi.settings import settings_from_mapping
 
     cfg = load(mpi_config, MpiConfig)
-    integrator = Integrator.from_settings(cfg.fusion)
-    out: list[tuple] = []
+    if overrides:
+        table = {**msgspec.structs.asdict(cfg.fusion), **overrides}
+        fusion = settings_from_mapping(table, where=f"--fusion (over the [fusion] of {mpi_config})")
+        cfg = msgspec.structs.replace(cfg, fusion=fusion)
+    return cfg
 
-    def take() -> None:
-        for e in integrator.events:
+
+def refuse(records: Iterable[Record], cfg: MpiConfig) -> list[Record]:
+    """The records with the MPI's output (its events and fused sets) replaced by the fusion core's, fed
+    the recorded objects in recorded order and ticked on the recorded odometry, with `cfg`'s settings.
+    A fused set and the events follow each objects message, as the component publishes them."""
+    from mpi import Integrator, InvalidObject
+    from mpi.component import fused_to_msg
+
+    integrator = Integrator.from_settings(cfg.fusion)
+    robot = cfg.component.robot
+    events_key = f"{robot}/{cfg.mpi.events_key}"
+    set_key = f"{robot}/{cfg.mpi.objects_key}"
+    frame = cfg.mpi.frame
+    out: list[Record] = []
+    stamp = 0.0
+    inputs = 0
+
+    def publish(log_ns: int, events: list) -> None:
+        msgs = []
+        for e in events:
             if e.kind == "removed":
-                out.append(("removed", e.uid))
+                msgs.append(m.FusedEvent(kind="removed", uid=e.uid, reason=e.reason, into=e.into or 0))
             else:
-                ev = m.FusedEvent(kind=e.kind, uid=e.uid, object=fused_to_msg(e.object))  # type: ignore[arg-type]
-                out.append(event_signature(ev))
+                msgs.append(m.FusedEvent(kind=e.kind, uid=e.uid, object=fused_to_msg(e.object)))
+        header = m.Header(stamp=stamp, frame_id=frame, seq=inputs)
+        if msgs:
+            out.append(Record(log_ns, events_key, m.encode(
+                m.FusedEvents(header=header, iteration=integrator.iteration, events=msgs))))
+        out.append(Record(log_ns, set_key, m.encode(m.FusedSet(
+            header=header, iteration=integrator.iteration,
+            objects=[fused_to_msg(o) for o in integrator.objects]))))
 
     for r in records:
+        if r.key in (events_key, set_key):
+            continue
+        out.append(r)
         if "/objects/" in r.key:
-            msg = m.decode(r.payload, m.DetectedObjects)
-            if msg.header.frame_id != cfg.mpi.frame:
+            try:
+                msg = m.decode(r.payload, m.DetectedObjects)
+            except m.MessageError:
                 continue
+            if msg.header.frame_id != frame:
+                continue
+            events = []
             for o in msg.objects:
+                inputs += 1
                 try:
                     integrator.process(o)
                 except InvalidObject:
                     continue
-                take()
+                stamp = max(stamp, o.t)
+                events += integrator.events
+            publish(r.log_ns, events)
         elif r.key.endswith("/" + cfg.mpi.clock_key) and cfg.mpi.clock == "odom":
-            integrator.tick(m.decode(r.payload, m.Odometry).header.stamp)
-            take()
+            try:
+                now = m.decode(r.payload, m.Odometry).header.stamp
+            except m.MessageError:
+                continue
+            integrator.tick(now)
+            if integrator.events:
+                publish(r.log_ns, integrator.events)
     return out
+
+
+def fuse_offline(records: Iterable[Record], mpi_config: str | Path) -> list[tuple]:
+    """Event signatures of the fusion core fed the records' objects (and ticked on their odometry)."""
+    return events_of(refuse(records, load_mpi_config(mpi_config)))
 
 
 def consistent(replayed: list[tuple], offline: list[tuple]) -> str | None:

@@ -105,6 +105,16 @@ def read_mcap(path: str | Path) -> Iterator[Record]:
             yield Record(message.log_time, channel.topic, bytes(message.data))
 
 
+def recorded_duration(records: Iterable[Record]) -> float | None:
+    """The seconds of simulation a recording covers: its last ground truth's stamp plus one ground-truth
+    period (the simulator stamps 0, 1/rate, ...), or None without ground truth."""
+    stamps = sorted(s for r in records if r.key.endswith("/sim/ground_truth") and (s := r.stamp) is not None)
+    if not stamps:
+        return None
+    period = stamps[-1] - stamps[-2] if len(stamps) > 1 else 0.0
+    return stamps[-1] + period
+
+
 STREAMS = {
     # what each replay mode publishes: the raw data (components recompute everything), the generators'
     # objects (only the MPI recomputes), or everything that was recorded

@@ -67,7 +67,7 @@ class ExperimentResult:
     deaths: list[str]  # the launcher's reports of components that died during the run
     events: list[str]  # the launcher's events (starts, deaths, restarts)
     duration: float
-    logs: Path
+    logs: Path | None  # None for a run scored again from a recording
 
 
 class _Section(msgspec.Struct, kw_only=True):
