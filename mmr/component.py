@@ -60,6 +60,7 @@ What the base does:
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import logging
 import os
 import signal
@@ -482,6 +483,9 @@ class Component(Generic[C]):
             print(f"error: {err}", file=sys.stderr)
             return 2
         level = (args.log_level or config.component.log_level).upper()
+        # A crash in a native core (OpenCV, PCL, a pybind11 module) then leaves every thread's Python
+        # stack in the component's log instead of a bare SIGSEGV in the launcher's table.
+        faulthandler.enable(file=sys.stderr, all_threads=True)
         logging.basicConfig(level=level, stream=sys.stderr,
                             format="%(asctime)s %(levelname)s %(name)s: %(message)s")
         try:

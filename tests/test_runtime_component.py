@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import signal
 import threading
 import time
@@ -100,6 +101,21 @@ def test_relay_counts_rejects_by_reason_and_stops_cleanly(tmp_path: Path, runtim
     log = proc.output()
     assert "rejected (invalid c_type, 1 so far)" in log and "c_type 1.5 is not in [0, 1]" in log
     assert "stopped: received" in log
+
+
+def test_a_crash_in_native_code_leaves_the_python_stacks_in_the_log(tmp_path: Path, runtime_port: int,
+                                                                     spawn) -> None:
+    import signal
+
+    with Transport(TransportConfig(port=runtime_port)) as tr:
+        watch = Watcher(tr, "r1/relay/objects", "r1/status/relay")
+        proc = spawn("mmr.relay", relay_config(tmp_path, runtime_port))
+        wait_for(lambda: watch.status is not None and watch.status.state == "running", 20, "the relay to run")
+        os.kill(proc.proc.pid, signal.SIGSEGV)  # what a bad pointer in a C++ core raises
+        assert proc.proc.wait(20) == -signal.SIGSEGV
+    out = proc.output()
+    assert "Fatal Python error: Segmentation fault" in out, out
+    assert "relay-worker" in out or "Thread 0x" in out, out  # every thread's stack, the worker's too
 
 
 def test_component_config_error_exits_2_naming_the_key(tmp_path: Path, runtime_port: int, spawn) -> None:
