@@ -115,6 +115,7 @@ def load_data(data: dict[str, Any], schema: type[T], *, file: str = "<config>", 
         return msgspec.convert(data, schema, strict=True)
     except msgspec.ValidationError as err:
         key, reason = _explain(str(err))
+        key = _name_table_keys(data, schema, key, str(err))
         line = find_line(text, key) if text else 0
         raise ConfigError(file, ".".join(str(k) for k in key), line, reason) from err
 
@@ -135,11 +136,46 @@ def _explain(message: str) -> tuple[list[str | int], str]:
     return path, msg.replace("Expected", "expected")
 
 
+_TABLE_KEY = "[...]"  # msgspec's path element for a value in a dict: it does not say which key
+
+
 def _split_path(path: str) -> list[str | int]:
     out: list[str | int] = []
-    for name, index in re.findall(r"\.([^.\[]+)|\[(\d+)\]", path):
-        out.append(int(index) if index else name)
+    for name, index, any_key in re.findall(r"\.([^.\[]+)|\[(\d+)\]|(\[\.\.\.\])", path):
+        out.append(_TABLE_KEY if any_key else int(index) if index else name)
     return out
+
+
+def _name_table_keys(data: Any, schema: type, key: list[str | int], error: str) -> list[str | int]:
+    """Replaces each `[...]` in an error's path (a value of a dict table, `[box.types.person]`) by the
+    dict key whose value alone reproduces the error, so that the message and its line name it."""
+    for i, part in enumerate(key):
+        if part != _TABLE_KEY:
+            continue
+        parent: Any = data
+        for p in key[:i]:
+            parent = parent[p]  # the path up to here exists: msgspec walked it
+        if not isinstance(parent, dict):
+            break
+        for name in parent:
+            alone = _with_only(data, key[:i], name)
+            try:
+                msgspec.convert(alone, schema, strict=True)
+            except msgspec.ValidationError as err:
+                if str(err) == error:
+                    key = [*key[:i], name, *key[i + 1:]]
+                    break
+    return key
+
+
+def _with_only(data: Any, path: list[str | int], name: str) -> Any:
+    """A copy of `data` in which the dict at `path` keeps only its entry `name`."""
+    if not path:
+        return {name: data[name]}
+    head, rest = path[0], path[1:]
+    copy = list(data) if isinstance(data, list) else dict(data)
+    copy[head] = _with_only(data[head], rest, name)  # type: ignore[index]
+    return copy
 
 
 # --- finding a key's line -------------------------------------------------------------------------

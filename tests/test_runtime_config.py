@@ -145,3 +145,33 @@ def test_shipped_runtime_configs_load() -> None:
     cfg = load(root / "etc" / "mpi.toml", MpiConfig)
     assert cfg.fusion.merge_duplicates and cfg.fusion.min_pose_err > 0  # the remedies are on
     assert cfg.mpi.inputs == ["objects/*"] and cfg.mpi.frame == "world"
+
+
+class _Override(msgspec.Struct, forbid_unknown_fields=True):
+    depth: float = 0.0
+
+
+class _Boxes(msgspec.Struct, forbid_unknown_fields=True):
+    types: dict[str, _Override] = {}
+
+
+class _WithTables(msgspec.Struct, forbid_unknown_fields=True):
+    box: _Boxes = msgspec.field(default_factory=_Boxes)
+
+
+@pytest.mark.parametrize(("body", "key", "line", "needle"), [
+    ('[box.types.chair]\ndepth = 0.5\n[box.types.person]\ndepht = 0.3\n', "box.types.person.depht", 4,
+     "unknown key"),
+    ('[box.types.chair]\ndepth = "deep"\n[box.types.person]\ndepth = 0.3\n', "box.types.chair.depth", 2,
+     "expected `float`"),
+    ('[box]\ntypes = { table = { depth = 0.8 }, person = { dept = 1 } }\n', "box.types.person.dept", 2,
+     "unknown key"),
+])
+def test_a_bad_key_in_a_dict_table_is_named_with_its_table_and_line(tmp_path: Path, body: str, key: str,
+                                                                     line: int, needle: str) -> None:
+    path = tmp_path / "v.toml"
+    path.write_text(body)
+    with pytest.raises(ConfigError) as info:
+        load(path, _WithTables)
+    assert (info.value.key, info.value.line) == (key, line), str(info.value)
+    assert needle in str(info.value)
