@@ -124,6 +124,13 @@ class Publisher:
         self._owner._counts["published"] += 1
 
 
+class _Raw:
+    """The message type of a `subscribe_raw` subscription: payloads are passed on undecoded."""
+
+
+_RAW = _Raw
+
+
 class _Subscription(Generic[M]):
     __slots__ = ("handler", "key", "overflow", "queue_size", "queued", "type", "zsub")
 
@@ -209,6 +216,14 @@ class Component(Generic[C]):
                             queue_size or self.config.component.queue_size)
         self._subs.append(sub)
         sub.zsub = self._transport().subscriber(key, lambda sample: self._enqueue(sub, sample))
+
+    def subscribe_raw(self, key: str, handler: Callable[[bytes, str], Any], *, overflow: Overflow = "drop",
+                      queue_size: int | None = None) -> None:
+        """Subscribes to `key` for payloads that are not mmr messages (ROS 2 CDR from a bridge, a vendor's
+        format): `handler(payload, key)` gets the bytes on the worker thread, with the same queue,
+        overflow, counters and rejection handling as `subscribe`; decoding is the handler's job (raise
+        `Rejected` for a payload it cannot read)."""
+        self.subscribe(key, _RAW, handler, overflow=overflow, queue_size=queue_size)  # type: ignore[arg-type]
 
     def publisher(self, key: str, *, block: bool = True) -> Publisher:
         """A publisher on `key`; `block=True` (BLOCK congestion control) for object streams."""
@@ -299,11 +314,14 @@ class Component(Generic[C]):
 
     def _dispatch(self, sub: _Subscription[Any], key: str, payload: bytes) -> None:
         self._counts["received"] += 1
-        try:
-            message = messages.decode(payload, sub.type)
-        except MessageError as err:
-            self.reject(reject_reason(err), f"{key}: {err}")
-            return
+        if sub.type is _RAW:
+            message: Any = payload
+        else:
+            try:
+                message = messages.decode(payload, sub.type)
+            except MessageError as err:
+                self.reject(reject_reason(err), f"{key}: {err}")
+                return
         try:
             sub.handler(message, key)
         except Rejected as err:

@@ -159,5 +159,33 @@ def test_bounded_queue_counts_drops_and_block_loses_nothing(runtime_port: int) -
     assert comp.join() == 0
 
 
+def test_raw_subscription_passes_bytes_and_counts_what_its_handler_rejects(runtime_port: int) -> None:
+    from mmr.component import Component, Rejected
+    from mmr.config import ComponentConfig, ComponentSection
+
+    class Vendor(Component):
+        def setup(self) -> None:
+            self.seen: list[bytes] = []
+            self.subscribe_raw(self.key("vendor"), self.on, overflow="block", queue_size=4)
+
+        def on(self, payload: bytes, key: str) -> None:
+            if not payload.startswith(b"V1"):
+                raise Rejected("not_v1", f"{payload[:4]!r}")
+            self.seen.append(payload)
+
+    cfg = ComponentConfig(component=ComponentSection(name="vendor", robot="q"),
+                          transport=TransportConfig(port=runtime_port))
+    with Vendor(cfg) as comp, Transport(TransportConfig(port=runtime_port)) as tr:
+        pub = tr.publisher("q/vendor")
+        wait_for(lambda: pub.matching_status.matching, 5, "match")
+        for i in range(50):
+            pub.put(b"V1 %d" % i if i % 10 else b"XX")
+        wait_for(lambda: comp.status().counters["received"] == 50, 10, "every payload")
+        st = comp.status()
+        assert comp.seen == [b"V1 %d" % i for i in range(50) if i % 10]
+        assert st.counters["rejected"] == 5 and st.rejected == {"not_v1": 5}
+    assert comp.join() == 0
+
+
 if __name__ == "__main__":
     raise SystemExit(pytest.main([__file__, "-q"]))
