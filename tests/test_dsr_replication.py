@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 
 from mmr.dsr import dsrjson
 from mmr.dsr.graph import Graph
+from mmr.dsr.ops import NodeOp
 from mmr.dsr.replica import Replica
 from mmr.dsr.transport import InProcNetwork
 
@@ -107,6 +108,62 @@ def test_repair_needs_two_digests_and_then_restores_lost_changes() -> None:
     net.pump()
     assert len(b) == 201 and b.get_node("chair_7").get("i") == 7
     assert _state(a) == _state(b) and ra.stats.repairs_sent >= 1
+
+
+def test_tombstones_are_compacted_and_a_delayed_copy_does_not_bring_a_node_back() -> None:
+    net = InProcNetwork(seed=2)
+    a, b = Graph(1, "w"), Graph(2, "w")
+    ra, rb = Replica(a, net.endpoint("a")), Replica(b, net.endpoint("b"))
+    root = a.insert_node("root", "world")
+    people = [a.insert_node("person", f"p{i}", {"i": i}) for i in range(20)]
+    for nid in people:
+        a.insert_or_assign_rt(root, nid, [1.0, 2.0, 0.0], [0.0, 0.0, 0.0])
+    ra.flush()
+    net.pump()
+    old_copies = [op for op in a.all_ops() if isinstance(op, NodeOp) and op.id in people]
+    for nid in people[:15]:
+        a.delete_node(nid)
+    ra.flush()
+    net.pump()
+    assert a.tombstones == b.tombstones == 15 and _state(a) == _state(b)
+    before = a.registers
+    horizon = a.clock.now() + 1  # every tombstone so far is older
+    assert a.compact_tombstones(horizon) == 15
+    assert a.tombstones == 0 and a.registers == before - 15
+    # b has not compacted yet: its digest differs, and the repair it sends back is ignored by a
+    for _ in range(2):
+        ra.send_digest()
+        rb.send_digest()
+        net.pump()
+    assert a.tombstones == 0 and a.stale_ignored >= 15
+    assert b.compact_tombstones(horizon) == 15
+    assert a.digest() == b.digest() and _state(a) == _state(b)
+    # a copy of the creation of a deleted node, delayed until after the compaction, is ignored
+    assert not a.apply(old_copies)
+    assert [n.name for n in a.nodes("person")] == [f"p{i}" for i in range(15, 20)]
+    # what is new is still applied
+    fresh = b.insert_node("person", "late")
+    rb.flush()
+    net.pump()
+    assert fresh in a
+
+
+def test_the_replicator_compacts_tombstones_older_than_its_horizon() -> None:
+    import pytest
+
+    net = InProcNetwork(seed=3)
+    g = Graph(1, "w")
+    keep, compact = Replica(g, net.endpoint("a")), Replica(Graph(2, "w"), net.endpoint("b"),
+                                                            tombstone_horizon=1e-9)
+    nid = g.insert_node("person", "gone")
+    g.delete_node(nid)
+    keep.tick()
+    net.pump()
+    assert g.tombstones == 1  # horizon 0: kept
+    compact.tick()
+    assert compact.graph.tombstones == 0 and compact.graph.compacted == 1
+    with pytest.raises(ValueError, match="tombstone_horizon"):
+        Replica(Graph(3, "w"), net.endpoint("c"), tombstone_horizon=-1.0)
 
 
 PEER = textwrap.dedent("""

@@ -79,3 +79,22 @@ def test_a_corrupt_store_is_a_clear_error(tmp_path: Path) -> None:
     bad.write_bytes(b"this is not a database" * 100)
     with pytest.raises(StoreError, match=r"bad\.sqlite"):
         Store(bad).restore(Graph(1, "w"))
+
+
+def test_compacted_tombstones_leave_the_store(tmp_path: Path) -> None:
+    g = Graph(1, "w")
+    store = Store(tmp_path / "g.sqlite")
+    store.attach(g)
+    g.insert_node("root", "world")
+    gone = [g.insert_node("person", f"p{i}") for i in range(3)]
+    for nid in gone:
+        g.delete_node(nid)
+    store.commit()
+    rows = sqlite3.connect(tmp_path / "g.sqlite").execute("SELECT COUNT(*) FROM regs").fetchone()[0]
+    assert g.compact_tombstones(g.clock.now() + 1) == 3
+    store.commit()
+    after = sqlite3.connect(tmp_path / "g.sqlite").execute("SELECT COUNT(*) FROM regs").fetchone()[0]
+    assert after == rows - 3
+    restored = Graph(1, "w")
+    Store(tmp_path / "g.sqlite").restore(restored)
+    assert restored.tombstones == 0 and [n.name for n in restored.nodes()] == ["world"]

@@ -46,6 +46,9 @@ class DsrSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """Seconds between anti-entropy digests; lost deltas are repaired within about two periods."""
     pending_timeout: Annotated[float, msgspec.Meta(gt=0.0)] = 10.0
     """Seconds a delta for a node not seen yet is kept before it is rejected as `missing node`."""
+    tombstone_horizon: Annotated[float, msgspec.Meta(ge=0.0)] = 3600.0
+    """Seconds a deleted node's tombstone is kept (and replicated) before it is compacted; 0: for ever. A
+    participant cut off for longer must rejoin (restart with `join_timeout` > 0) rather than catch up."""
     join_timeout: Annotated[float, msgspec.Meta(ge=0.0, le=60.0)] = 1.0
     """Seconds to wait for the peers' whole graph on joining (0: do not join)."""
     commit_period: Annotated[float, msgspec.Meta(gt=0.0, le=10.0)] = 0.05
@@ -78,7 +81,8 @@ class Participant:
             self.store.attach(self.graph)
         self.transport = ZenohTransport(session, config.graph, config.agent_id, config.prefix)
         self.replica = Replica(self.graph, self.transport, max_batch=config.max_batch,
-                               pending_timeout=config.pending_timeout)
+                               pending_timeout=config.pending_timeout,
+                               tombstone_horizon=config.tombstone_horizon)
         self.joined = 0
         if join and config.join_timeout > 0:
             self.joined = self._join(config.join_timeout)

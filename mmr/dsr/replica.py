@@ -10,7 +10,8 @@ A `Replica` joins a `Graph` to a transport (`transport.py`: in-process for tests
   two digest periods once messages flow again; asking twice filters out buckets that only differ because
   deltas are in flight;
 - `join()` asks every peer for its whole replica (the snapshot queryable) and merges the answers;
-- `tick()` is the periodic work: flush, digest, and expiry of ops whose node never came.
+- `tick()` is the periodic work: flush, digest, expiry of ops whose node never came, and the compaction
+  of tombstones older than `tombstone_horizon` seconds (0: kept for ever).
 """
 
 from __future__ import annotations
@@ -55,7 +56,11 @@ class ReplicaStats:
 
 class Replica:
     def __init__(self, graph: Graph, transport: Transport, *, max_batch: int = 4000,
-                 repair_max_ops: int = 50_000, pending_timeout: float = 10.0) -> None:
+                 repair_max_ops: int = 50_000, pending_timeout: float = 10.0,
+                 tombstone_horizon: float = 0.0) -> None:
+        if not tombstone_horizon >= 0.0:
+            raise ValueError(f"tombstone_horizon must be >= 0 s (0: keep them), got {tombstone_horizon!r}")
+        self.tombstone_horizon = tombstone_horizon
         self.graph = graph
         self.transport = transport
         self.max_batch = max_batch
@@ -117,6 +122,8 @@ class Replica:
         self.send_digest()
         for r in self.graph.expire_pending(self.pending_timeout):
             self._rejected(r)
+        if self.tombstone_horizon > 0.0:
+            self.graph.compact_tombstones(self.graph.clock.now() - int(self.tombstone_horizon * 1e9))
 
     # ---- receiving ---------------------------------------------------------------------------------
 
