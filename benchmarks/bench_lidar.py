@@ -1,6 +1,6 @@
 """LIDAR leg detector: one 768-beam scan through segmentation, features and classification.
 
-The C++ core (`Detector.detect`: jump-distance segmentation, 18 features per segment, cv::ml::Boost,
+The C++ core (`Detector.detect`: jump-distance segmentation, 25 features per segment, cv::ml::Boost,
 legs into persons) against the same pipeline in numpy with scikit-learn's AdaBoost (trees of the same
 depth and number, trained on the same features), measured in the same run on one core (the process is
 pinned to one CPU). Scans: leg_tracker's real ones when ../shared/data is there, else ray-cast rooms
@@ -22,6 +22,22 @@ from components.lidar_legs_cpp.detector import DEFAULT_MODEL, LegDetector
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "laser" / "leg_tracker"
 FAR_JUMP, JUMP_CAP, MAX_RADIUS, SIMILAR_WIDTH, NEIGHBOURHOOD = 10.0, 0.3, 10.0, 0.08, 1.0
+CONVEXITY_CAP, OCCLUSION_CAP, EXPECTED_WIDTH, ADJACENT_BEAMS = 1.0, 0.5, 0.1, 2
+
+
+def occlusion(beam: np.ndarray, r: np.ndarray, outside: int, end: int) -> float:
+    """Range of valid point `outside` minus range of valid point `end`; +inf past ADJACENT_BEAMS."""
+    if abs(int(beam[outside]) - int(beam[end])) > ADJACENT_BEAMS:
+        return np.inf
+    return float(r[beam[outside]] - r[beam[end]])
+
+
+def incidence(cov: np.ndarray, root: float, c: np.ndarray) -> float:
+    """|cos| between the points' main axis and the ray to the centroid (0 for a blob)."""
+    if not (root > 1e-12 * (cov[0, 0] + cov[1, 1]) and np.hypot(*c) > 1e-9):
+        return 0.0
+    axis = 0.5 * np.arctan2(2 * cov[0, 1], cov[0, 0] - cov[1, 1])
+    return abs(np.cos(axis - np.arctan2(c[1], c[0])))
 
 
 def numpy_features(
@@ -51,18 +67,36 @@ def numpy_features(
         med = np.median(p, axis=0)
         gap_b = np.hypot(*(pts[s] - pts[s - 1])) if k > 0 else -1.0
         gap_a = np.hypot(*(pts[e] - pts[e - 1])) if k + 1 < len(runs) else -1.0
+        occ_b = occlusion(idx, r, s - 1, s) if k > 0 else np.inf
+        occ_a = occlusion(idx, r, e, e - 1) if k + 1 < len(runs) else np.inf
+        occ = np.clip(np.minimum([occ_b, occ_a], OCCLUSION_CAP), -OCCLUSION_CAP, OCCLUSION_CAP)
+        ins_u, ins_v = p[0] - p[1:-1], p[-1] - p[1:-1]
+        ins_ok = (np.hypot(*ins_u.T) >= 1e-9) & (np.hypot(*ins_v.T) >= 1e-9)
+        ins = np.abs(
+            np.arctan2(
+                ins_u[:, 0] * ins_v[:, 1] - ins_u[:, 1] * ins_v[:, 0], (ins_u * ins_v).sum(axis=1)
+            )
+        )[ins_ok]
+        ins_mean, ins_std = (ins.mean(), ins.std()) if len(ins) else (np.pi, 0.0)
+        span = abs(np.arctan2(p[0, 0] * p[-1, 1] - p[0, 1] * p[-1, 0], p[0] @ p[-1]))
+        beams = abs(float(idx[e - 1]) - float(idx[s]))
+        rc = np.hypot(*c)
+        spaced = beams >= 1 and span >= 1e-12 and rc >= 1e-9
+        expected = EXPECTED_WIDTH / (rc * span / beams) if spaced else 1.0
         tr, det2 = cov[0, 0] + cov[1, 1], np.sqrt(0.25 * (cov[0, 0] - cov[1, 1]) ** 2 + cov[0, 1] ** 2)
         l_max, l_min = 0.5 * tr + det2, max(0.0, 0.5 * tr - det2)
         z = (d**2).sum(axis=1)
         suu, suv, svv = (d[:, 0] ** 2).sum(), (d[:, 0] * d[:, 1]).sum(), (d[:, 1] ** 2).sum()
         suz, svz = (d[:, 0] * z).sum(), (d[:, 1] * z).sum()
         det = suu * svv - suv * suv
-        radius, circ = MAX_RADIUS, l_min * n
+        radius, circ, convexity = MAX_RADIUS, l_min * n, 0.0
         if det > 1e-12 * (suu + svv) ** 2:
             ca, cb = 0.5 * (svv * suz - suv * svz) / det, 0.5 * (suu * svz - suv * suz) / det
             rr = np.sqrt(z.sum() / n + ca * ca + cb * cb)
             if np.isfinite(rr) and rr < MAX_RADIUS:
                 radius = rr
+                bulge = np.hypot(c[0] + ca, c[1] + cb) - np.hypot(*c)
+                convexity = np.clip(bulge, -CONVEXITY_CAP, CONVEXITY_CAP)
                 circ = ((rr - np.hypot(p[:, 0] - c[0] - ca, p[:, 1] - c[1] - cb)) ** 2).sum()
         st = np.hypot(*np.diff(p, axis=0).T)
         u, v = p[1:-1] - p[:-2], p[2:] - p[1:-1]
@@ -92,6 +126,13 @@ def numpy_features(
                 0.0,
                 0.0,
                 0.0,
+                convexity,
+                ins_mean,
+                ins_std,
+                occ.min(),
+                occ.max(),
+                incidence(cov, det2, c),
+                n / expected,
             ]
         )
         cents.append(c)

@@ -5,10 +5,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from components.lidar_legs_cpp import LegClassifier
-from components.lidar_legs_cpp.training import DEFAULT_DATA, TrainParams, run
+from components.lidar_legs_cpp import LegClassifier, feature_names
+from components.lidar_legs_cpp.dataset import SegmentSet
+from components.lidar_legs_cpp.training import DEFAULT_DATA, Split, TrainParams, run, train
 
 
 def small_params() -> TrainParams:
@@ -20,6 +22,9 @@ def small_params() -> TrainParams:
         calibration_folds=2,
         synthetic_per_scan=0.1,
         target_false_per_scan=0.5,  # the small model's precision floor below is for this operating point
+        # on 15 trees of depth 2 the repeated hard negatives cost precision (0.49 against 0.56 here);
+        # the full-size model gains from them (the report's variants); test_hard_negatives covers them
+        hard_negative_copies=0,
     )
 
 
@@ -45,11 +50,11 @@ def test_training_is_reproducible_and_reports_held_out_figures(tmp_path: Path) -
     # the operating points come from the same cross-validation: the model's threshold is the one of its
     # target, and allowing more false legs lowers the threshold and never loses a held-out leg
     points = ra["operating_points"]
-    assert [o["target_false_per_scan"] for o in points] == [0.25, 0.5, 1.0]
+    assert [o["target_false_per_scan"] for o in points] == [0.25, 0.5, 0.75, 1.0]
     assert points[1]["threshold"] == pytest.approx(ma.threshold)
-    assert points[0]["threshold"] >= points[1]["threshold"] >= points[2]["threshold"]
-    assert points[0]["recall"] <= points[1]["recall"] <= points[2]["recall"]
-    assert points[0]["false_per_negative_scan"] <= points[2]["false_per_negative_scan"]
+    assert [o["threshold"] for o in points] == sorted((o["threshold"] for o in points), reverse=True)
+    assert [o["recall"] for o in points] == sorted(o["recall"] for o in points)
+    assert points[0]["false_per_negative_scan"] <= points[-1]["false_per_negative_scan"]
     report = json.loads((tmp_path / "a" / "m_report.json").read_text())
     assert report["params"]["weak_count"] == 15
     assert "precision" in (tmp_path / "a" / "m_report.md").read_text()
@@ -58,3 +63,23 @@ def test_training_is_reproducible_and_reports_held_out_figures(tmp_path: Path) -
 def test_missing_data_is_a_clear_error(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match="not found"):
         run(tmp_path, tmp_path / "m.yml.gz", small_params(), ablations=False)
+
+
+def test_hard_negatives_are_weighted_up_reproducibly() -> None:
+    # legs: feature 0 around 1; background around 0, and a few leg-like background rows around 0.8
+    rng = np.random.default_rng(0)
+    f = len(feature_names())
+    legs = rng.normal(0.0, 0.1, (200, f)).astype(np.float32)
+    legs[:, 0] += 1.0
+    background = rng.normal(0.0, 0.1, (2000, f)).astype(np.float32)
+    background[:40, 0] += 0.8
+    pos, neg = SegmentSet(), SegmentSet()
+    pos.extend(legs, np.ones(len(legs)), "legs")
+    neg.extend(background, np.zeros(len(background)), "background")
+    split = Split(pos, neg)
+    p = TrainParams(weak_count=10, max_depth=2, hard_negatives=40, hard_negative_copies=3)
+    plain = train(split, TrainParams(weak_count=10, max_depth=2, hard_negative_copies=0))
+    a, b = train(split, p), train(split, p)
+    assert np.array_equal(a.margins(background), b.margins(background))
+    # the leg-like background rows count more in the second fit: they score lower than in a plain one
+    assert a.margins(background[:40]).mean() < plain.margins(background[:40]).mean()

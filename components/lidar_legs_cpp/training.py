@@ -23,6 +23,18 @@ DEFAULT_MODEL = PACKAGE / "model" / "leg_boost.yml.gz"
 DEFAULT_DATA = PACKAGE.parents[1].parent / "shared" / "data" / "laser" / "leg_tracker"
 
 
+# The features added for furniture and wall pieces (features.hpp), for the report's ablation.
+SHAPE_FEATURES = (
+    "convexity",
+    "inscribed_angle_mean",
+    "inscribed_angle_std",
+    "occlusion_min",
+    "occlusion_max",
+    "incidence",
+    "points_per_expected",
+)
+
+
 @dataclass
 class TrainParams:
     """Everything that decides the model; written into the report."""
@@ -46,16 +58,23 @@ class TrainParams:
     ignored_features: list[str] = field(default_factory=list)
     # Synthetic leg pairs drawn into each training negative scan (synthetic.py). They cost some recall
     # on the real held-out bags (whose legs stand in cut-out empty space) and are what makes the model
-    # find legs among furniture, as in the simulator (see the report's variants).
-    synthetic_per_scan: float = 0.3
+    # find legs among furniture, as in the simulator (see the report's variants). 0.1, not 0.3: with the
+    # shape features below the simulator's people are still found (tests/test_lidar_sim.py) and fewer
+    # synthetic legs cost less held-out precision.
+    synthetic_per_scan: float = 0.1
     seed: int = 0
     # The decision threshold is calibrated by cross-validation on the training data only (each fold
     # holds out one positive bag and a time block of the negative scans) to give this many false legs
     # per people-free scan; the class imbalance makes the boosted vote's own boundary (0) too strict.
     # 1.0, not 0.5: the cross-validation is pessimistic about recall (a fold's held-out positive bag is
-    # harder than positive_6/7) and at 0.5 the detector misses a quarter of the legs; at 1.0 it finds
-    # the issue's 0.85 of the labels. The report's operating-point table gives the stricter thresholds
-    # (`[detector] margin_threshold`, `detect-bag --threshold`).
+    # harder than positive_6/7) and at 0.5 the detector misses a fifth of the legs; at 1.0 it finds
+    # the issue's 0.85 of the labels (0.90 with the 25 features). The report's operating-point table
+    # gives the stricter thresholds (`[detector] margin_threshold`, `detect-bag --threshold`).
+    # Hard-negative bootstrapping: after a first fit, the `hard_negatives` highest-scoring training
+    # negatives are repeated `hard_negative_copies` more times (their weight multiplied) and the model is
+    # fitted again; 0 copies = one plain fit. Done inside every cross-validation fold too.
+    hard_negatives: int = 500
+    hard_negative_copies: int = 2
     target_false_per_scan: float = 1.0
     calibration_folds: int = 4
     eval_gate: float = 0.10  # metres: a label counts as found if a detected leg is this close
@@ -153,7 +172,7 @@ def calibrate_threshold(data: Path, p: TrainParams) -> dict:
         "threshold": threshold,
         # the thresholds the same cross-validation gives for other targets (the report's operating points)
         "operating_points": {
-            f"{t}": threshold_for(t) for t in sorted({0.25, 0.5, 1.0, p.target_false_per_scan})
+            f"{t}": threshold_for(t) for t in sorted({0.25, 0.5, 0.75, 1.0, p.target_false_per_scan})
         },
         "validation_recall": float((mp > threshold).mean()),
         "validation_false_per_scan": float((mn > threshold).sum() / len(neg_train)),
@@ -166,6 +185,20 @@ def calibrate_threshold(data: Path, p: TrainParams) -> dict:
 def train(split: Split, p: TrainParams) -> _lidar_legs.LegClassifier:
     x = np.concatenate([split.positives.features, split.negatives.features])
     y = np.concatenate([split.positives.labels, split.negatives.labels]).astype(np.int32)
+    clf = _fit(x, y, p)
+    if p.hard_negative_copies <= 0 or p.hard_negatives <= 0:
+        return clf
+    # the negatives the first fit finds most leg-like are the furniture the boost must learn; repeating
+    # them weights them up in the second fit's first round, where they would otherwise be a few among
+    # thousands of easy wall segments
+    neg = split.negatives.features
+    hard = neg[np.argsort(clf.margins(neg))[::-1][: p.hard_negatives]]
+    x2 = np.concatenate([x, *([hard] * p.hard_negative_copies)])
+    y2 = np.concatenate([y, np.zeros(len(hard) * p.hard_negative_copies, np.int32)])
+    return _fit(x2, y2, p)
+
+
+def _fit(x: np.ndarray, y: np.ndarray, p: TrainParams) -> _lidar_legs.LegClassifier:
     return _lidar_legs.LegClassifier.train(
         x,
         y,
@@ -282,8 +315,12 @@ def run(data: Path, out: Path, p: TrainParams, ablations: bool = True) -> dict:
         rows = []
         variants = {
             "jump features ignored": {"ignored_features": ["jump_before", "jump_after"]},
+            "shape-against-view features ignored (the 18 of the previous model)": {
+                "ignored_features": [*SHAPE_FEATURES]
+            },
+            "no hard-negative bootstrapping": {"hard_negative_copies": 0},
             "no synthetic legs": {"synthetic_per_scan": 0.0},
-            "synthetic legs, 1 pair per scan": {"synthetic_per_scan": 1.0},
+            "synthetic legs, 0.3 pairs per scan": {"synthetic_per_scan": 0.3},
             "real AdaBoost": {"boost_type": "real"},
             "discrete AdaBoost": {"boost_type": "discrete"},
         }

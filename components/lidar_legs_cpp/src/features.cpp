@@ -12,6 +12,9 @@ const std::array<const char*, kFeatureCount> kFeatureNames = {
     "circularity",     "circle_radius",   "boundary_length",      "boundary_regularity",
     "mean_curvature",  "mean_angular_difference",                 "distance",
     "nearest_segment", "nearest_similar_segment",                 "segments_nearby",
+    "convexity",       "inscribed_angle_mean",                    "inscribed_angle_std",
+    "occlusion_min",   "occlusion_max",                           "incidence",
+    "points_per_expected",
 };
 
 namespace {
@@ -26,6 +29,38 @@ double median_of(std::vector<double>& v) {
 }
 
 double capped_jump(double gap) { return gap < 0.0 ? kJumpCap : std::min(gap, kJumpCap); }
+
+double clamp_abs(double v, double cap) { return std::max(-cap, std::min(v, cap)); }
+
+// Mean and standard deviation of the angle at each inner point between the first and the last point.
+std::array<double, 2> inscribed_angles(const std::vector<Point>& pts) {
+  const Point& a = pts.front();
+  const Point& b = pts.back();
+  double sum = 0.0, sum_sq = 0.0;
+  std::size_t count = 0;
+  for (std::size_t i = 1; i + 1 < pts.size(); ++i) {
+    const double ux = a.x - pts[i].x, uy = a.y - pts[i].y;
+    const double vx = b.x - pts[i].x, vy = b.y - pts[i].y;
+    if (std::hypot(ux, uy) < 1e-9 || std::hypot(vx, vy) < 1e-9) continue;  // no angle at an end point
+    const double angle = std::fabs(std::atan2(ux * vy - uy * vx, ux * vx + uy * vy));
+    sum += angle;
+    sum_sq += angle * angle;
+    ++count;
+  }
+  if (count == 0) return {M_PI, 0.0};  // a segment of repeated points: nothing bends
+  const double mean = sum / static_cast<double>(count);
+  return {mean, std::sqrt(std::max(0.0, sum_sq / static_cast<double>(count) - mean * mean))};
+}
+
+// Points a kExpectedWidth object facing the sensor at `range` gives, at the segment's beam spacing.
+double expected_points(const std::vector<Point>& pts, double range) {
+  const Point& a = pts.front();
+  const Point& b = pts.back();
+  const double beams = std::fabs(static_cast<double>(b.beam) - static_cast<double>(a.beam));
+  const double angle = std::fabs(std::atan2(a.x * b.y - a.y * b.x, a.x * b.x + a.y * b.y));
+  if (beams < 1.0 || angle < 1e-12 || range < 1e-9) return 1.0;  // no spacing to measure
+  return kExpectedWidth / (range * angle / beams);
+}
 
 }  // namespace
 
@@ -161,7 +196,24 @@ FeatureVector features_of(const Segment& segment, const SegmentGeometry& g) {
   }
   f[kMeanCurvature] = static_cast<float>(curvature);
   f[kMeanAngularDifference] = static_cast<float>(turning);
-  f[kDistance] = static_cast<float>(std::hypot(g.cx, g.cy));
+  const double range = std::hypot(g.cx, g.cy);
+  f[kDistance] = static_cast<float>(range);
+
+  f[kConvexity] =
+      static_cast<float>(circle_ok ? clamp_abs(std::hypot(ccx, ccy) - range, kConvexityCap) : 0.0);
+  const std::array<double, 2> inscribed = inscribed_angles(pts);
+  f[kInscribedAngleMean] = static_cast<float>(inscribed[0]);
+  f[kInscribedAngleStd] = static_cast<float>(inscribed[1]);
+  const double occ_before = std::min(segment.occlusion_before, kOcclusionCap);  // +inf: free space
+  const double occ_after = std::min(segment.occlusion_after, kOcclusionCap);
+  f[kOcclusionMin] = static_cast<float>(clamp_abs(std::min(occ_before, occ_after), kOcclusionCap));
+  f[kOcclusionMax] = static_cast<float>(clamp_abs(std::max(occ_before, occ_after), kOcclusionCap));
+  // Main axis of the scatter matrix, against the ray to the centroid; a blob has no axis (0).
+  const double axis = 0.5 * std::atan2(2.0 * g.sxy, g.sxx - g.syy);
+  f[kIncidence] = static_cast<float>(root > 1e-12 * (g.sxx + g.syy) && range > 1e-9
+                                         ? std::fabs(std::cos(axis - std::atan2(g.cy, g.cx)))
+                                         : 0.0);
+  f[kPointsPerExpected] = static_cast<float>(n / expected_points(pts, range));
   f[kNearestSegment] = static_cast<float>(kFarJump);
   f[kNearestSimilarSegment] = static_cast<float>(kFarJump);
   f[kSegmentsNearby] = 0.0f;

@@ -1,6 +1,7 @@
 #include "lidar_legs/segmentation.hpp"
 
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
 
@@ -50,12 +51,27 @@ std::vector<Segment> jump_distance_segments(const std::vector<Point>& points,
     runs.pop_back();
   }
   const auto dist = [](const Point& a, const Point& b) { return std::hypot(a.x - b.x, a.y - b.y); };
+  // Across the seam of a full turn the beam indices do not say whether two points are adjacent, so the
+  // seam's neighbours count as "nothing in front" (the default): one beam pair in a whole turn.
+  const auto occlusion = [](const Point& outside, const Point& end) {
+    const std::size_t beams = outside.beam > end.beam ? outside.beam - end.beam : end.beam - outside.beam;
+    if (beams > kAdjacentBeams) return std::numeric_limits<double>::infinity();
+    return std::hypot(outside.x, outside.y) - std::hypot(end.x, end.y);
+  };
   const std::size_t n = runs.size();
   for (std::size_t i = 0; i < n; ++i) {
     const bool has_prev = i > 0 || (circular && n > 1);
     const bool has_next = i + 1 < n || (circular && n > 1);
-    if (has_prev) runs[i].gap_before = dist(runs[(i + n - 1) % n].points.back(), runs[i].points.front());
-    if (has_next) runs[i].gap_after = dist(runs[i].points.back(), runs[(i + 1) % n].points.front());
+    if (has_prev) {
+      const Point& before = runs[(i + n - 1) % n].points.back();
+      runs[i].gap_before = dist(before, runs[i].points.front());
+      if (i > 0) runs[i].occlusion_before = occlusion(before, runs[i].points.front());
+    }
+    if (has_next) {
+      const Point& after = runs[(i + 1) % n].points.front();
+      runs[i].gap_after = dist(runs[i].points.back(), after);
+      if (i + 1 < n) runs[i].occlusion_after = occlusion(after, runs[i].points.back());
+    }
   }
   std::vector<Segment> segments;
   segments.reserve(runs.size());

@@ -199,6 +199,9 @@ TEST(Classifier, MarginIsTheBoostedSumNotTheClass) {
   std::vector<FeatureVector> x;
   std::vector<int> y;
   toy_set(x, y);
+  // some wrong labels, so that no single split separates the set (one feature can separate the clean
+  // toy set, and then every tree is the same split and the sum takes two values only)
+  for (std::size_t i = 0; i < y.size(); i += 9) y[i] = 1 - y[i];
   BoostParams p;
   p.weak_count = 10;
   const LegClassifier c = LegClassifier::train(x, y, p);
@@ -250,7 +253,7 @@ TEST(Classifier, TreeWalkGivesOpenCVsSumExactly) {
   std::vector<FeatureVector> x;
   std::vector<int> y;
   toy_set(x, y);
-  for (const std::string& type : {"gentle", "real", "discrete"}) {
+  for (const std::string type : {"gentle", "real", "discrete"}) {
     BoostParams p;
     p.type = type;
     p.weak_count = 30;

@@ -98,6 +98,27 @@ TEST(JumpDistance, GapsGiveNeighbourDistances) {
   EXPECT_LT(segs[2].gap_after, 0.0);
 }
 
+TEST(JumpDistance, OcclusionSaysWhetherTheNeighbourIsInFrontOrBehind) {
+  // an object at 0.5 m before a wall at 1 m: the wall beside it is 0.5 m behind, the object beside
+  // the wall 0.5 m in front
+  Scan s = flat_scan(181, 1.0f);
+  for (std::size_t i = 50; i < 60; ++i) s.ranges[i] = 0.5f;
+  auto segs = segment_scan(s);
+  ASSERT_EQ(segs.size(), 3u);
+  EXPECT_NEAR(segs[1].occlusion_before, 0.5, 1e-6);
+  EXPECT_NEAR(segs[1].occlusion_after, 0.5, 1e-6);
+  EXPECT_NEAR(segs[0].occlusion_after, -0.5, 1e-6);
+  EXPECT_NEAR(segs[2].occlusion_before, -0.5, 1e-6);
+  EXPECT_TRUE(std::isinf(segs[0].occlusion_before));  // the field of view's edge: nothing in front
+  // no return on the beams beside the object (more than kAdjacentBeams of them): free space
+  for (std::size_t i = 45; i < 50; ++i) s.ranges[i] = std::numeric_limits<float>::quiet_NaN();
+  segs = segment_scan(s);
+  ASSERT_EQ(segs.size(), 3u);
+  EXPECT_TRUE(std::isinf(segs[1].occlusion_before));
+  EXPECT_TRUE(std::isinf(segs[0].occlusion_after));
+  EXPECT_NEAR(segs[1].occlusion_after, 0.5, 1e-6);
+}
+
 TEST(JumpDistance, FieldOfViewEdgesAreNotNeighboursBelowAFullTurn) {
   // 270 degrees: the first and last beams are 90 degrees apart, never one segment.
   Scan s;

@@ -41,6 +41,20 @@ enum Feature : std::size_t {
   kNearestSegment,        // centroid distance to the nearest other segment, metres (<= kFarJump)
   kNearestSimilarSegment, // same, among segments whose width differs by < kSimilarWidth
   kSegmentsNearby,        // number of other segments whose centroid is within kNeighbourhood
+  // Shape against the sensor's view, for leg-sized pieces of furniture and wall.
+  kConvexity,             // range of the fitted circle's centre minus range of the centroid, metres, in
+                          // [-kConvexityCap, kConvexityCap]: > 0 when the arc bulges towards the sensor
+                          // (about 2r/pi for a leg's near half), < 0 when it is concave; 0 with no circle
+  kInscribedAngleMean,    // mean over the inner points of the angle first-point, point, last-point,
+                          // radians (Xavier et al. 2005): constant on a circle's arc, pi on a line
+  kInscribedAngleStd,     // their standard deviation, radians: ~0 on an arc or a line, large on a corner
+  kOcclusionMin,          // the smaller of Segment::occlusion_before/after, metres, in
+                          // [-kOcclusionCap, kOcclusionCap]: < 0 when something in front hides an end
+  kOcclusionMax,          // the larger of them, same units and cap
+  kIncidence,             // |cos| of the angle between the points' main axis and the sensor's ray to the
+                          // centroid: ~0 for a leg (its chord faces the sensor), ~1 for a grazed wall
+  kPointsPerExpected,     // number of points / the number a 0.1 m object facing the sensor at the
+                          // centroid's range would give (from the segment's own beam spacing)
   kFeatureCount
 };
 
@@ -69,6 +83,14 @@ inline constexpr double kMaxRadius = 10.0;
 inline constexpr double kSimilarWidth = 0.08;
 // Radius (metres) of the neighbourhood counted by kSegmentsNearby: about a person's footprint.
 inline constexpr double kNeighbourhood = 1.0;
+
+// Cap of kConvexity (metres): beyond it the fit says only "flat".
+inline constexpr double kConvexityCap = 1.0;
+// Cap of the occlusion features (metres): a background farther behind than this, or none at all (no
+// return, or leg_tracker's positive scans cut out around their legs), is just "free space".
+inline constexpr double kOcclusionCap = 0.5;
+// Width (metres) of the object kPointsPerExpected compares with: about a leg's.
+inline constexpr double kExpectedWidth = 0.1;
 
 // Where a segment is and how spread out it is, for the pose of a detection.
 struct SegmentGeometry {

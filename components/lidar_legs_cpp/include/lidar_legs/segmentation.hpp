@@ -9,6 +9,7 @@
 #pragma once
 
 #include <cstddef>
+#include <limits>
 #include <vector>
 
 namespace lidar_legs {
@@ -51,7 +52,17 @@ struct Segment {
   // or nothing else valid in the scan). They are the jump-distance features of Arras et al.
   double gap_before = -1.0;
   double gap_after = -1.0;
+  // Occlusion at each end: the range of the valid point just outside the segment minus the range of
+  // the segment's end point, metres (> 0: what is beside the segment is behind it, as beside a leg;
+  // < 0: something in front hides part of it). When the beams just outside are invalid ("no return")
+  // or farther than kAdjacentBeams away, nothing hides the segment: +infinity. Features cap it.
+  double occlusion_before = std::numeric_limits<double>::infinity();
+  double occlusion_after = std::numeric_limits<double>::infinity();
 };
+
+// A neighbouring point counts for the occlusion only if at most this many beams away (the beams in
+// between being invalid): farther away it is something else, seen past a gap.
+inline constexpr std::size_t kAdjacentBeams = 2;
 
 // Splits the valid points of a scan into segments at every jump larger than params.jump_distance.
 // Invalid readings between two valid ones do not split by themselves; the distance between the valid
