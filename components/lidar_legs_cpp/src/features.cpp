@@ -241,19 +241,27 @@ std::vector<FeatureVector> compute_features(const std::vector<Segment>& segments
     out.push_back(features_of(s, g));
     centre.push_back({g.cx, g.cy});
   }
-  for (std::size_t i = 0; i < out.size(); ++i) {
-    double nearest = kFarJump, similar = kFarJump;
-    int nearby = 0;
-    for (std::size_t j = 0; j < out.size(); ++j) {
-      if (j == i) continue;
+  // Each pair once (the distance and the width test are symmetric): half the hypot calls, which are
+  // a good part of a cluttered scan's feature time.
+  const std::size_t m = out.size();
+  std::vector<double> nearest(m, kFarJump), similar(m, kFarJump);
+  std::vector<int> nearby(m, 0);
+  for (std::size_t i = 0; i < m; ++i) {
+    for (std::size_t j = i + 1; j < m; ++j) {
       const double d = std::hypot(centre[i][0] - centre[j][0], centre[i][1] - centre[j][1]);
-      nearest = std::min(nearest, d);
-      if (std::fabs(out[i][kWidth] - out[j][kWidth]) < kSimilarWidth) similar = std::min(similar, d);
-      if (d <= kNeighbourhood) ++nearby;
+      nearest[i] = std::min(nearest[i], d);
+      nearest[j] = std::min(nearest[j], d);
+      if (std::fabs(out[i][kWidth] - out[j][kWidth]) < kSimilarWidth) {
+        similar[i] = std::min(similar[i], d);
+        similar[j] = std::min(similar[j], d);
+      }
+      if (d <= kNeighbourhood) ++nearby[i], ++nearby[j];
     }
-    out[i][kNearestSegment] = static_cast<float>(nearest);
-    out[i][kNearestSimilarSegment] = static_cast<float>(similar);
-    out[i][kSegmentsNearby] = static_cast<float>(nearby);
+  }
+  for (std::size_t i = 0; i < m; ++i) {
+    out[i][kNearestSegment] = static_cast<float>(nearest[i]);
+    out[i][kNearestSimilarSegment] = static_cast<float>(similar[i]);
+    out[i][kSegmentsNearby] = static_cast<float>(nearby[i]);
   }
   return out;
 }
