@@ -10,11 +10,6 @@ sensor_msgs/msg/LaserScan in CDR, e.g. from zenoh-bridge-ros2dds) and to `<robot
 
 from __future__ import annotations
 
-import threading
-from collections import deque
-
-import zenoh
-
 from components.lidar_legs_cpp.settings import LidarLegsConfig
 from components.lidar_legs_cpp.worker import LidarWorker, ros2_scan_to_message
 from mmr.component import Component, Rejected
@@ -35,37 +30,16 @@ class LidarLegs(Component[LidarLegsConfig]):
             self.subscribe(
                 self.key(cfg.input.laser_key), LaserScan, self.on_scan, queue_size=cfg.input.queue_size
             )
-        # The base decodes mmr messages only; CDR payloads are queued here and handled on the worker
-        # thread by step(), so that handlers still never run concurrently.
-        self._cdr: deque[bytes] = deque()
-        self._cdr_lock = threading.Lock()
-        if cfg.input.ros2_key:
-            self.period = 0.01
-            self._transport().subscriber(cfg.input.ros2_key, self._on_cdr_sample)
+        if cfg.input.ros2_key:  # an absolute key: what zenoh-bridge-ros2dds publishes
+            self.subscribe_raw(cfg.input.ros2_key, self.on_ros2_scan, queue_size=cfg.input.queue_size)
 
-    def _on_cdr_sample(self, sample: zenoh.Sample) -> None:  # a Zenoh thread: queue only
-        with self._cdr_lock:
-            if len(self._cdr) >= self.config.input.queue_size:
-                self.count("dropped_ros2")
-                return
-            self._cdr.append(sample.payload.to_bytes())
-
-    def step(self) -> None:
-        with self._cdr_lock:
-            batch, self._cdr = self._cdr, deque()
-        for payload in batch:
-            self.count("received_ros2")
-            try:
-                scan = ros2_scan_to_message(payload)
-            except MessageError as err:
-                self.reject("malformed_ros2", str(err))
-                continue
-            try:
-                self.on_scan(scan, self.config.input.ros2_key)
-            except Rejected as err:
-                self.reject(err.reason, f"{self.config.input.ros2_key}: {err.detail}")
-            except Exception as err:  # as the base does for its handlers: counted, logged, never fatal
-                self.reject(f"error {type(err).__name__}", f"{self.config.input.ros2_key}: {err}")
+    def on_ros2_scan(self, payload: bytes, key: str) -> None:
+        self.count("received_ros2")
+        try:
+            scan = ros2_scan_to_message(payload)
+        except MessageError as err:
+            raise Rejected("malformed_ros2", str(err)) from err
+        self.on_scan(scan, key)
 
     def on_scan(self, msg: LaserScan, key: str) -> None:
         objects = self.worker.on_scan(msg)
@@ -74,9 +48,6 @@ class LidarLegs(Component[LidarLegsConfig]):
 
     def on_odometry(self, msg: Odometry, key: str) -> None:
         self.worker.on_odometry(msg)
-
-    def teardown(self) -> None:
-        self.step()
 
     def extra_counters(self) -> dict[str, int]:
         return dict(self.worker.counts) if hasattr(self, "worker") else {}
