@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import os
 import socket
+import threading
 import time
 from collections.abc import Callable
+
+from mmr import messages
+from mmr.messages import ComponentStatus, DetectedObjects
+from mmr.transport import Transport
 
 
 def wait_for(predicate: Callable[[], bool], timeout: float, what: str, poll: float = 0.02) -> None:
@@ -45,3 +50,21 @@ class PortPool:
             if port_is_free(port):
                 return port
         raise RuntimeError(f"the test ports {self.first}-{self.last} are all used up")
+
+
+class Watcher:
+    """Collects decoded messages of one key and the latest status heartbeats in this (test) process."""
+
+    def __init__(self, transport: Transport, key: str, status_key: str) -> None:
+        self.lock = threading.Lock()
+        self.received: list[DetectedObjects] = []
+        self.status: ComponentStatus | None = None
+        transport.subscriber(key, self._on_data)
+        transport.subscriber(status_key, self._on_status)
+
+    def _on_data(self, sample) -> None:
+        with self.lock:
+            self.received.append(messages.decode(sample.payload.to_bytes(), DetectedObjects))
+
+    def _on_status(self, sample) -> None:
+        self.status = messages.decode(sample.payload.to_bytes(), ComponentStatus)

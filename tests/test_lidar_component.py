@@ -5,16 +5,15 @@ a clean stop on SIGINT."""
 from __future__ import annotations
 
 import signal
-import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from support import PortPool, wait_for
+from support import PortPool, Watcher, wait_for
 
 from mmr import messages
-from mmr.messages import ComponentStatus, DetectedObjects, Header, Odometry
+from mmr.messages import Header, Odometry
 from mmr.transport import Transport, TransportConfig
 from tests.test_lidar_worker import person_scan
 
@@ -61,22 +60,12 @@ def test_component_detects_persons_from_both_inputs_and_counts_bad_ones(
     text = text.replace('ros2_key = ""', 'ros2_key = "rl_bridge/scan"')
     config = tmp_path / "lidar_legs.toml"
     config.write_text(text)
-    lock = threading.Lock()
-    objects: list[DetectedObjects] = []
-    status: list[ComponentStatus] = []
-
-    def on_objects(sample) -> None:
-        with lock:
-            objects.append(messages.decode(sample.payload.to_bytes(), DetectedObjects))
-
-    def on_status(sample) -> None:
-        status.append(messages.decode(sample.payload.to_bytes(), ComponentStatus))
-
     with Transport(TransportConfig(port=lidar_port), role="spoke") as tr:
-        tr.subscriber("rl/objects/lidar", on_objects)
-        tr.subscriber("rl/status/lidar", on_status)
+        watch = Watcher(tr, "rl/objects/lidar", "rl/status/lidar")
+        objects = watch.received
         proc = spawn("components.lidar_legs_cpp", config)
-        wait_for(lambda: status and status[-1].state == "running", 30, "the component to run")
+        wait_for(lambda: watch.status is not None and watch.status.state == "running", 30,
+                 "the component to run")
         odom_pub, scan_pub, cdr_pub = (
             tr.publisher("rl/odom"),
             tr.publisher("rl/sensors/laser/front"),
@@ -117,14 +106,12 @@ def test_component_detects_persons_from_both_inputs_and_counts_bad_ones(
         wait_for(lambda: len(objects) >= 2, 10, "persons from both inputs")
         wait_for(
             lambda: (
-                status
-                and status[-1].counters.get("received_ros2", 0) >= 2
-                and status[-1].counters["rejected"] >= 4
+                watch.status.counters.get("received_ros2", 0) >= 2 and watch.status.counters["rejected"] >= 4
             ),
             5,
             "the counters",
         )
-        with lock:
+        with watch.lock:
             xs = sorted(o.objects[0].pose[0] for o in objects)
         assert len(xs) == 2
         # persons 1.5 m and 2.5 m ahead of a robot at x = 2 (the legs are seen at their near side)
@@ -132,7 +119,7 @@ def test_component_detects_persons_from_both_inputs_and_counts_bad_ones(
         assert xs[1] == pytest.approx(2.0 + 2.5 - 0.045, abs=0.04)
         assert all(o.objects[0].pose[1] == pytest.approx(1.0, abs=0.03) for o in objects)
         assert all(o.header.frame_id == "world" and o.objects[0].type == "person" for o in objects)
-        s = status[-1]
+        s = watch.status
         assert s.rejected == {"malformed": 1, "wrong_frame": 1, "no_odometry": 1, "malformed_ros2": 1}, (
             s.rejected
         )

@@ -5,17 +5,16 @@ from __future__ import annotations
 
 import math
 import signal
-import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from support import PortPool, wait_for
+from support import PortPool, Watcher, wait_for
 
 from components.rfid_locator.model import default_model, robot_from_world, simulate_reads
 from mmr import messages
-from mmr.messages import ComponentStatus, DetectedObjects, Header, Odometry, RfidRead, RfidReads
+from mmr.messages import Header, Odometry, RfidRead, RfidReads
 from mmr.transport import Transport, TransportConfig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,22 +35,12 @@ def test_component_locates_identifies_and_counts_bad_reads(tmp_path: Path, rfid_
                         f'robot = "r6"\nheartbeat_period = 0.2\n\n[transport]\nport = {rfid_port}')
     config = tmp_path / "rfid_locator.toml"
     config.write_text(text)
-    lock = threading.Lock()
-    objects: list[DetectedObjects] = []
-    status: list[ComponentStatus] = []
-
-    def on_objects(sample) -> None:
-        with lock:
-            objects.append(messages.decode(sample.payload.to_bytes(), DetectedObjects))
-
-    def on_status(sample) -> None:
-        status.append(messages.decode(sample.payload.to_bytes(), ComponentStatus))
-
     with Transport(TransportConfig(port=rfid_port)) as tr:
-        tr.subscriber("r6/objects/rfid", on_objects)
-        tr.subscriber("r6/status/rfid_locator", on_status)
+        watch = Watcher(tr, "r6/objects/rfid", "r6/status/rfid_locator")
+        objects, lock = watch.received, watch.lock
         proc = spawn("components.rfid_locator", config)
-        wait_for(lambda: status and status[-1].state == "running", 30, "the locator to run")
+        wait_for(lambda: watch.status is not None and watch.status.state == "running", 30,
+                 "the locator to run")
         odom_pub, reads_pub = tr.publisher("r6/odom"), tr.publisher("r6/sensors/rfid/reader")
         wait_for(lambda: odom_pub.matching_status.matching and reads_pub.matching_status.matching, 5, "match")
 
@@ -85,10 +74,10 @@ def test_component_locates_identifies_and_counts_bad_reads(tmp_path: Path, rfid_
         try:
             wait_for(lambda: len(objects) >= 6, 10, "located persons")
         except AssertionError:
-            raise AssertionError(f"{len(objects)} objects; status {status[-1]}") from None
-        wait_for(lambda: status[-1].counters.get("objects", 0) == len(objects), 5, "the heartbeat's count")
-        wait_for(lambda: status[-1].rejected.get("time_backwards", 0) >= 1, 5, "the rejections counted")
-        st = status[-1]
+            raise AssertionError(f"{len(objects)} objects; status {watch.status}") from None
+        wait_for(lambda: watch.status.counters.get("objects", 0) == len(objects), 5, "the heartbeat's count")
+        wait_for(lambda: watch.status.rejected.get("time_backwards", 0) >= 1, 5, "the rejections counted")
+        st = watch.status
         for reason in ("malformed", "rssi_not_finite", "unknown_antenna", "unknown_epc", "time_backwards"):
             assert st.rejected.get(reason) == 1, (reason, st.rejected)
         assert st.counters["dropped"] == 0 and st.counters["located"] >= 6

@@ -5,13 +5,12 @@ from __future__ import annotations
 import math
 import os
 import signal
-import threading
 import time
 from pathlib import Path
 
 import msgspec
 import pytest
-from support import wait_for
+from support import Watcher, wait_for
 
 from mmr import messages
 from mmr.messages import ComponentStatus, DetectedObjects, Header, ObjectMsg
@@ -36,24 +35,6 @@ def relay_config(tmp_path: Path, port: int, robot: str = "r1") -> Path:
     path.write_text(f'[component]\nname = "relay"\nrobot = "{robot}"\nheartbeat_period = 0.2\n'
                     f"[transport]\nport = {port}\n[relay]\n")
     return path
-
-
-class Watcher:
-    """Collects decoded messages of one key and the latest status heartbeats in this (test) process."""
-
-    def __init__(self, transport: Transport, key: str, status_key: str) -> None:
-        self.lock = threading.Lock()
-        self.received: list[DetectedObjects] = []
-        self.status: ComponentStatus | None = None
-        transport.subscriber(key, self._on_data)
-        transport.subscriber(status_key, self._on_status)
-
-    def _on_data(self, sample) -> None:
-        with self.lock:
-            self.received.append(messages.decode(sample.payload.to_bytes(), DetectedObjects))
-
-    def _on_status(self, sample) -> None:
-        self.status = messages.decode(sample.payload.to_bytes(), ComponentStatus)
 
 
 def test_relay_counts_rejects_by_reason_and_stops_cleanly(tmp_path: Path, runtime_port: int, spawn) -> None:
