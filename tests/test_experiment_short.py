@@ -123,8 +123,14 @@ def test_a_recording_is_scored_again_with_other_fusion_settings(run: ExperimentR
     path = tmp_path / "run.mcap"
     write_mcap(path, run.records)
     same, other = tmp_path / "same.json", tmp_path / "other.json"
+    md = tmp_path / "tables.md"
     assert main(["experiment", "paper", "--scenario", "away", "--from-recording", str(path),
-                 "--json", str(same)]) == 0
+                 "--json", str(same), "--markdown", str(md)]) == 0
+    text = md.read_text()
+    fused_err = json.loads(same.read_text())["tables"]["person"]["Fused"]["err_mean"]
+    assert "**away, person**" in text and "**away, chair**" in text
+    row = next(line for line in text.splitlines() if line.startswith("| mean err (m) |"))
+    assert row.rstrip(" |").endswith(f"{fused_err:.2f} / 0.08")  # the fused cell beside the paper's 0.08
     # the recorded objects through the core with the deployment's own settings: the live run's table
     live = _person(run)["Fused"]
     again = json.loads(same.read_text())["tables"]["person"]["Fused"]

@@ -29,6 +29,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "names); default all: ablations")
     p.add_argument("--json", type=Path, default=None, help="write the results as JSON to this file")
     p.add_argument("--plots", type=Path, default=None, help="write the PNG plots into this folder")
+    p.add_argument("--markdown", type=Path, default=None,
+                   help="write the tables as Markdown, each cell 'this run / paper', to this file")
     p.add_argument("--record", type=Path, default=None, help="write every stream to this MCAP file")
     p.add_argument("--speed", type=float, default=1.0, help="simulation seconds per wall second (default 1)")
     p.add_argument("--port", type=int, default=None, help="Zenoh hub port (default: etc/paper.toml's)")
@@ -72,6 +74,12 @@ def run(args: argparse.Namespace) -> int:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result.evaluation.to_json(), indent=2))
         err.print(f"results: {args.json}")
+    if args.markdown is not None:
+        from mmr.experiment.report import markdown_report
+
+        args.markdown.parent.mkdir(parents=True, exist_ok=True)
+        args.markdown.write_text(markdown_report(result.evaluation, args.scenario, result.duration))
+        err.print(f"tables: {args.markdown}")
     if args.plots is not None:
         from mmr.experiment.plots import write_plots
 

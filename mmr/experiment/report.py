@@ -17,20 +17,22 @@ def _num(v: object, fmt: str = "{:.2f}") -> str:
     return fmt.format(v) if isinstance(v, (int, float)) else "-"
 
 
+_LINES = [  # the paper's rows: what each shows of a table cell
+    ("id (C_id)", lambda v: _count(v["id_count"], v["id_conf_mean"])),
+    ("type (C_type)", lambda v: _count(v["type_count"], v["type_conf_mean"])),
+    ("mean err (m)", lambda v: _num(v["err_mean"])),
+    ("std err (m)", lambda v: _num(v["err_std"])),
+    ("fps", lambda v: _num(v["fps"])),
+]
+
+
 def table(ev: Evaluation, row: str, title: str, paper: dict | None = None) -> Table:
     cols = ev.tables[row]
     t = Table(title=title, title_justify="left")
     t.add_column(row)
     for c in cols:
         t.add_column(c, justify="right")
-    lines = [
-        ("id (C_id)", lambda v: _count(v["id_count"], v["id_conf_mean"])),
-        ("type (C_type)", lambda v: _count(v["type_count"], v["type_conf_mean"])),
-        ("mean err (m)", lambda v: _num(v["err_mean"])),
-        ("std err (m)", lambda v: _num(v["err_std"])),
-        ("fps", lambda v: _num(v["fps"])),
-    ]
-    for name, fn in lines:
+    for name, fn in _LINES:
         t.add_row(name, *[fn(cols[c]) for c in cols])
         if paper is not None:
             t.add_row("[dim]  paper[/dim]",
@@ -61,3 +63,22 @@ def print_report(ev: Evaluation, scenario: str, duration: float, console: Consol
         console.print(f"left out (--sensors): {', '.join(x['left_out'])}")
     for d in deaths or []:
         console.print(f"[yellow]during the run: {d}[/yellow]")
+
+
+def markdown_report(ev: Evaluation, scenario: str, duration: float) -> str:
+    """The tables as Markdown, each cell "this run / paper", with the metrics below them (for notes)."""
+    paper = PAPER.get(scenario, {})
+    out: list[str] = []
+    for row, cols in ev.tables.items():
+        theirs = paper.get(row, {})
+        out += [f"**{scenario}, {row}** ({duration:.0f} s; this run / paper)", "",
+                "| | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
+        for name, fn in _LINES:
+            cells = [fn(cols[c]) + (f" / {fn(theirs[c])}" if c in theirs else "") for c in cols]
+            out.append(f"| {name} | " + " | ".join(cells) + " |")
+        out.append("")
+    mot, x = ev.mot, ev.extra
+    out.append(f"MOTA {mot['MOTA']:.3f}, MOTP {mot['MOTP']:.3f} m, IDF1 {mot['IDF1']:.3f}, ID switches "
+               f"{mot['num_switches']}; id kept {ev.id_kept}; at most one person object "
+               f"{_num(x.get('at_most_one_person'), '{:.1%}')} of the time; inputs {ev.inputs}")
+    return "\n".join(out) + "\n"
