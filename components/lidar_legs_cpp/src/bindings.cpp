@@ -44,7 +44,7 @@ py::tuple segments_to_numpy(const std::vector<Segment>& segments) {
   for (const Segment& s : segments) {
     const auto n = static_cast<py::ssize_t>(s.points.size());
     py::array_t<double> pts({n, py::ssize_t{2}});
-    py::array_t<std::int64_t> idx(n);
+    py::array_t<std::int64_t> idx(std::vector<py::ssize_t>{n});  // shape as a container: pybind11 2.10 read idx(n) as a 0-stride array
     auto p = pts.mutable_unchecked<2>();
     auto b = idx.mutable_unchecked<1>();
     for (py::ssize_t i = 0; i < n; ++i) {
