@@ -126,9 +126,28 @@ class _Counter:
             self.event.set()
 
 
-def bench_updates(updates: int = 100_000, nodes: int = 1000) -> tuple[float, float]:
+def _raw_echo_seconds(s: Any, payloads: list[bytes], port: int) -> float:
+    """The baseline: seconds for `payloads`, already encoded, to go through a raw Zenoh echo peer and back."""
     import zenoh
 
+    echo = _spawn("echo", str(port))
+    back = _Counter()
+    back.target = len(payloads)
+    s.declare_subscriber("bench/out", back)
+    pub = s.declare_publisher("bench/in", congestion_control=zenoh.CongestionControl.BLOCK)
+    time.sleep(1.0)
+    t0 = time.perf_counter()
+    for p in payloads:
+        pub.put(p)
+    back.event.wait(60)
+    seconds = time.perf_counter() - t0
+    echo.stdin.write("\n")  # type: ignore[union-attr]
+    echo.stdin.flush()  # type: ignore[union-attr]
+    echo.wait(10)
+    return seconds
+
+
+def bench_updates(updates: int = 100_000, nodes: int = 1000) -> tuple[float, float]:
     from mmr.dsr.ops import DeltaBatch, NodeAttrOp, encode
     from mmr.dsr.participant import DsrSection, Participant
     s = _session([f"tcp/127.0.0.1:{PORT}"], [])
@@ -157,20 +176,7 @@ def bench_updates(updates: int = 100_000, nodes: int = 1000) -> tuple[float, flo
     payloads = [encode(DeltaBatch(graph="bench", sender=1, ops=[
         NodeAttrOp(ids[(i + j) % nodes], "x", t + i + j, 1, 2, float(i + j), True)
         for j in range(min(batch, updates - i))])) for i in range(0, updates, batch)]
-    echo = _spawn("echo", str(PORT))
-    back = _Counter()
-    back.target = len(payloads)
-    s.declare_subscriber("bench/out", back)
-    pub = s.declare_publisher("bench/in", congestion_control=zenoh.CongestionControl.BLOCK)
-    time.sleep(1.0)
-    t0 = time.perf_counter()
-    for p in payloads:
-        pub.put(p)
-    back.event.wait(60)
-    raw_s = time.perf_counter() - t0
-    echo.stdin.write("\n")  # type: ignore[union-attr]
-    echo.stdin.flush()  # type: ignore[union-attr]
-    echo.wait(10)
+    raw_s = _raw_echo_seconds(s, payloads, PORT)
     me.close()
     s.close()
     return updates / dsr_s, updates / raw_s
@@ -276,20 +282,7 @@ join_timeout = 0.2
     agent.terminate()
     agent.wait(15)
     # baseline: the same burst payloads through the raw echo peer
-    echo = _spawn("echo", str(PORT + 2))
-    back = _Counter()
-    back.target = len(burst)
-    s.declare_subscriber("bench/out", back)
-    raw_pub = s.declare_publisher("bench/in", congestion_control=zenoh.CongestionControl.BLOCK)
-    time.sleep(1.0)
-    t2 = time.perf_counter()
-    for p in burst:
-        raw_pub.put(p)
-    back.event.wait(60)
-    raw_s = time.perf_counter() - t2
-    echo.stdin.write("\n")  # type: ignore[union-attr]
-    echo.stdin.flush()  # type: ignore[union-attr]
-    echo.wait(10)
+    raw_s = _raw_echo_seconds(s, burst, PORT + 2)
     s.close()
     if not ok:
         raise RuntimeError("the bridge did not acknowledge the burst")
