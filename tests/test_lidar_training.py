@@ -10,7 +10,14 @@ import pytest
 
 from components.lidar_legs_cpp import LegClassifier, feature_names
 from components.lidar_legs_cpp.dataset import SegmentSet
-from components.lidar_legs_cpp.training import DEFAULT_DATA, Split, TrainParams, run, train
+from components.lidar_legs_cpp.training import (
+    DEFAULT_DATA,
+    Split,
+    TrainParams,
+    precision_recall_curve,
+    run,
+    train,
+)
 
 
 def small_params() -> TrainParams:
@@ -58,6 +65,23 @@ def test_training_is_reproducible_and_reports_held_out_figures(tmp_path: Path) -
     report = json.loads((tmp_path / "a" / "m_report.json").read_text())
     assert report["params"]["weak_count"] == 15
     assert "precision" in (tmp_path / "a" / "m_report.md").read_text()
+    assert (tmp_path / "a" / "m_pr.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_precision_recall_curve_counts_every_threshold() -> None:
+    class Margins:  # stands in for a trained classifier: known margins per row's first feature
+        def margins(self, features: np.ndarray) -> np.ndarray:
+            return features[:, 0].astype(np.float64)
+
+    width = len(feature_names())
+    pos = SegmentSet(np.array([[3.0] + [0.0] * (width - 1), [1.0] + [0.0] * (width - 1)], np.float32),
+                     np.ones(2, np.int32))
+    neg = SegmentSet(np.array([[2.0] + [0.0] * (width - 1), [0.0] * width], np.float32),
+                     np.zeros(2, np.int32))
+    precision, recall = precision_recall_curve(Margins(), Split(pos, neg))  # type: ignore[arg-type]
+    # thresholds from the strictest: leg 3, not 2, leg 1, not 0
+    assert precision.tolist() == pytest.approx([1.0, 0.5, 2 / 3, 0.5])
+    assert recall.tolist() == [0.5, 0.5, 1.0, 1.0]
 
 
 def test_missing_data_is_a_clear_error(tmp_path: Path) -> None:

@@ -334,7 +334,51 @@ def run(data: Path, out: Path, p: TrainParams, ablations: bool = True) -> dict:
     report_path = out.with_name(out.name.split(".")[0] + "_report")
     report_path.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
     report_path.with_suffix(".md").write_text(markdown(report))
+    precision_recall_plot(reloaded, held_split, points, out.with_name(out.name.split(".")[0] + "_pr.png"))
     return report
+
+
+def precision_recall_curve(clf: _lidar_legs.LegClassifier, split: Split) -> tuple[np.ndarray, np.ndarray]:
+    """(precision, recall) of every threshold on the held-out margins, from the strictest down."""
+    mp = clf.margins(split.positives.features)
+    mn = clf.margins(split.negatives.features)
+    margins = np.concatenate([mp, mn])
+    is_leg = np.concatenate([np.ones(len(mp), bool), np.zeros(len(mn), bool)])
+    order = np.argsort(-margins, kind="stable")
+    tp = np.cumsum(is_leg[order])
+    fp = np.cumsum(~is_leg[order])
+    return tp / (tp + fp), tp / max(len(mp), 1)
+
+
+def precision_recall_plot(clf: _lidar_legs.LegClassifier, split: Split, points: list[dict], path: Path,
+                          target: tuple[float, float] = (0.85, 0.90)) -> Path:
+    """The held-out precision-recall curve with the report's operating points and the issue's target
+    region (recall >= 0.85 with precision >= 0.90), as a PNG beside the report."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    precision, recall = precision_recall_curve(clf, split)
+    fig, ax = plt.subplots(figsize=(6.0, 4.5))
+    ax.plot(recall, precision, color="tab:blue", lw=1.5, label="held out, every threshold")
+    ax.fill_between([target[0], 1.0], target[1], 1.0, color="tab:green", alpha=0.15,
+                    label=f"target: recall >= {target[0]}, precision >= {target[1]}")
+    for pt in points:
+        ax.plot(pt["recall"], pt["precision"], "o", color="tab:red")
+        ax.annotate(f"{pt['target_false_per_scan']:g} false/scan", (pt["recall"], pt["precision"]),
+                    textcoords="offset points", xytext=(-8, -14), ha="right", fontsize=8)
+    ax.set_xlabel("recall (leg segments found)")
+    ax.set_ylabel("precision")
+    ax.set_xlim(0.4, 1.0)
+    ax.set_ylim(0.3, 1.0)
+    ax.grid(alpha=0.3)
+    ax.set_title("Leg classifier, per segment, on bags it never saw", fontsize=10)
+    ax.legend(loc="lower left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def markdown(r: dict) -> str:
