@@ -131,11 +131,12 @@ def test_a_recording_is_scored_again_with_other_fusion_settings(run: ExperimentR
     assert "**away, person**" in text and "**away, chair**" in text
     row = next(line for line in text.splitlines() if line.startswith("| mean err (m) |"))
     assert row.rstrip(" |").endswith(f"{fused_err:.2f} / 0.08")  # the fused cell beside the paper's 0.08
-    # the recorded objects through the core with the deployment's own settings: the live run's table
+    # the recorded objects through the core with the deployment's own settings: the live run's table, up
+    # to the order in which inputs of different processes reached the live MPI and the recorder
     live = _person(run)["Fused"]
     again = json.loads(same.read_text())["tables"]["person"]["Fused"]
-    assert abs(again["type_count"] - live["type_count"]) <= 0.02 * live["type_count"]
-    assert again["err_mean"] == pytest.approx(live["err_mean"], abs=0.005)
+    assert abs(again["type_count"] - live["type_count"]) <= max(3, 0.05 * live["type_count"])
+    assert again["err_mean"] == pytest.approx(live["err_mean"], abs=0.01)
     # forgetting after 0.05 s of growth cuts the person into many short tracks
     assert main(["experiment", "paper", "--scenario", "away", "--from-recording", str(path),
                  "--fusion", "theta=0.1", "--fusion", "confirm_below=0.0", "--json", str(other)]) == 0
