@@ -142,6 +142,13 @@ def test_a_recording_is_scored_again_with_other_fusion_settings(run: ExperimentR
                  "--fusion", "theta=0.1", "--fusion", "confirm_below=0.0", "--json", str(other)]) == 0
     mot = json.loads(other.read_text())["mot"]
     assert mot["num_switches"] > json.loads(same.read_text())["mot"]["num_switches"]
+    # an ablation of the recording: the object detector's inputs never reach the MPI
+    ablation = tmp_path / "ablation.json"
+    assert main(["experiment", "paper", "--scenario", "away", "--from-recording", str(path),
+                 "--sensors", "lidar,rfid,faces", "--json", str(ablation)]) == 0
+    person = json.loads(ablation.read_text())["tables"]["person"]
+    assert person["objDetect"]["type_count"] == 0 and person["LIDAR"]["type_count"] > 0
+    assert person["Fused"]["type_count"] < again["type_count"]
     capsys.readouterr()
     assert main(["experiment", "paper", "--from-recording", str(path), "--fusion", "thetta=1"]) == 2
     assert "thetta" in capsys.readouterr().err

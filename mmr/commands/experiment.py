@@ -26,7 +26,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="seconds of simulation (default: the scenario's)")
     p.add_argument("--sensors", default=None,
                    help="comma-separated sensors to run (lidar, vision, faces, rfid or the paper's column "
-                        "names); default all: ablations")
+                        "names); default all: ablations (with --from-recording: the others' recorded objects "
+                        "are left out)")
     p.add_argument("--json", type=Path, default=None, help="write the results as JSON to this file")
     p.add_argument("--plots", type=Path, default=None, help="write the PNG plots into this folder")
     p.add_argument("--markdown", type=Path, default=None,
@@ -113,7 +114,7 @@ def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
     from mmr.config import ConfigError
     from mmr.experiment.offline import fusion_overrides, load_mpi_config, refuse
     from mmr.experiment.recording import read_mcap, recorded_duration
-    from mmr.experiment.runner import ROOT, ExperimentResult, evaluate_records
+    from mmr.experiment.runner import COLUMNS, ROOT, ExperimentResult, evaluate_records, generator_wanted
     from mpi import InvalidSettings
 
     mpi_config = args.mpi_config or ROOT / "etc" / "mpi.toml"
@@ -127,8 +128,21 @@ def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
     if duration is None:
         err.print(f"mmr experiment: {args.from_recording} has no ground truth to score against")
         return None
+    left_out: set[str] = set()
+    if args.sensors:  # an ablation of the recorded run: the left-out generators' objects never reach the MPI
+        sensors = args.sensors.split(",")
+        kept = []
+        for r in records:
+            generator = r.key.rsplit("/", 1)[-1]
+            if "/objects/" in r.key and not generator_wanted(generator, sensors):
+                left_out.add(COLUMNS.get(generator.lower(), generator))
+                continue
+            kept.append(r)
+        records = kept
     records = refuse(records, cfg)
     ev = evaluate_records(records, args.scenario, duration, gate=args.gate)
+    ev.extra["left_out"] = sorted(left_out)
+    ev.extra["missing_columns"] = [c for c in ev.extra.get("missing_columns", []) if c not in left_out]
     replaced = ", ".join(args.fusion) or "none"
     err.print(f"re-fused {args.from_recording} with {mpi_config} (replaced: {replaced})")
     return ExperimentResult(evaluation=ev, records=records, launched=[], missing=[], deaths=[], events=[],

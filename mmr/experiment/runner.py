@@ -109,6 +109,16 @@ def _wanted(name: str, sensors: list[str] | None) -> bool:
     return name.lower() in want or SENSOR_ENTRIES[name].lower() in want
 
 
+def generator_wanted(generator: str, sensors: list[str] | None) -> bool:
+    """Whether the objects of `generator` (the last part of `<robot>/objects/<generator>`) belong to
+    an ablation of `sensors` (entry names or the paper's column names; None: all)."""
+    if sensors is None:
+        return True
+    want = {s.strip().lower() for s in sensors}
+    column = COLUMNS.get(generator.lower())
+    return generator.lower() in want or (column is not None and column.lower() in want)
+
+
 def run_experiment(opts: ExperimentOptions, *, progress: Callable[[float, float], None] | None = None,
                    on_event: Callable[[str], None] | None = None,
                    before_stop: Callable[[int], None] | None = None) -> ExperimentResult:
