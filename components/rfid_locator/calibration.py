@@ -32,6 +32,7 @@ import msgspec
 import numpy as np
 from scipy.optimize import least_squares
 
+from components.rfid_locator.csvfile import csv_rows
 from components.rfid_locator.model import (
     PathLossConfig,
     ReaderModel,
@@ -95,15 +96,7 @@ def read_csv(path: str | Path, antenna_ids: Sequence[int]) -> CalibrationData:
             antenna, or no rows; the message names the file, the line and the column.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise CalibrationError(f"{path}: cannot read: {err.strerror or err}") from err
-    rows = csv.DictReader(text.splitlines())
-    missing = [c for c in COLUMNS if c not in (rows.fieldnames or [])]
-    if missing:
-        raise CalibrationError(f"{path}: missing column(s) {missing} (header: {rows.fieldnames}; "
-                               f"expected {', '.join(COLUMNS)}[, epc][, t])")
+    rows = csv_rows(path, COLUMNS, CalibrationError, f"{', '.join(COLUMNS)}[, epc][, t]")
     xy, ant, rssi = [], [], []
     known = set(antenna_ids)
     for line, row in enumerate(rows, start=2):

@@ -21,7 +21,6 @@ poses, its read-cycle rate) is in the locator's config.
 
 from __future__ import annotations
 
-import csv
 import math
 import threading
 import time
@@ -29,6 +28,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Protocol
 
+from components.rfid_locator.csvfile import csv_rows
 from mmr.messages import Header, RfidRead, RfidReads
 
 READ_COLUMNS = ("t", "epc", "antenna", "rssi_dbm")
@@ -53,15 +53,7 @@ class CsvReadSource:
 
     def __init__(self, path: str | Path, frame_id: str = "base_link") -> None:
         self.path, self.frame_id = Path(path), frame_id
-        try:
-            text = self.path.read_text(encoding="utf-8")
-        except OSError as err:
-            raise SourceError(f"{self.path}: cannot read: {err.strerror or err}") from err
-        rows = csv.DictReader(text.splitlines())
-        missing = [c for c in READ_COLUMNS if c not in (rows.fieldnames or [])]
-        if missing:
-            raise SourceError(f"{self.path}: missing column(s) {missing} "
-                              f"(expected {', '.join(READ_COLUMNS)})")
+        rows = csv_rows(self.path, READ_COLUMNS, SourceError, ", ".join(READ_COLUMNS))
         self._reads: list[RfidRead] = []
         for line, row in enumerate(rows, start=2):
             try:
