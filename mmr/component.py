@@ -128,9 +128,6 @@ class _Raw:
     """The message type of a `subscribe_raw` subscription: payloads are passed on undecoded."""
 
 
-_RAW = _Raw
-
-
 class _Subscription(Generic[M]):
     __slots__ = ("handler", "key", "overflow", "queue_size", "queued", "type", "zsub")
 
@@ -223,7 +220,7 @@ class Component(Generic[C]):
         format): `handler(payload, key)` gets the bytes on the worker thread, with the same queue,
         overflow, counters and rejection handling as `subscribe`; decoding is the handler's job (raise
         `Rejected` for a payload it cannot read)."""
-        self.subscribe(key, _RAW, handler, overflow=overflow, queue_size=queue_size)  # type: ignore[arg-type]
+        self.subscribe(key, _Raw, handler, overflow=overflow, queue_size=queue_size)  # type: ignore[arg-type]
 
     def publisher(self, key: str, *, block: bool = True) -> Publisher:
         """A publisher on `key`; `block=True` (BLOCK congestion control) for object streams."""
@@ -314,7 +311,7 @@ class Component(Generic[C]):
 
     def _dispatch(self, sub: _Subscription[Any], key: str, payload: bytes) -> None:
         self._counts["received"] += 1
-        if sub.type is _RAW:
+        if sub.type is _Raw:
             message: Any = payload
         else:
             try:

@@ -112,9 +112,9 @@ def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
     from mcap.exceptions import McapError
 
     from mmr.config import ConfigError
-    from mmr.experiment.offline import fusion_overrides, load_mpi_config, refuse
+    from mmr.experiment.offline import fusion_overrides, leave_out, load_mpi_config, refuse
     from mmr.experiment.recording import read_mcap, recorded_duration
-    from mmr.experiment.runner import COLUMNS, ROOT, ExperimentResult, evaluate_records, generator_wanted
+    from mmr.experiment.runner import ROOT, ExperimentResult, evaluate_records
     from mpi import InvalidSettings
 
     mpi_config = args.mpi_config or ROOT / "etc" / "mpi.toml"
@@ -128,20 +128,12 @@ def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
     if duration is None:
         err.print(f"mmr experiment: {args.from_recording} has no ground truth to score against")
         return None
-    left_out: set[str] = set()
+    left_out: list[str] = []
     if args.sensors:  # an ablation of the recorded run: the left-out generators' objects never reach the MPI
-        sensors = args.sensors.split(",")
-        kept = []
-        for r in records:
-            generator = r.key.rsplit("/", 1)[-1]
-            if "/objects/" in r.key and not generator_wanted(generator, sensors):
-                left_out.add(COLUMNS.get(generator.lower(), generator))
-                continue
-            kept.append(r)
-        records = kept
+        records, left_out = leave_out(records, args.sensors.split(","))
     records = refuse(records, cfg)
     ev = evaluate_records(records, args.scenario, duration, gate=args.gate)
-    ev.extra["left_out"] = sorted(left_out)
+    ev.extra["left_out"] = left_out
     ev.extra["missing_columns"] = [c for c in ev.extra.get("missing_columns", []) if c not in left_out]
     replaced = ", ".join(args.fusion) or "none"
     err.print(f"re-fused {args.from_recording} with {mpi_config} (replaced: {replaced})")

@@ -68,6 +68,22 @@ def load_mpi_config(mpi_config: str | Path, overrides: Mapping[str, Any] | None 
     return cfg
 
 
+def leave_out(records: Iterable[Record], sensors: list[str]) -> tuple[list[Record], list[str]]:
+    """An ablation of a recorded run: the records without the objects of the generators that `sensors`
+    (entry names or the paper's column names) leave out, and those generators' columns."""
+    from mmr.experiment.runner import COLUMNS, generator_wanted
+
+    kept: list[Record] = []
+    left: set[str] = set()
+    for r in records:
+        generator = r.key.rsplit("/", 1)[-1]
+        if "/objects/" in r.key and not generator_wanted(generator, sensors):
+            left.add(COLUMNS.get(generator.lower(), generator))
+        else:
+            kept.append(r)
+    return kept, sorted(left)
+
+
 def refuse(records: Iterable[Record], cfg: MpiConfig) -> list[Record]:
     """The records with the MPI's output (its events and fused sets) replaced by the fusion core's, fed
     the recorded objects in recorded order and ticked on the recorded odometry, with `cfg`'s settings.

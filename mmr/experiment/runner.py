@@ -102,21 +102,20 @@ def available_entries(path: Path) -> tuple[Deployment, dict[str, tuple[Path, Com
     return dep, where, missing
 
 
-def _wanted(name: str, sensors: list[str] | None) -> bool:
-    if name not in SENSOR_ENTRIES or sensors is None:
-        return True
-    want = {s.strip().lower() for s in sensors}
-    return name.lower() in want or SENSOR_ENTRIES[name].lower() in want
-
-
 def generator_wanted(generator: str, sensors: list[str] | None) -> bool:
-    """Whether the objects of `generator` (the last part of `<robot>/objects/<generator>`) belong to
-    an ablation of `sensors` (entry names or the paper's column names; None: all)."""
+    """Whether the objects of `generator` (the last part of `<robot>/objects/<generator>`, or a sensor's
+    deployment entry name) belong to an ablation of `sensors` (entry names or the paper's column
+    names; None: all)."""
     if sensors is None:
         return True
     want = {s.strip().lower() for s in sensors}
     column = COLUMNS.get(generator.lower())
     return generator.lower() in want or (column is not None and column.lower() in want)
+
+
+def _wanted(name: str, sensors: list[str] | None) -> bool:
+    """Deployment entries that are not sensors always run."""
+    return name not in SENSOR_ENTRIES or generator_wanted(name, sensors)
 
 
 def run_experiment(opts: ExperimentOptions, *, progress: Callable[[float, float], None] | None = None,
