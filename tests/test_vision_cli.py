@@ -22,6 +22,9 @@ needs_model = pytest.mark.skipif(
     not MODEL.is_file(), reason=f"detector model {MODEL} missing: run `make setup`"
 )
 needs_tum = pytest.mark.skipif(not TUM.is_dir(), reason=f"TUM frame not found at {TUM}")
+# the TUM frame's files, depth scale and intrinsics, as `mmr vision detect` takes them
+TUM_FRAME = ["--color", str(TUM / "TUM_color.png"), "--depth", str(TUM / "TUM_depth.png"),
+             "--depth-scale", "5000", "--intrinsics", "525,525,319.5,239.5"]
 
 
 def detect(*args: str) -> subprocess.CompletedProcess[str]:
@@ -34,19 +37,7 @@ def detect(*args: str) -> subprocess.CompletedProcess[str]:
 @needs_tum
 def test_detect_json_and_annotated_image(tmp_path: Path) -> None:
     out = tmp_path / "annotated.png"
-    p = detect(
-        "--color",
-        str(TUM / "TUM_color.png"),
-        "--depth",
-        str(TUM / "TUM_depth.png"),
-        "--depth-scale",
-        "5000",
-        "--intrinsics",
-        "525,525,319.5,239.5",
-        "--json",
-        "--annotated",
-        str(out),
-    )
+    p = detect(*TUM_FRAME, "--json", "--annotated", str(out))
     assert p.returncode == 0, p.stderr
     data = json.loads(p.stdout)
     assert data["frame"] == "camera"
@@ -57,43 +48,18 @@ def test_detect_json_and_annotated_image(tmp_path: Path) -> None:
         assert len(o["center"]) == 3 and len(o["extent"]) == 3
     assert out.is_file() and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # the human-readable form names the frame and lists the same objects
-    p = detect(
-        "--color",
-        str(TUM / "TUM_color.png"),
-        "--depth",
-        str(TUM / "TUM_depth.png"),
-        "--depth-scale",
-        "5000",
-        "--intrinsics",
-        "525,525,319.5,239.5",
-    )
+    p = detect(*TUM_FRAME)
     assert p.returncode == 0 and "camera frame" in p.stdout and p.stdout.count("chair ") == 2
 
 
 @needs_tum
 def test_detect_errors_name_what_is_wrong(tmp_path: Path) -> None:
-    base = [
-        "--color",
-        str(TUM / "TUM_color.png"),
-        "--depth",
-        str(TUM / "TUM_depth.png"),
-        "--depth-scale",
-        "5000",
-    ]
+    base = TUM_FRAME[:6]  # without the intrinsics
     p = detect(*base, "--intrinsics", "525,525,319.5")
     assert p.returncode == 1 and "fx,fy,cx,cy" in p.stderr
     p = detect("--color", str(tmp_path / "none.png"), *base[2:], "--intrinsics", "525,525,319.5,239.5")
     assert p.returncode == 1 and "none.png" in p.stderr
-    p = detect(
-        "--color",
-        str(TUM / "TUM_color.png"),
-        "--depth",
-        str(TUM / "TUM_color.png"),
-        "--depth-scale",
-        "5000",
-        "--intrinsics",
-        "525,525,319.5,239.5",
-    )
+    p = detect(*TUM_FRAME[:3], str(TUM / "TUM_color.png"), *TUM_FRAME[4:])  # a colour image as depth
     assert p.returncode == 1 and "16-bit" in p.stderr
     cfg = tmp_path / "vision.toml"
     cfg.write_text(

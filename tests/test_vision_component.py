@@ -169,28 +169,9 @@ def test_colour_and_depth_frames_run_the_detector(tmp_path: Path, port: int, spa
         depth = _vision.read_depth(str(DATA / "tum_rgbd_desk_chairs" / "TUM_depth.png"))
         header = Header(stamp=3.0, frame_id="camera")
         small = np.ascontiguousarray(rgb[:240, :320])
-        pub.put(
-            messages.encode(
-                RGBDFrame(
-                    header=header,
-                    intrinsics=K,
-                    depth=Array.from_numpy(depth),
-                    depth_scale=5000.0,
-                    color=Array.from_numpy(small),
-                )
-            )
-        )  # size mismatch
-        pub.put(
-            messages.encode(
-                RGBDFrame(
-                    header=header,
-                    intrinsics=K,
-                    depth=Array.from_numpy(depth),
-                    depth_scale=5000.0,
-                    color=Array.from_numpy(rgb),
-                )
-            )
-        )
+        for color in (small, rgb):  # the first one's size does not match the depth image
+            pub.put(messages.encode(RGBDFrame(header=header, intrinsics=K, depth=Array.from_numpy(depth),
+                                              depth_scale=5000.0, color=Array.from_numpy(color))))
         wait_for(lambda: seen.objects, 15, "objects")
         types = sorted(o.type for o in seen.objects[0].objects)
         assert types == ["chair", "chair", "table"]
