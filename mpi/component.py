@@ -90,6 +90,13 @@ def fused_to_msg(o: FusedObject) -> FusedObjectMsg:
                           sources=list(o.sources))
 
 
+def event_to_msg(e: Event) -> FusedEvent:
+    """One of the core's events as published; a removal carries no object, only why (and into what)."""
+    if e.kind == "removed":
+        return FusedEvent(kind="removed", uid=e.uid, reason=e.reason, into=e.into or 0)
+    return FusedEvent(kind=e.kind, uid=e.uid, object=fused_to_msg(e.object))  # type: ignore[arg-type]
+
+
 class Mpi(Component[MpiConfig]):
     """The Multimodal Perception Integrator component."""
 
@@ -172,7 +179,7 @@ class Mpi(Component[MpiConfig]):
             for e in events:
                 if e.kind == "removed":
                     self._msgs.pop(e.uid, None)
-                    pending.append(FusedEvent(kind="removed", uid=e.uid, reason=e.reason, into=e.into or 0))
+                    pending.append(event_to_msg(e))
                 else:
                     pending.append((e.kind, e.uid, e.object))  # type: ignore[arg-type]
             return
@@ -181,7 +188,7 @@ class Mpi(Component[MpiConfig]):
             if e.kind == "removed":
                 open_.pop(e.uid, None)
                 self._msgs.pop(e.uid, None)
-                pending.append(FusedEvent(kind="removed", uid=e.uid, reason=e.reason, into=e.into or 0))
+                pending.append(event_to_msg(e))
                 continue
             index = open_.get(e.uid)
             kind = e.kind

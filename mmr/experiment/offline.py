@@ -89,7 +89,7 @@ def refuse(records: Iterable[Record], cfg: MpiConfig) -> list[Record]:
     the recorded objects in recorded order and ticked on the recorded odometry, with `cfg`'s settings.
     A fused set and the events follow each objects message, as the component publishes them."""
     from mpi import Integrator, InvalidObject
-    from mpi.component import fused_to_msg
+    from mpi.component import event_to_msg, fused_to_msg
 
     integrator = Integrator.from_settings(cfg.fusion)
     robot = cfg.component.robot
@@ -101,12 +101,7 @@ def refuse(records: Iterable[Record], cfg: MpiConfig) -> list[Record]:
     inputs = 0
 
     def publish(log_ns: int, events: list) -> None:
-        msgs = []
-        for e in events:
-            if e.kind == "removed":
-                msgs.append(m.FusedEvent(kind="removed", uid=e.uid, reason=e.reason, into=e.into or 0))
-            else:
-                msgs.append(m.FusedEvent(kind=e.kind, uid=e.uid, object=fused_to_msg(e.object)))
+        msgs = [event_to_msg(e) for e in events]
         header = m.Header(stamp=stamp, frame_id=frame, seq=inputs)
         if msgs:
             out.append(Record(log_ns, events_key, m.encode(
