@@ -125,8 +125,13 @@ def test_a_recording_is_scored_again_with_other_fusion_settings(run: ExperimentR
     same, other = tmp_path / "same.json", tmp_path / "other.json"
     md = tmp_path / "tables.md"
     assert main(["experiment", "paper", "--scenario", "away", "--from-recording", str(path),
-                 "--json", str(same), "--markdown", str(md)]) == 0
+                 "--json", str(same), "--markdown", str(md), "--error-structure"]) == 0
     text = md.read_text()
+    # --error-structure: each sensor's error as the table has it, in the JSON and printed
+    structure = json.loads(same.read_text())["error_structure"]
+    lidar = json.loads(same.read_text())["tables"]["person"]["LIDAR"]
+    assert structure["sources"]["LIDAR"]["err_mean"] == pytest.approx(lidar["err_mean"], abs=1e-4)
+    assert "how each source's position error is made" in capsys.readouterr().out
     fused_err = json.loads(same.read_text())["tables"]["person"]["Fused"]["err_mean"]
     assert "**away, person**" in text and "**away, chair**" in text
     row = next(line for line in text.splitlines() if line.startswith("| mean err (m) |"))

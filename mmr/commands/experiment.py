@@ -38,6 +38,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--deployment", type=Path, default=None, help="deployment file (default etc/paper.toml)")
     p.add_argument("--out", type=Path, default=None, help="folder for logs (default out/experiment)")
     p.add_argument("--gate", type=float, default=1.0, help="attribution gate in metres (default 1.0)")
+    p.add_argument("--error-structure", action="store_true",
+                   help="also print how each source's person error is made (bias, what averaging leaves, "
+                        "error correlation of sensor pairs) and add it to the JSON as \"error_structure\"")
     offline = p.add_argument_group(
         "offline", "score a recorded run again, its recorded objects fused by the fusion core with other "
                    "settings, instead of launching the system (seconds, deterministic)")
@@ -71,9 +74,20 @@ def run(args: argparse.Namespace) -> int:
         if result is None:
             return 1
     print_report(result.evaluation, args.scenario, result.duration, console, result.missing, result.deaths)
+    results = result.evaluation.to_json()
+    if args.error_structure:
+        from mmr.experiment.error_structure import error_structure
+        from mmr.experiment.report import error_structure_tables
+
+        if "person" in result.evaluation.tables:
+            results["error_structure"] = error_structure(result.evaluation, "person")
+            for t in error_structure_tables(results["error_structure"]):
+                console.print(t)
+        else:
+            err.print("mmr experiment: --error-structure: the scenario has no evaluated person")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result.evaluation.to_json(), indent=2))
+        args.json.write_text(json.dumps(results, indent=2))
         err.print(f"results: {args.json}")
     if args.markdown is not None:
         from mmr.experiment.report import markdown_report

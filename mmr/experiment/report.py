@@ -82,3 +82,27 @@ def markdown_report(ev: Evaluation, scenario: str, duration: float) -> str:
                f"{mot['num_switches']}; id kept {ev.id_kept}; at most one person object "
                f"{_num(x.get('at_most_one_person'), '{:.1%}')} of the time; inputs {ev.inputs}")
     return "\n".join(out) + "\n"
+
+
+def error_structure_tables(structure: dict) -> tuple[Table, Table]:
+    """The error structure (error_structure.py) as two tables: each source's error, and each pair's
+    best fixed weighting at the first source's output times."""
+    sources = structure["sources"]
+    windows = next(iter(sources.values()))["err_mean_after_averaging"] if sources else {}
+    t = Table(title=f"{structure['row']}: how each source's position error is made (m)", title_justify="left")
+    for name in ("source", "outputs", "mean err", "bias x, y", "std x, y",
+                 *(f"after {w} s average" for w in windows)):
+        t.add_column(name, justify="left" if name == "source" else "right")
+    for c, s in sources.items():
+        t.add_row(c, str(s["outputs"]), _num(s["err_mean"], "{:.4f}"),
+                  "{:+.3f}, {:+.3f}".format(*s["bias"]), "{:.3f}, {:.3f}".format(*s["std"]),
+                  *(_num(v, "{:.4f}") for v in s["err_mean_after_averaging"].values()))
+    p = Table(title="pairs: the best fixed weighting at the first source's output times (with the ground "
+                    "truth; no real fusion knows it)", title_justify="left")
+    for name in ("at the times of", "with", "weight of the first", "mean err", "error correlation x, y"):
+        p.add_column(name, justify="left" if name in ("at the times of", "with") else "right")
+    for pair, b in structure["pairs"].items():
+        a, _, c = pair.partition("+")
+        p.add_row(a, c, f"{b['weight']:.2f}", _num(b["err_mean"], "{:.4f}"),
+                  f"{b['corr_x']:+.2f}, {b['corr_y']:+.2f}")
+    return t, p
