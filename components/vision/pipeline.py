@@ -20,7 +20,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from components.vision import _vision
-from components.vision.settings import BoxSection, DetectorSection, VisionConfig, resolve
+from components.vision.settings import (
+    AnchorSection,
+    BoxSection,
+    CoderSection,
+    DetectorSection,
+    VisionConfig,
+    resolve,
+)
 
 
 class VisionInputError(ValueError):
@@ -85,6 +92,11 @@ def load_labels(path: str) -> list[str]:
     return names
 
 
+# the schemas' keys are the core's field names: a new key reaches the core without a list to update
+_ANCHOR_FIELDS = AnchorSection.__struct_fields__
+_CODER_FIELDS = CoderSection.__struct_fields__
+
+
 def detector_config(section: DetectorSection) -> _vision.DetectorConfig:
     """The core's DetectorConfig from `[detector]`; raises ModelMissingError or ValueError naming it."""
     model = resolve(section.model)
@@ -120,50 +132,17 @@ def detector_config(section: DetectorSection) -> _vision.DetectorConfig:
     )
     a = _vision.AnchorOptions()
     a.input_width, a.input_height = section.input_width, section.input_height
-    for name in (
-        "min_scale",
-        "max_scale",
-        "strides",
-        "aspect_ratios",
-        "interpolated_scale_aspect_ratio",
-        "reduce_boxes_in_lowest_layer",
-        "anchor_offset_x",
-        "anchor_offset_y",
-        "fixed_anchor_size",
-    ):
+    for name in _ANCHOR_FIELDS:
         setattr(a, name, getattr(section.anchors, name))
     c.anchors = a
     k = _vision.BoxCoder()
-    for name in ("y_scale", "x_scale", "h_scale", "w_scale", "yx_order"):
+    for name in _CODER_FIELDS:
         setattr(k, name, getattr(section.coder, name))
     c.coder = k
     return c
 
 
-_BOX_FIELDS = (
-    "min_depth",
-    "max_depth",
-    "shrink",
-    "max_samples",
-    "floor_min_fraction",
-    "floor_max_tilt",
-    "floor_distance",
-    "floor_max_below",
-    "floor_iterations",
-    "floor_min_depth_span",
-    "floor_max_gap",
-    "floor_search_fraction",
-    "outlier_min_neighbours",
-    "cluster_tolerance",
-    "noise_factor",
-    "clustering",
-    "min_cluster_points",
-    "centre_weight",
-    "merge_distance",
-    "depth_noise_a",
-    "depth_noise_b",
-    "visible_quantile",
-)
+_BOX_FIELDS = tuple(name for name in BoxSection.__struct_fields__ if name != "types")
 # `[box.types.X]` keys whose BoxParams field has another name
 _OVERRIDE_NAMES = {"depth": "prior_depth", "depth_error": "prior_depth_error"}
 
