@@ -232,14 +232,17 @@ class ObjectPipeline:
             p = self._params[type_] = box_params(self.config.box, type_, self.up)
         return p
 
-    def detect(self, rgb: np.ndarray) -> list[_vision.Detection]:
-        """The detector's 2D detections in an (h, w, 3) uint8 RGB image."""
+    def _check_color(self, rgb: np.ndarray) -> None:
         if self.detector is None:
             raise RuntimeError("this pipeline was built without a detector (with_detector=False)")
         if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.size == 0:
             raise VisionInputError(
                 "bad_color", f"colour image {rgb.dtype} {rgb.shape}: need (h, w, 3) uint8 RGB"
             )
+
+    def detect(self, rgb: np.ndarray) -> list[_vision.Detection]:
+        """The detector's 2D detections in an (h, w, 3) uint8 RGB image."""
+        self._check_color(rgb)
         return self.detector.detect(rgb)
 
     def locate(
@@ -253,6 +256,16 @@ class ObjectPipeline:
         unusable or has no object in depth, or whose 3D size is implausible are counted in `dropped`."""
         k = check_intrinsics(intrinsics)
         d = check_depth(depth, depth_scale)
+        return self._locate(detections, d, depth_scale, k)
+
+    def _locate(
+        self,
+        detections: Iterable[tuple[str, float, Sequence[float]]],
+        d: np.ndarray,
+        depth_scale: float,
+        k: Intrinsics,
+    ) -> Located:
+        """`locate` with the depth and intrinsics already checked."""
         out = Located()
         for label, score, box in detections:
             type_ = self.config.types.get(label)
@@ -288,5 +301,10 @@ class ObjectPipeline:
                 f"colour {rgb.shape[:2]} and depth {depth.shape[:2]} differ in "
                 "size (depth must be registered to colour)",
             )
-        dets = self.detect(rgb)
-        return self.locate(((d.label, d.score, d.box) for d in dets), depth, depth_scale, intrinsics)
+        # every input is checked before the forward pass, in the order the reasons always had: a frame that
+        # will be rejected costs no detection
+        self._check_color(rgb)
+        k = check_intrinsics(intrinsics)
+        d = check_depth(depth, depth_scale)
+        dets = self.detector.detect(rgb)
+        return self._locate(((x.label, x.score, x.box) for x in dets), d, depth_scale, k)
