@@ -76,34 +76,27 @@ def _parse_intrinsics(text: str) -> tuple[float, float, float, float]:
     return values  # type: ignore[return-value]
 
 
-def _load_vision_config(path: Path | None) -> Any:
-    from components.vision.settings import VisionConfig, resolve
+def _load_config(config_type: type, default: str, name: str, path: Path | None = None) -> Any:
+    """`path` loaded as `config_type`; without one, `default` if it is there, else the built-in defaults
+    under component name `name` (a `path` given that is missing is an error)."""
+    from components.vision.settings import resolve
     from mmr.config import ComponentSection, load
 
-    file = path or resolve(DEFAULT_CONFIG)
+    file = path or resolve(default)
     if path is None and not file.is_file():
-        return VisionConfig(component=ComponentSection(name="vision"))
-    return load(file, VisionConfig)
-
-
-def _load_faces_config() -> Any:
-    from components.vision.settings import FacesConfig, resolve
-    from mmr.config import ComponentSection, load
-
-    file = resolve(DEFAULT_FACES_CONFIG)
-    return (
-        load(file, FacesConfig) if file.is_file() else FacesConfig(component=ComponentSection(name="faces"))
-    )
+        return config_type(component=ComponentSection(name=name))
+    return load(file, config_type)
 
 
 def _detect(args: argparse.Namespace) -> int:
     from components.vision import _vision
     from components.vision.pipeline import ModelMissingError, ObjectPipeline, VisionInputError, camera_up
+    from components.vision.settings import VisionConfig
     from mmr.config import ConfigError
 
     try:
         intrinsics = _parse_intrinsics(args.intrinsics)
-        cfg = _load_vision_config(args.config)
+        cfg = _load_config(VisionConfig, DEFAULT_CONFIG, "vision", args.config)
         up = camera_up(args.pitch, 0.0) if args.pitch is not None else (0.0, 0.0, 1.0)
         pipe = ObjectPipeline(cfg, up=up)
         rgb = _vision.read_image(str(args.color))
@@ -160,9 +153,10 @@ def _detect(args: argparse.Namespace) -> int:
 
 def _enroll(args: argparse.Namespace) -> int:
     from components.vision.facerec import FaceError, enroll
-    from components.vision.settings import resolve
+    from components.vision.settings import FacesConfig, resolve
 
-    gallery_path = args.gallery or resolve(_load_faces_config().recogniser.gallery)
+    faces_cfg = _load_config(FacesConfig, DEFAULT_FACES_CONFIG, "faces")
+    gallery_path = args.gallery or resolve(faces_cfg.recogniser.gallery)
     notes: list[str] = []
     try:
         gallery = enroll(args.photos, log=notes)
@@ -184,9 +178,9 @@ def _faces(args: argparse.Namespace) -> int:
     import dlib
 
     from components.vision.facerec import FaceError, FaceRecogniser
-    from components.vision.settings import resolve
+    from components.vision.settings import FacesConfig, resolve
 
-    rcfg = _load_faces_config().recogniser
+    rcfg = _load_config(FacesConfig, DEFAULT_FACES_CONFIG, "faces").recogniser
     try:
         rec = FaceRecogniser.from_gallery(
             args.gallery or resolve(rcfg.gallery),
