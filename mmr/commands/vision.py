@@ -184,7 +184,7 @@ def _faces(args: argparse.Namespace) -> int:
     try:
         rec = FaceRecogniser.from_gallery(
             args.gallery or resolve(rcfg.gallery),
-            threshold=args.threshold or rcfg.threshold,
+            threshold=args.threshold if args.threshold is not None else rcfg.threshold,
             upsample=rcfg.upsample,
             jitters=rcfg.jitters,
         )
