@@ -108,7 +108,10 @@ def bench_boxes() -> None:
 
     _vision.set_num_threads(1)
     p = box_params(BoxSection())
-    cpp_t, np_t, worst = [], [], 0.0
+    # the completion with a depth prior (step 8): its cost against the same boxes without one
+    q = box_params(BoxSection())
+    q.prior_depth = 0.3
+    cpp_t, np_t, prior_t, worst = [], [], [], 0.0
     for depth, scale, box, name in boxes_and_depth():
         c = _vision.extract_box(depth, scale, K, box, p)
         ref = extract_box_numpy(depth, scale, K, box, p)
@@ -118,6 +121,7 @@ def bench_boxes() -> None:
         worst = max(worst, float(np.abs(np.asarray(c.center) - ref[0]).max()))
         cpp_t.append(timed(lambda d=depth, s=scale, b=box: _vision.extract_box(d, s, K, b, p), 30))
         np_t.append(timed(lambda d=depth, s=scale, b=box: extract_box_numpy(d, s, K, b, p), 5))
+        prior_t.append(timed(lambda d=depth, s=scale, b=box: _vision.extract_box(d, s, K, b, q), 30))
         print(f"  {name}: C++ {cpp_t[-1] * 1e3:.2f} ms, numpy {np_t[-1] * 1e3:.1f} ms")
     if cpp_t:
         c, n = statistics.mean(cpp_t), statistics.mean(np_t)
@@ -126,14 +130,7 @@ def bench_boxes() -> None:
             " "
             f"numpy {n * 1e3:.1f} ms; numpy / C++ = {n / c:.1f}; centres agree to {worst * 100:.1f} cm"
         )
-        # the completion with a depth prior (step 8): its cost against the same boxes without one
-        q = box_params(BoxSection())
-        q.prior_depth = 0.3
-        with_prior = [
-            timed(lambda d=depth, s=scale, b=box: _vision.extract_box(d, s, K, b, q), 30)
-            for depth, scale, box, _ in boxes_and_depth()
-        ]
-        w = statistics.mean(with_prior)
+        w = statistics.mean(prior_t)
         print(f"  with a 0.3 m depth prior: {w * 1e3:.2f} ms per box; with / without = {w / c:.2f}")
 
 
