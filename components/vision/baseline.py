@@ -95,6 +95,7 @@ def extract_box_numpy(
     step = stride / min(fx, fy)
     src, dst = [], []
     neighbours = np.zeros((rows, cols), int)
+    ia = np.arange(rows * cols).reshape(rows, cols)  # flat index of each grid cell
     for dr in range(-WINDOW, WINDOW + 1):
         for dc in range(-WINDOW, WINDOW + 1):
             if (dr, dc) <= (0, 0):
@@ -109,7 +110,6 @@ def extract_box_numpy(
             near = valid[a] & valid[b] & (((pa - pb) ** 2).sum(-1) < tol**2)
             neighbours[a] += near
             neighbours[b] += near
-            ia = np.arange(rows * cols).reshape(rows, cols)
             src.append(ia[a][near])
             dst.append(ia[b][near])
     keep = (valid & (neighbours >= p.outlier_min_neighbours)).reshape(-1)
