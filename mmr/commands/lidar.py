@@ -7,15 +7,43 @@ import json
 import sys
 from pathlib import Path
 
+# `lidar train`'s options that set a TrainParams field of the same name
+_TRAIN_PARAMS = (
+    "boost_type",
+    "weak_count",
+    "max_depth",
+    "positive_weight",
+    "synthetic_per_scan",
+    "target_false_per_scan",
+)
+
+
+class _TrainDefaults(argparse.HelpFormatter):
+    """Appends "(default X)" to each TrainParams option's help, X read from TrainParams() (and the
+    module's DEFAULT_DATA / DEFAULT_MODEL for --data / --out), so the help cannot drift from the
+    training code. The import happens only when the help is shown: building the parser stays light."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if action.dest not in (*_TRAIN_PARAMS, "data", "out"):
+            return text
+        from components.lidar_legs_cpp.training import DEFAULT_DATA, DEFAULT_MODEL, TrainParams
+
+        value = {"data": DEFAULT_DATA, "out": DEFAULT_MODEL}.get(action.dest)
+        if value is None:
+            value = getattr(TrainParams(), action.dest)
+        return f"{text} (default {str(value).replace('%', '%%')})"  # argparse %-formats the help
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("lidar", help="LIDAR leg and person detector: train, detect-bag")
     sub = p.add_subparsers(dest="lidar_command", metavar="ACTION", required=True)
 
-    # defaults are TrainParams' (components/lidar_legs_cpp/training.py), resolved in the handler so that
-    # building the parser imports nothing heavy
+    # defaults are TrainParams' (components/lidar_legs_cpp/training.py), resolved in the handler (and in
+    # the help, by _TrainDefaults) so that building the parser imports nothing heavy
     t = sub.add_parser(
         "train",
+        formatter_class=_TrainDefaults,
         help="train the AdaBoost leg classifier on leg_tracker's labelled real scans",
         description="Builds the training set (segments matched to leg labels; background from "
         "the people-free bag), holds out whole bags, trains cv::ml::Boost, writes the model and "
@@ -25,37 +53,37 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--data",
         type=Path,
         default=None,
-        help="leg_tracker data folder (default ../shared/data/laser/leg_tracker beside the project)",
+        help="leg_tracker data folder",
     )
     t.add_argument(
         "--out",
         type=Path,
         default=None,
-        help="model file (default components/lidar_legs_cpp/model/leg_boost.yml.gz)",
+        help="model file",
     )
     t.add_argument(
-        "--boost-type", choices=["gentle", "real", "discrete"], default=None, help="default gentle"
+        "--boost-type", choices=["gentle", "real", "discrete"], default=None, help="boosting variant"
     )
-    t.add_argument("--weak-count", type=int, default=None, help="boosting rounds (default 150)")
-    t.add_argument("--max-depth", type=int, default=None, help="depth of each weak tree (default 6)")
+    t.add_argument("--weak-count", type=int, default=None, help="boosting rounds")
+    t.add_argument("--max-depth", type=int, default=None, help="depth of each weak tree")
     t.add_argument(
         "--positive-weight",
         type=float,
         default=None,
-        help="weight of a leg sample relative to a background one (default 1)",
+        help="weight of a leg sample relative to a background one",
     )
     t.add_argument(
         "--synthetic-per-scan",
         type=float,
         default=None,
-        help="synthetic leg pairs drawn into each training background scan (default 0.3)",
+        help="synthetic leg pairs drawn into each training background scan",
     )
     t.add_argument(
         "--target-false-per-scan",
         type=float,
         default=None,
         help="false legs per people-free scan, in cross-validation on the training data, that the "
-        "calibrated threshold allows (default 1.0)",
+        "calibrated threshold allows",
     )
     t.add_argument(
         "--ignore-jumps", action="store_true", help="keep the classifier off the jump-distance features"
@@ -86,14 +114,7 @@ def _train(args: argparse.Namespace) -> int:
     from components.lidar_legs_cpp.training import DEFAULT_DATA, DEFAULT_MODEL, TrainParams, run
 
     p = TrainParams()
-    for name in (
-        "boost_type",
-        "weak_count",
-        "max_depth",
-        "positive_weight",
-        "synthetic_per_scan",
-        "target_false_per_scan",
-    ):
+    for name in _TRAIN_PARAMS:
         if getattr(args, name) is not None:
             setattr(p, name, getattr(args, name))
     if args.ignore_jumps:
