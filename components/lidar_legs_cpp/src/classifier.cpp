@@ -204,11 +204,16 @@ void LegClassifier::save(const std::string& path) const {
   }
 }
 
-double LegClassifier::margin(const FeatureVector& features) const {
+FeatureVector LegClassifier::masked(const FeatureVector& features) const {
   FeatureVector x = features;
   for (std::size_t k = 0; k < kFeatureCount; ++k) {
     if (!used_[k]) x[k] = 0.0f;
   }
+  return x;
+}
+
+double LegClassifier::margin(const FeatureVector& features) const {
+  const FeatureVector x = masked(features);
   double sum = 0.0;
   for (int root : roots_) {
     int n = root;
@@ -223,10 +228,7 @@ double LegClassifier::margin(const FeatureVector& features) const {
 }
 
 double LegClassifier::opencv_margin(const FeatureVector& features) const {
-  FeatureVector x = features;
-  for (std::size_t k = 0; k < kFeatureCount; ++k) {
-    if (!used_[k]) x[k] = 0.0f;
-  }
+  FeatureVector x = masked(features);
   const cv::Mat row(1, static_cast<int>(kFeatureCount), CV_32F, x.data());
   // PREDICT_SUM as well as RAW_OUTPUT: with RAW_OUTPUT alone OpenCV returns the class index, not the sum.
   return static_cast<double>(

@@ -18,11 +18,11 @@ Detection Detector::detect(const Scan& scan) const {
   const std::vector<Segment> segments = segment_scan(scan, params_.segmentation);
   out.segments = segments.size();
   const std::vector<FeatureVector> features = compute_features(segments);
-  const std::vector<double> margins = classifier_.margins(features);
   for (std::size_t i = 0; i < segments.size(); ++i) {
     const FeatureVector& f = features[i];
+    // segments beyond the leg range are dropped before the 150-tree walk, not after it
     if (params_.max_leg_distance > 0.0 && f[kDistance] > params_.max_leg_distance) continue;
-    const double m = margins[i];
+    const double m = classifier_.margin(f);
     if (!(m > params_.margin_threshold)) continue;
     const SegmentGeometry g = segment_geometry(segments[i]);
     Leg leg;

@@ -83,6 +83,8 @@ class LegClassifier {
 
  private:
   LegClassifier(cv::Ptr<cv::ml::Boost> boost, BoostParams params);
+  // the features with the ignored ones zeroed, as training saw them
+  FeatureVector masked(const FeatureVector& features) const;
   cv::Ptr<cv::ml::Boost> boost_;
   BoostParams params_;
   std::array<bool, kFeatureCount> used_{};  // false for ignored features
