@@ -67,6 +67,15 @@ double depth_at(const DepthView& d, int u, int v) {
 
 bool valid(const pcl::PointXYZ& p) { return std::isfinite(p.x); }
 
+// The depth sensor's noise (one standard deviation, metres) at range z: a + b z^2.
+double depth_noise(const BoxParams& p, double z) { return p.depth_noise_a + p.depth_noise_b * z * z; }
+
+// Two points at range z belong to one cluster within this distance: the configured tolerance, widened to
+// 2.5 pixel steps at that range (neighbouring pixels of one surface are that far apart) and by the noise.
+double cluster_tolerance(const BoxParams& p, double step_over_f, double z) {
+  return std::max(p.cluster_tolerance, 2.5 * step_over_f * z) + p.noise_factor * depth_noise(p, z);
+}
+
 void invalidate(pcl::PointXYZ& p) { p.x = p.y = p.z = std::numeric_limits<float>::quiet_NaN(); }
 
 // Removes the floor (see box3d.hpp, step 2) from `cloud`; `live` lists its valid points and is updated.
@@ -147,8 +156,7 @@ std::vector<std::vector<int>> organized_clusters(const Cloud& cloud, const BoxPa
   const int cols = static_cast<int>(cloud.width), rows = static_cast<int>(cloud.height);
   const auto tol2 = [&](const pcl::PointXYZ& a, const pcl::PointXYZ& b) {
     const double z = std::min(a.x, b.x);
-    const double t = std::max(p.cluster_tolerance, 2.5 * step_over_f * z) +
-                     p.noise_factor * (p.depth_noise_a + p.depth_noise_b * z * z);
+    const double t = cluster_tolerance(p, step_over_f, z);
     return t * t;
   };
   const auto near = [&](int i, int j) {
@@ -207,8 +215,7 @@ std::vector<std::vector<int>> kdtree_clusters(const Cloud& cloud, const std::vec
   auto tree = std::make_shared<pcl::search::KdTree<pcl::PointXYZ>>();
   tree->setInputCloud(shared, indices);
   pcl::EuclideanClusterExtraction<pcl::PointXYZ> ec;
-  ec.setClusterTolerance(std::max(p.cluster_tolerance, 2.5 * step_over_f * median) +
-                         p.noise_factor * (p.depth_noise_a + p.depth_noise_b * median * median));
+  ec.setClusterTolerance(cluster_tolerance(p, step_over_f, median));
   ec.setMinClusterSize(p.min_cluster_points);
   ec.setMaxClusterSize(std::numeric_limits<int>::max());
   ec.setSearchMethod(tree);
@@ -337,10 +344,9 @@ std::optional<Box3D> extract_box(const DepthView& depth, const Intrinsics& intr,
   if (static_cast<int>(live.size()) < p.min_cluster_points) return std::nullopt;
   std::nth_element(ranges.begin(), ranges.begin() + static_cast<long>(ranges.size() / 2), ranges.end());
   const double median = ranges[ranges.size() / 2];
-  const auto noise_at = [&](double z) { return p.depth_noise_a + p.depth_noise_b * z * z; };
 
   // 2. floor
-  remove_floor(cloud, live, p, noise_at(median));
+  remove_floor(cloud, live, p, depth_noise(p, median));
   if (static_cast<int>(live.size()) < p.min_cluster_points) return std::nullopt;
 
   // 3-4. outliers and clusters
@@ -424,8 +430,8 @@ std::optional<Box3D> extract_box(const DepthView& depth, const Intrinsics& intr,
   box.measured_extent = box.extent;
   // 8. completion along the viewing ray with the type's depth prior
   std::array<double, 3> known{};
-  if (p.prior_depth > 0.0) complete_along_ray(box, known, cloud, chosen, p, noise_at(box.center[0]));
-  const double noise = noise_at(box.center[0]);
+  if (p.prior_depth > 0.0) complete_along_ray(box, known, cloud, chosen, p, depth_noise(p, box.center[0]));
+  const double noise = depth_noise(p, box.center[0]);
   for (std::size_t a = 0; a < 3; ++a) box.error[a] = 0.5 * std::max(0.0, box.extent[a] - known[a]) + noise;
   box.median_depth = median;
   box.points = static_cast<int>(chosen.size());
