@@ -20,7 +20,14 @@ import math
 from collections.abc import Sequence
 
 from components.vision import _vision
-from components.vision.objects import UNKNOWN, array, intrinsics_tuple, mount_pose, world_objects
+from components.vision.objects import (
+    UNKNOWN,
+    array,
+    intrinsics_tuple,
+    mount_pose,
+    robot_pose,
+    world_objects,
+)
 from components.vision.pipeline import (
     Object3D,
     VisionInputError,
@@ -173,14 +180,7 @@ class FaceComponent(Component[FacesConfig]):
         if not found:
             return
         out = self.config.output
-        pose = (0.0, 0.0, 0.0)
-        if out.require_odometry:
-            p = self.poses.at(header.stamp)
-            if p is None:
-                raise Rejected(
-                    "no_odometry", f"no odometry within {self.poses.max_age} s of t={header.stamp}"
-                )
-            pose = p
+        pose = robot_pose(self.poses, header.stamp, out.require_odometry)
         ids = {id(o): identity for o, identity in found}
 
         def ident(o: Object3D) -> tuple[str, float]:

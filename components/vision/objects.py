@@ -57,6 +57,17 @@ def array(a: object, what: str) -> np.ndarray | None:
         raise Rejected(f"bad_{what}", str(err)) from err
 
 
+def robot_pose(poses: PoseHistory, stamp: float, require_odometry: bool) -> tuple[float, float, float]:
+    """The robot's (x, y, yaw) at `stamp` from the odometry; the origin when odometry is not required (a
+    fixed camera). No odometry near enough in time is rejected as `no_odometry`."""
+    if not require_odometry:
+        return (0.0, 0.0, 0.0)
+    pose = poses.at(stamp)
+    if pose is None:
+        raise Rejected("no_odometry", f"no odometry within {poses.max_age} s of t={stamp}")
+    return pose
+
+
 def world_objects(
     found: Iterable[Object3D],
     stamp: float,
@@ -139,20 +150,12 @@ class VisionObjects(Component[VisionConfig]):
         self.count("detection_sets")
         self._publish(msg.header, found)
 
-    def _robot_pose(self, stamp: float) -> tuple[float, float, float]:
-        if not self.config.output.require_odometry:
-            return (0.0, 0.0, 0.0)
-        pose = self.poses.at(stamp)
-        if pose is None:
-            raise Rejected("no_odometry", f"no odometry within {self.poses.max_age} s of t={stamp}")
-        return pose
-
     def _publish(self, header: Header, found: Located) -> None:
         for reason, n in found.dropped.items():
             self.count(f"dropped_{reason}", n)
         if not found.objects:
             return
-        pose = self._robot_pose(header.stamp)
+        pose = robot_pose(self.poses, header.stamp, self.config.output.require_odometry)
         out = self.config.output
         objs = world_objects(
             found.objects,
