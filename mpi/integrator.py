@@ -112,7 +112,8 @@ class Integrator:
         return [o for o in self._index.by_uid.values() if o.uid not in tentative]
 
     def __len__(self) -> int:
-        return len(self._index)
+        """The size of the fused set O_i (tentative objects are not in it)."""
+        return len(self._index) - len(self._tentative)
 
     def get(self, uid: int) -> FusedObject | None:
         return self._index.by_uid.get(uid)
@@ -273,7 +274,8 @@ class Integrator:
         tentative = self._tentative
         if tentative and o.uid in tentative:
             del tentative[o.uid]
-            self.counters["unconfirmed"] += 1
+            if reason != "merged":  # a merged tentative object's inputs live on in the survivor
+                self.counters["unconfirmed"] += 1
         else:
             events.append(Event("removed", o.uid, o, reason, into))
 

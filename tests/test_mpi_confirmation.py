@@ -85,6 +85,14 @@ def test_two_tentative_objects_that_merge_pool_their_inputs() -> None:
     m.process(leg(1.15, 0.05))  # fuses with uid 1 (2 inputs), which then reaches uid 2: merged, 3 inputs
     assert [(e.kind, e.uid) for e in m.events] == [("created", 1)]
     assert [o.uid for o in m.objects] == [1]
+    assert m.counters["unconfirmed"] == 0  # uid 2's input lives on in uid 1: merged, not lost
+
+
+def test_the_size_of_the_set_leaves_tentative_objects_out() -> None:
+    m = Integrator(confirm_below=0.5)
+    m.process(tag(1.0, 0.0))  # confirmed at once
+    m.process(leg(4.0, 0.1))  # tentative
+    assert len(m) == len(m.objects) == 1
 
 
 def test_a_tentative_object_never_absorbs_a_confirmed_one() -> None:
