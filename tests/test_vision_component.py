@@ -6,12 +6,13 @@ from __future__ import annotations
 
 import math
 import signal
-import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import pytest
-from support import PortPool, wait_for
+from support import PortPool, Watcher, wait_for
 
 from components.vision.settings import VisionConfig
 from components.vision.synthetic import pixel_box, render
@@ -20,8 +21,6 @@ from mmr.config import load
 from mmr.messages import (
     Array,
     CameraIntrinsics,
-    ComponentStatus,
-    DetectedObjects,
     Detection2D,
     Detections2D,
     FaceId,
@@ -58,33 +57,32 @@ def write_config(tmp_path: Path, name: str, port: int, robot: str, **replace: st
     return path
 
 
-class Listener:
-    def __init__(self, tr: Transport, objects_key: str, status_key: str) -> None:
-        self.lock = threading.Lock()
-        self.objects: list[DetectedObjects] = []
-        self.status: list[ComponentStatus] = []
-        tr.subscriber(objects_key, self._on_objects)
-        tr.subscriber(
-            status_key, lambda s: self.status.append(messages.decode(s.payload.to_bytes(), ComponentStatus))
+@contextmanager
+def component(
+    spawn, module: str, config: Path, port: int, robot: str, generator: str, *inputs: str, start: float = 30
+) -> Iterator[tuple[Watcher, list]]:
+    """The component `module` running on `config`, a Watcher of its objects and status, and a publisher of
+    each `<robot>/<input>` key, matched; it must stop cleanly on SIGINT at the end."""
+    with Transport(TransportConfig(port=port)) as tr:
+        seen = Watcher(tr, f"{robot}/objects/{generator}", f"{robot}/status/{generator}")
+        proc = spawn(module, config)
+        wait_for(
+            lambda: seen.status is not None and seen.status.state == "running",
+            start,
+            f"the component to run:\n{proc.output()}",
         )
-
-    def _on_objects(self, sample) -> None:
-        with self.lock:
-            self.objects.append(messages.decode(sample.payload.to_bytes(), DetectedObjects))
-
-    def running(self) -> bool:
-        return bool(self.status) and self.status[-1].state == "running"
+        pubs = [tr.publisher(f"{robot}/{key}") for key in inputs]
+        wait_for(lambda: all(p.matching_status.matching for p in pubs), 5, "matching")
+        yield seen, pubs
+        proc.proc.send_signal(signal.SIGINT)
+        assert proc.proc.wait(15) == 0, proc.output()
 
 
 def test_detections_and_depth_give_objects_in_the_world(tmp_path: Path, port: int, spawn) -> None:
     config = write_config(tmp_path, "vision.toml", port, "r5", **{"frames = true": "frames = false"})
-    with Transport(TransportConfig(port=port)) as tr:
-        seen = Listener(tr, "r5/objects/vision", "r5/status/vision")
-        proc = spawn("components.vision", config)
-        wait_for(seen.running, 30, f"the component to run:\n{proc.output()}")
-        odom = tr.publisher("r5/odom")
-        dets = tr.publisher("r5/sensors/rgbd/front/detections")
-        wait_for(lambda: odom.matching_status.matching and dets.matching_status.matching, 5, "matching")
+    with component(
+        spawn, "components.vision", config, port, "r5", "vision", "odom", "sensors/rgbd/front/detections"
+    ) as (seen, (odom, dets)):
         for i in range(21):  # the robot stands at (1, 2) facing +y
             odom.put(
                 messages.encode(
@@ -113,9 +111,9 @@ def test_detections_and_depth_give_objects_in_the_world(tmp_path: Path, port: in
         dets.put(frame(0.3, depth=Array(dtype="uint16", shape=(480, 640), data=b"\x00" * 100)))  # truncated
         dets.put(frame(50.0))  # no odometry near t = 50
         dets.put(frame(0.5))  # the good one
-        wait_for(lambda: seen.objects, 10, "objects")
-        wait_for(lambda: sum(seen.status[-1].rejected.values()) >= 5, 5, "the rejections counted")
-        st = seen.status[-1]
+        wait_for(lambda: seen.received, 10, "objects")
+        wait_for(lambda: sum(seen.status.rejected.values()) >= 5, 5, "the rejections counted")
+        st = seen.status
         assert st.rejected == {
             "malformed": 1,
             "no_depth": 1,
@@ -124,7 +122,7 @@ def test_detections_and_depth_give_objects_in_the_world(tmp_path: Path, port: in
             "no_odometry": 1,
         }, st.rejected
         assert st.counters["dropped_unmapped_class"] >= 1 and st.counters["objects"] == 1
-        (msg,) = seen.objects
+        (msg,) = seen.received
         (obj,) = msg.objects
         assert (msg.header.stamp, msg.header.frame_id) == (0.5, "world")
         assert (obj.id, obj.c_id, obj.type, obj.source) == ("unknown", 0.0, "chair", "vision")
@@ -144,8 +142,6 @@ def test_detections_and_depth_give_objects_in_the_world(tmp_path: Path, port: in
         noise = box_cfg.depth_noise_a + box_cfg.depth_noise_b * x**2
         assert obj.pose_err[0] == pytest.approx(0.25 + sweep + noise, abs=0.01)
         assert obj.pose_err[3:] == (-1.0, -1.0, -1.0)
-        proc.proc.send_signal(signal.SIGINT)
-        assert proc.proc.wait(15) == 0, proc.output()
 
 
 @pytest.mark.skipif(not (DATA.is_dir() and MODEL.is_file()), reason="needs ../shared/data/rgbd and the model")
@@ -159,12 +155,9 @@ def test_colour_and_depth_frames_run_the_detector(tmp_path: Path, port: int, spa
         "r5f",
         **{"detections = true": "detections = false", "require_odometry = true": "require_odometry = false"},
     )
-    with Transport(TransportConfig(port=port)) as tr:
-        seen = Listener(tr, "r5f/objects/vision", "r5f/status/vision")
-        proc = spawn("components.vision", config)
-        wait_for(seen.running, 30, f"the component to run:\n{proc.output()}")
-        pub = tr.publisher("r5f/sensors/rgbd/front")
-        wait_for(lambda: pub.matching_status.matching, 5, "matching")
+    with component(
+        spawn, "components.vision", config, port, "r5f", "vision", "sensors/rgbd/front"
+    ) as (seen, (pub,)):
         rgb = _vision.read_image(str(DATA / "tum_rgbd_desk_chairs" / "TUM_color.png"))
         depth = _vision.read_depth(str(DATA / "tum_rgbd_desk_chairs" / "TUM_depth.png"))
         header = Header(stamp=3.0, frame_id="camera")
@@ -172,12 +165,10 @@ def test_colour_and_depth_frames_run_the_detector(tmp_path: Path, port: int, spa
         for color in (small, rgb):  # the first one's size does not match the depth image
             pub.put(messages.encode(RGBDFrame(header=header, intrinsics=K, depth=Array.from_numpy(depth),
                                               depth_scale=5000.0, color=Array.from_numpy(color))))
-        wait_for(lambda: seen.objects, 15, "objects")
-        types = sorted(o.type for o in seen.objects[0].objects)
+        wait_for(lambda: seen.received, 15, "objects")
+        types = sorted(o.type for o in seen.received[0].objects)
         assert types == ["chair", "chair", "table"]
-        wait_for(lambda: seen.status[-1].rejected.get("size_mismatch") == 1, 5, "the size mismatch counted")
-        proc.proc.send_signal(signal.SIGINT)
-        assert proc.proc.wait(15) == 0, proc.output()
+        wait_for(lambda: seen.status.rejected.get("size_mismatch") == 1, 5, "the size mismatch counted")
 
 
 def test_face_id_results_give_identified_persons(tmp_path: Path, port: int, spawn) -> None:
@@ -185,15 +176,11 @@ def test_face_id_results_give_identified_persons(tmp_path: Path, port: int, spaw
         tmp_path, "faces.toml", port, "r5p", **{"require_odometry = true": "require_odometry = false"}
     )
     face = ((1.2, 0.02, -0.08), (1.3, 0.18, 0.08))  # camera frame: 1.2 m ahead, 0.1 m left, level
-    u0, u1 = 319.5 - 0.18 * 525 / 1.2, 319.5 - 0.02 * 525 / 1.2
-    v0, v1 = 239.5 - 0.08 * 525 / 1.2, 239.5 + 0.08 * 525 / 1.2
+    u0, v0, u1, v1 = pixel_box(*face)
     depth = Array.from_numpy(render([face], wall=3.0))
-    with Transport(TransportConfig(port=port)) as tr:
-        seen = Listener(tr, "r5p/objects/faces", "r5p/status/faces")
-        proc = spawn("components.vision.faces", config)
-        wait_for(seen.running, 30, f"the component to run:\n{proc.output()}")
-        pub = tr.publisher("r5p/sensors/faceid/front")
-        wait_for(lambda: pub.matching_status.matching, 5, "matching")
+    with component(
+        spawn, "components.vision.faces", config, port, "r5p", "faces", "sensors/faceid/front"
+    ) as (seen, (pub,)):
         header = Header(stamp=7.0, frame_id="face_camera")
         ale_face = FaceId(box=(u0, v0, u1, v1), identity="Ale", score=0.89)
         pub.put(messages.encode(FaceIdResult(header=header, faces=[ale_face])))  # no intrinsics
@@ -213,9 +200,9 @@ def test_face_id_results_give_identified_persons(tmp_path: Path, port: int, spaw
                 )
             )
         )
-        wait_for(lambda: len(seen.objects) >= 2, 10, "persons")
-        (by_size,) = seen.objects[0].objects
-        ale, stranger = seen.objects[1].objects
+        wait_for(lambda: len(seen.received) >= 2, 10, "persons")
+        (by_size,) = seen.received[0].objects
+        ale, stranger = seen.received[1].objects
         assert (ale.id, ale.type, ale.source) == ("Ale", "person", "faces")
         assert ale.c_id == pytest.approx(0.89) and ale.c_type == pytest.approx(0.89)
         assert (stranger.id, stranger.c_id) == ("unknown", 0.0) and stranger.c_type == pytest.approx(0.7)
@@ -227,10 +214,8 @@ def test_face_id_results_give_identified_persons(tmp_path: Path, port: int, spaw
         # without depth, from the face's size (0.16 m wide, as face_width): the same place, a larger error
         assert by_size.id == "Ale" and by_size.pose[:3] == pytest.approx(ale.pose[:3], abs=0.05)
         assert by_size.pose_err[0] > 0.2 > ale.pose_err[0]
-        wait_for(lambda: seen.status[-1].counters.get("located_by_size") == 1, 5, "the size fallback counted")
-        assert seen.status[-1].rejected == {"no_intrinsics": 1}
-        proc.proc.send_signal(signal.SIGINT)
-        assert proc.proc.wait(15) == 0, proc.output()
+        wait_for(lambda: seen.status.counters.get("located_by_size") == 1, 5, "the size fallback counted")
+        assert seen.status.rejected == {"no_intrinsics": 1}
 
 
 FACES = DATA / "faces_obama_biden"
@@ -262,12 +247,9 @@ def test_recogniser_identifies_faces_in_colour_frames(tmp_path: Path, port: int,
     rgb = np.ascontiguousarray(dlib.load_rgb_image(str(FACES / "obama_small.jpg")))
     depth = np.full(rgb.shape[:2], 1500, np.uint16)  # a flat scene 1.5 m away
     k = CameraIntrinsics(fx=300.0, fy=300.0, cx=rgb.shape[1] / 2, cy=rgb.shape[0] / 2)
-    with Transport(TransportConfig(port=port)) as tr:
-        seen = Listener(tr, "r5d/objects/faces", "r5d/status/faces")
-        proc = spawn("components.vision.faces", config)
-        wait_for(seen.running, 40, f"the component to run:\n{proc.output()}")
-        pub = tr.publisher("r5d/sensors/rgbd/front")
-        wait_for(lambda: pub.matching_status.matching, 5, "matching")
+    with component(
+        spawn, "components.vision.faces", config, port, "r5d", "faces", "sensors/rgbd/front", start=40
+    ) as (seen, (pub,)):
         pub.put(
             messages.encode(
                 RGBDFrame(
@@ -278,9 +260,7 @@ def test_recogniser_identifies_faces_in_colour_frames(tmp_path: Path, port: int,
                 )
             )
         )
-        wait_for(lambda: seen.objects, 15, "the recognised face")
-        (obama,) = seen.objects[0].objects
+        wait_for(lambda: seen.received, 15, "the recognised face")
+        (obama,) = seen.received[0].objects
         assert (obama.id, obama.type) == ("obama", "person") and obama.c_id > 0.8
         assert obama.pose[0] == pytest.approx(0.1 + 1.5, abs=0.03)  # the recogniser camera's mount: x = 0.1
-        proc.proc.send_signal(signal.SIGINT)
-        assert proc.proc.wait(15) == 0, proc.output()
