@@ -23,7 +23,7 @@ from components.vision.facerec import (
 from components.vision.faces import FaceLocator
 from components.vision.pipeline import VisionInputError
 from components.vision.settings import FacesConfig, Mount
-from components.vision.synthetic import render
+from components.vision.synthetic import pixel_box, render
 from mmr.cli import main as mmr_main
 from mmr.config import ComponentSection
 from mmr.messages import CameraIntrinsics
@@ -131,8 +131,7 @@ def test_face_box_and_depth_give_the_face_position() -> None:
     face = ((1.2, 0.02, -0.08), (1.3, 0.18, 0.08))
     depth = render([face], wall=3.0, holes=0.1)
     k = CameraIntrinsics(fx=525.0, fy=525.0, cx=319.5, cy=239.5)
-    u0, u1 = 319.5 - 0.18 * 525 / 1.2, 319.5 - 0.02 * 525 / 1.2
-    v0, v1 = 239.5 - 0.08 * 525 / 1.2, 239.5 + 0.08 * 525 / 1.2
+    u0, v0, u1, v1 = pixel_box(*face)
     found, dropped = locator.locate(
         [
             ((u0, v0, u1, v1), "Ale", 0.89),
