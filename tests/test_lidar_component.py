@@ -8,6 +8,7 @@ import signal
 import time
 from pathlib import Path
 
+import msgspec
 import numpy as np
 import pytest
 from support import PortPool, Watcher, wait_for
@@ -15,7 +16,7 @@ from support import PortPool, Watcher, wait_for
 from mmr import messages
 from mmr.messages import Header, Odometry
 from mmr.transport import Transport, TransportConfig
-from tests.test_lidar_worker import person_scan
+from tests.test_lidar_worker import person_scan, ros2_scan_cdr
 
 ROOT = Path(__file__).resolve().parents[1]
 _PORTS = PortPool(17200, 17299)  # the LIDAR tests' Zenoh ports
@@ -24,30 +25,6 @@ _PORTS = PortPool(17200, 17299)  # the LIDAR tests' Zenoh ports
 @pytest.fixture
 def lidar_port() -> int:
     return _PORTS.take()
-
-
-def cdr_scan(person_x: float, t: float) -> bytes:
-    from rosbags.typesys import Stores, get_typestore
-
-    ts = get_typestore(Stores.ROS2_HUMBLE)
-    T = ts.types
-    scan = person_scan(person_x, 0.0, t=t)
-    sec = int(t)
-    msg = T["sensor_msgs/msg/LaserScan"](
-        header=T["std_msgs/msg/Header"](
-            stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=int((t - sec) * 1e9)), frame_id="laser"
-        ),
-        angle_min=scan.angle_min,
-        angle_max=scan.angle_min + 767 * scan.angle_increment,
-        angle_increment=scan.angle_increment,
-        time_increment=0.0,
-        scan_time=0.05,
-        range_min=scan.range_min,
-        range_max=scan.range_max,
-        ranges=scan.ranges.to_numpy().copy(),
-        intensities=np.zeros(0, np.float32),
-    )
-    return bytes(ts.serialize_cdr(msg, "sensor_msgs/msg/LaserScan"))
 
 
 def test_component_detects_persons_from_both_inputs_and_counts_bad_ones(
@@ -86,23 +63,11 @@ def test_component_detects_persons_from_both_inputs_and_counts_bad_ones(
         scan_pub.put(b"\x93\x01\x02")  # not a message
         scan_pub.put(messages.encode(person_scan(1.5, 0.0, t=1.0, frame="camera")))  # wrong frame
         scan_pub.put(messages.encode(person_scan(1.5, 0.0, t=9.0)))  # no odometry that late
-        nan = good.ranges.to_numpy().copy()
-        nan[:] = np.nan
-        scan_pub.put(
-            messages.encode(
-                type(good)(
-                    header=good.header,
-                    angle_min=good.angle_min,
-                    angle_increment=good.angle_increment,
-                    range_min=good.range_min,
-                    range_max=good.range_max,
-                    ranges=messages.Array.from_numpy(nan),
-                )
-            )
-        )
+        nan = messages.Array.from_numpy(np.full(768, np.nan, np.float32))
+        scan_pub.put(messages.encode(msgspec.structs.replace(good, ranges=nan)))
         cdr_pub.put(b"\x00\x01\x00\x00truncated")
         scan_pub.put(messages.encode(good))
-        cdr_pub.put(cdr_scan(2.5, 0.9))
+        cdr_pub.put(ros2_scan_cdr(person_scan(2.5, 0.0, t=0.9)))
         wait_for(lambda: len(objects) >= 2, 10, "persons from both inputs")
         wait_for(
             lambda: (

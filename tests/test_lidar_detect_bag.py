@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.test_lidar_worker import person_scan
+from mmr.messages import Array, Header, LaserScan
+from tests.test_lidar_worker import person_scan, ros2_scan_cdr
 
 ROOT = Path(__file__).resolve().parents[1]
 MMR = ROOT / ".venv" / "bin" / "mmr"
@@ -29,27 +30,18 @@ def write_ros2_bag(path: Path, scans: list[tuple[float, np.ndarray, float]]) -> 
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
-    T = ts.types
     with Writer(path, version=8) as w:
         conn = w.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=ts)
         for t, ranges, inc in scans:
-            sec = int(t)
-            msg = T["sensor_msgs/msg/LaserScan"](
-                header=T["std_msgs/msg/Header"](
-                    stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=round((t - sec) * 1e9)),
-                    frame_id="laser",
-                ),
+            scan = LaserScan(
+                header=Header(stamp=t, frame_id="laser"),
                 angle_min=-4.71238898 / 2,
-                angle_max=4.71238898 / 2,
                 angle_increment=inc,
-                time_increment=0.0,
-                scan_time=0.05,
                 range_min=0.05,
                 range_max=25.0,
-                ranges=ranges.astype(np.float32),
-                intensities=np.zeros(0, np.float32),
+                ranges=Array.from_numpy(ranges.astype(np.float32)),
             )
-            w.write(conn, int(t * 1e9), ts.serialize_cdr(msg, "sensor_msgs/msg/LaserScan"))
+            w.write(conn, int(t * 1e9), ros2_scan_cdr(scan))
 
 
 def test_ros2_bag_gives_one_line_per_scan_with_legs_and_persons(tmp_path: Path) -> None:

@@ -38,6 +38,34 @@ def person_scan(x: float, y: float, t: float = 1.0, frame: str = "laser") -> Las
     )
 
 
+def ros2_scan_cdr(scan: LaserScan) -> bytes:
+    """`scan` as a ROS 2 sensor_msgs/msg/LaserScan in CDR: what zenoh-bridge-ros2dds publishes and a ROS 2
+    bag stores."""
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    t = scan.header.stamp
+    sec = math.floor(t)
+    ranges = np.array(scan.ranges.to_numpy(), np.float32)
+    msg = T["sensor_msgs/msg/LaserScan"](
+        header=T["std_msgs/msg/Header"](
+            stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=round((t - sec) * 1e9)),
+            frame_id=scan.header.frame_id,
+        ),
+        angle_min=scan.angle_min,
+        angle_max=scan.angle_min + (len(ranges) - 1) * scan.angle_increment,
+        angle_increment=scan.angle_increment,
+        time_increment=0.0,
+        scan_time=0.05,
+        range_min=scan.range_min,
+        range_max=scan.range_max,
+        ranges=ranges,
+        intensities=np.zeros(0, np.float32),
+    )
+    return bytes(ts.serialize_cdr(msg, "sensor_msgs/msg/LaserScan"))
+
+
 def config(**output) -> LidarLegsConfig:
     cfg = LidarLegsConfig(component=ComponentSection(name="lidar"))
     return msgspec.structs.replace(cfg, output=msgspec.structs.replace(cfg.output, **output))
@@ -127,27 +155,18 @@ def test_pose_history_rejects_bad_odometry() -> None:
 
 
 def test_ros2_cdr_scan_decodes_and_bad_cdr_is_a_message_error() -> None:
-    from rosbags.typesys import Stores, get_typestore
-
-    ts = get_typestore(Stores.ROS2_HUMBLE)
-    T = ts.types
-    msg = T["sensor_msgs/msg/LaserScan"](
-        header=T["std_msgs/msg/Header"](
-            stamp=T["builtin_interfaces/msg/Time"](sec=3, nanosec=500_000_000), frame_id="laser"
-        ),
+    ranges = np.arange(201, dtype=np.float32)
+    msg = LaserScan(
+        header=Header(stamp=3.5, frame_id="laser"),
         angle_min=-1.0,
-        angle_max=1.0,
         angle_increment=0.01,
-        time_increment=0.0,
-        scan_time=0.05,
         range_min=0.05,
         range_max=20.0,
-        ranges=np.arange(201, dtype=np.float32),
-        intensities=np.zeros(0, np.float32),
+        ranges=Array.from_numpy(ranges),
     )
-    scan = ros2_scan_to_message(bytes(ts.serialize_cdr(msg, "sensor_msgs/msg/LaserScan")))
+    scan = ros2_scan_to_message(ros2_scan_cdr(msg))
     assert scan.header.stamp == 3.5 and scan.header.frame_id == "laser"
-    assert np.array_equal(scan.ranges.to_numpy(), np.arange(201, dtype=np.float32))
+    assert np.array_equal(scan.ranges.to_numpy(), ranges)
     with pytest.raises(MessageError, match="CDR"):
         ros2_scan_to_message(b"\x00\x01\x00\x00garbage")
 
