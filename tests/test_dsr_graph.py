@@ -79,6 +79,21 @@ def test_bad_deltas_are_rejected_with_a_reason() -> None:
         a.update_node_attrs(root, {"parent": "root"})
 
 
+def test_a_bad_attribute_older_than_its_register_is_still_rejected() -> None:
+    a, b, root = _two()
+    a.update_node_attrs(root, {"x": 1.0})
+    b.apply(a.take_outbox())
+    t = a.clock.now()
+    # older than the register b holds, and newer: both rejected, with the same reason
+    rejected = b.apply([NodeAttrOp(root, "x", 1, 1, 2, "bad"),  # a plain int code: the fast path
+                        NodeAttrOp(root, "x", t + 5, 1, 2, "bad")])
+    assert len(rejected) == 2
+    for r in rejected:
+        assert r.reason == f"bad attribute: node {root}: attribute 'x': float (type 2): 'bad' is not a number"
+    assert b.rejected["bad attribute"] == 2
+    assert b.get_node(root).attrs["x"].value == 1.0
+
+
 def test_deltas_before_their_node_are_buffered() -> None:
     a, b, root = _two()
     chair = a.insert_node("chair", "chair_1", {"c": 0.5})

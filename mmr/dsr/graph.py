@@ -284,23 +284,22 @@ class Graph:
                     yield op
                     continue
                 allowed = known.get(name)
-                if allowed is not None:
-                    if code not in allowed:
-                        yield op  # _apply names the fault
-                        continue
-                    if name == "parent" or name == "level":
-                        self.rt_version += 1
+                if allowed is not None and code not in allowed:
+                    yield op  # _apply names the fault
+                    continue
+                try:  # checked before the stamp, as _apply does: a bad op is rejected even if old
+                    value = check(op.value, what[code])
+                except AttrTypeError:
+                    yield op
+                    continue
                 attrs = nattrs.get(nid)
                 if attrs is None:
                     attrs = nattrs[nid] = {}
                 cur = attrs.get(name)
                 if cur is not None and (cur[0], cur[1]) >= (t, a):
                     continue  # an older or the same write: nothing to do
-                try:
-                    value = check(op.value, what[code])
-                except AttrTypeError:
-                    yield op
-                    continue
+                if allowed is not None and (name == "parent" or name == "level"):
+                    self.rt_version += 1
                 if value is not op.value:
                     op = NodeAttrOp(nid, name, t, a, code, value, True)
                 attrs[name] = (t, a, code, value, True)
