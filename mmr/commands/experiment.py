@@ -146,9 +146,7 @@ def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
     if args.sensors:  # an ablation of the recorded run: the left-out generators' objects never reach the MPI
         records, left_out = leave_out(records, args.sensors.split(","))
     records = refuse(records, cfg)
-    ev = evaluate_records(records, args.scenario, duration, gate=args.gate)
-    ev.extra["left_out"] = left_out
-    ev.extra["missing_columns"] = [c for c in ev.extra.get("missing_columns", []) if c not in left_out]
+    ev = evaluate_records(records, args.scenario, duration, gate=args.gate, left_out=left_out)
     replaced = ", ".join(args.fusion) or "none"
     err.print(f"re-fused {args.from_recording} with {mpi_config} (replaced: {replaced})")
     return ExperimentResult(evaluation=ev, records=records, launched=[], missing=[], deaths=[], events=[],

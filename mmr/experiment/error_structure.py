@@ -28,7 +28,10 @@ MIN_OUTPUTS = 10  # a source with fewer attributed outputs is left out (its stat
 
 def error_vectors(outputs: Iterable[Output], gt: GroundTruthTracks, index: int) -> np.ndarray:
     """(n, 3) rows of t, x error, y error of `outputs` against ground-truth object `index`, by time."""
-    rows = [(o.t, o.x - gt.at(o.t)[index][0], o.y - gt.at(o.t)[index][1]) for o in outputs]
+    rows = []
+    for o in outputs:
+        x, y = gt.at(o.t)[index]
+        rows.append((o.t, o.x - x, o.y - y))
     if not rows:
         return np.zeros((0, 3))
     e = np.array(rows, dtype=float)

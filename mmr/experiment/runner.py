@@ -129,7 +129,8 @@ def run_experiment(opts: ExperimentOptions, *, progress: Callable[[float, float]
     scenario = load_scenario(opts.scenario)
     duration = opts.duration if opts.duration else scenario.duration
     dep, where, missing = available_entries(opts.deployment)
-    dep_all = dep
+    left_out = [SENSOR_ENTRIES[e.name] for e in dep.component
+                if e.name in SENSOR_ENTRIES and e.name in where and not _wanted(e.name, opts.sensors)]
     if "sim" not in where:
         raise RuntimeError(f"{opts.deployment}: no runnable 'sim' entry ({missing})")
     if "mpi" not in where:
@@ -197,19 +198,17 @@ def run_experiment(opts: ExperimentOptions, *, progress: Callable[[float, float]
     finally:
         launcher.stop()
     records = recorder.snapshot()
-    ev = evaluate_records(records, opts.scenario, duration, gate=opts.gate, mot_period=opts.mot_period)
+    ev = evaluate_records(records, opts.scenario, duration, gate=opts.gate, mot_period=opts.mot_period,
+                          left_out=left_out)
     deaths = [e for e in events if "Restarting in" in e or "Not restarted" in e]
-    left_out = [SENSOR_ENTRIES[e.name] for e in dep_all.component
-                if e.name in SENSOR_ENTRIES and e.name in where and not _wanted(e.name, opts.sensors)]
-    ev.extra["left_out"] = left_out
-    ev.extra["missing_columns"] = [c for c in ev.extra["missing_columns"] if c not in left_out]
     return ExperimentResult(evaluation=ev, records=records, launched=[e.name for e in entries],
                             missing=missing, deaths=deaths, events=events, duration=duration, logs=logs)
 
 
 def evaluate_records(records: list[Record], scenario: str, duration: float, *, gate: float = 1.0,
-                     mot_period: float = 0.1) -> Evaluation:
-    """Scores recorded streams (a live run's, or an MCAP file's) against the scenario's evaluated objects."""
+                     mot_period: float = 0.1, left_out: list[str] | None = None) -> Evaluation:
+    """Scores recorded streams (a live run's, or an MCAP file's) against the scenario's evaluated objects.
+    `left_out`: the columns an ablation left out on purpose (reported as such, not as missing)."""
     run = RunData()
     for r in records:
         if "/status/" in r.key or "/sensors/" in r.key or r.key.endswith("/odom"):
@@ -218,8 +217,12 @@ def evaluate_records(records: list[Record], scenario: str, duration: float, *, g
             run.add(r.key, m.decode_any(r.payload))
         except m.MessageError:
             continue
-    return evaluate(run, tracked_objects(scenario), COLUMNS, duration=duration, gate=gate,
-                    mot_period=mot_period, column_order=PAPER_COLUMNS)
+    ev = evaluate(run, tracked_objects(scenario), COLUMNS, duration=duration, gate=gate,
+                  mot_period=mot_period, column_order=PAPER_COLUMNS)
+    left = list(left_out or [])
+    ev.extra["left_out"] = left
+    ev.extra["missing_columns"] = [c for c in ev.extra["missing_columns"] if c not in left]
+    return ev
 
 
 def tracked_objects(scenario: str) -> dict[str, str]:
