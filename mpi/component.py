@@ -175,20 +175,16 @@ class Mpi(Component[MpiConfig]):
             return
         self._dirty = True
         pending = self._events
-        if not self.config.mpi.fold_updates:
-            for e in events:
-                if e.kind == "removed":
-                    self._msgs.pop(e.uid, None)
-                    pending.append(event_to_msg(e))
-                else:
-                    pending.append((e.kind, e.uid, e.object))  # type: ignore[arg-type]
-            return
-        open_ = self._open_events
+        fold = self.config.mpi.fold_updates
+        open_ = self._open_events  # stays empty without folding
         for e in events:
             if e.kind == "removed":
                 open_.pop(e.uid, None)
                 self._msgs.pop(e.uid, None)
                 pending.append(event_to_msg(e))
+                continue
+            if not fold:
+                pending.append((e.kind, e.uid, e.object))  # type: ignore[arg-type]
                 continue
             index = open_.get(e.uid)
             kind = e.kind
