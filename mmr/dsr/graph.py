@@ -185,7 +185,7 @@ class Graph:
 
     # ---- digest bookkeeping ----------------------------------------------------------------------
 
-    def _set_reg(self, key: tuple[Any, ...], bucket: int, flag: Any, t: int, a: int, op: Op | None) -> None:
+    def _set_reg(self, key: tuple[Any, ...], bucket: int, op: Op | None) -> None:
         """Notes that register `key` changed (op) or went away (None): its bucket's digest is stale."""
         if op is not None:
             self._bucket_nodes[bucket].add(key[1] if key[0] in ("n", "na") else key[2])
@@ -360,7 +360,7 @@ class Graph:
         if dead is not None:
             if not op.alive and (op.t, op.a) > dead:
                 self._dead[nid] = (op.t, op.a)
-                self._set_reg(("n", nid), bucket_of(nid), False, op.t, op.a, op)
+                self._set_reg(("n", nid), bucket_of(nid), op)
                 self.version += 1
             return None
         if not op.alive:
@@ -378,7 +378,7 @@ class Graph:
         self._nodes[nid] = [op.t, op.a, op.name, op.type, op.creator]
         if op.name:
             self._names.setdefault(op.name, set()).add(nid)
-        self._set_reg(("n", nid), bucket_of(nid), True, op.t, op.a, op)
+        self._set_reg(("n", nid), bucket_of(nid), op)
         self.ids.observe(nid)
         self.version += 1
         self._events.append((self.node_updated, (nid, op.type)))
@@ -416,9 +416,9 @@ class Graph:
                     del self._names[cur[2]]
         for name in self._nattrs.pop(nid, {}):
             self._pending.pop(("na", nid, name), None)
-            self._set_reg(("na", nid, name), b, None, 0, 0, None)
+            self._set_reg(("na", nid, name), b, None)
         self._dead[nid] = (op.t, op.a)
-        self._set_reg(("n", nid), b, False, op.t, op.a, op)
+        self._set_reg(("n", nid), b, op)
         self.rt_version += 1
         self.version += 1
         if cur is not None:
@@ -437,10 +437,10 @@ class Graph:
         b = bucket_of(k[1])
         e = self._edges.pop(k, None)
         for name in self._eattrs.pop(k, {}):
-            self._set_reg(("ea", *k, name), b, None, 0, 0, None)
+            self._set_reg(("ea", *k, name), b, None)
         self._pending.pop(("e", *k), None)
         if e is not None:
-            self._set_reg(("e", *k), b, None, 0, 0, None)
+            self._set_reg(("e", *k), b, None)
             if visible and e[2] and k[0] in self._nodes and k[1] in self._nodes:
                 self._events.append((self.edge_deleted, k))
         for end in (k[0], k[1]):
@@ -514,9 +514,9 @@ class Graph:
         if attrs:
             for name in [n for n, r in attrs.items() if (r[0], r[1]) < (op.t, op.a)]:
                 del attrs[name]
-                self._set_reg(("ea", *k, name), b, None, 0, 0, None)
+                self._set_reg(("ea", *k, name), b, None)
         self._edges[k] = [op.t, op.a, op.alive]
-        self._set_reg(("e", *k), b, op.alive, op.t, op.a, op)
+        self._set_reg(("e", *k), b, op)
         self._link(k)
         self.version += 1
         visible = op.src in self._nodes and op.dst in self._nodes
@@ -553,7 +553,7 @@ class Graph:
         if cur is not None and (cur[0], cur[1]) >= (op.t, op.a):
             return None
         attrs[op.name] = (op.t, op.a, op.code, op.value, op.present)
-        self._set_reg(("ea", *k, op.name), bucket_of(op.dst), op.present, op.t, op.a, op)
+        self._set_reg(("ea", *k, op.name), bucket_of(op.dst), op)
         self.version += 1
         self._link(k)
         if e is not None and e[2] and op.src in self._nodes and op.dst in self._nodes:
@@ -578,7 +578,7 @@ class Graph:
                 if isinstance(op, NodeAttrOp):
                     attrs = self._nattrs.get(op.id, {})
                     if op.id not in self._nodes and attrs.pop(op.name, None) is not None:
-                        self._set_reg(key, bucket_of(op.id), None, 0, 0, None)
+                        self._set_reg(key, bucket_of(op.id), None)
                     if not attrs:
                         self._nattrs.pop(op.id, None)
                     reason = f"attribute of missing node: {op.name!r} of node {op.id} (waited {max_age:g} s)"
@@ -849,7 +849,7 @@ class Graph:
                 del self._dead[nid]
                 b = bucket_of(nid)
                 self._bucket_nodes[b].discard(nid)  # a dead node has no other register in its bucket
-                self._set_reg(("n", nid), b, None, 0, 0, None)
+                self._set_reg(("n", nid), b, None)
             if horizon_ns > self._compacted_before:
                 self._compacted_before = horizon_ns
             if gone:
