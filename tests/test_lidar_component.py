@@ -4,6 +4,7 @@ a clean stop on SIGINT."""
 
 from __future__ import annotations
 
+import math
 import signal
 import time
 from pathlib import Path
@@ -13,7 +14,9 @@ import numpy as np
 import pytest
 from support import PortPool, Watcher, wait_for
 
+from components.lidar_legs_cpp.settings import LidarLegsConfig
 from mmr import messages
+from mmr.config import load
 from mmr.messages import Header, Odometry
 from mmr.transport import Transport, TransportConfig
 from tests.test_lidar_worker import person_scan, ros2_scan_cdr
@@ -79,9 +82,14 @@ def test_component_detects_persons_from_both_inputs_and_counts_bad_ones(
         with watch.lock:
             xs = sorted(o.objects[0].pose[0] for o in objects)
         assert len(xs) == 2
-        # persons 1.5 m and 2.5 m ahead of a robot at x = 2 (the legs are seen at their near side)
-        assert xs[0] == pytest.approx(2.0 + 1.5 - 0.045, abs=0.04)
-        assert xs[1] == pytest.approx(2.0 + 2.5 - 0.045, abs=0.04)
+        # persons 1.5 m and 2.5 m ahead of a robot at x = 2: the legs are seen at their near side (the
+        # centroid 2r/pi in front of a leg's centre) and the config's surface_offset moves them back. The
+        # visible arc is a little under a half circle, so its centroid lies about 0.012 m nearer still
+        # (3.483 measured for the first, against 3.495 expected); the tolerance, half the config's 0.04 m,
+        # makes a component not applying the offset (3.443) fail.
+        offset = load(config, LidarLegsConfig).output.surface_offset
+        assert xs[0] == pytest.approx(2.0 + 1.5 - 0.07 * 2 / math.pi + offset, abs=0.02)
+        assert xs[1] == pytest.approx(2.0 + 2.5 - 0.07 * 2 / math.pi + offset, abs=0.02)
         assert all(o.objects[0].pose[1] == pytest.approx(1.0, abs=0.03) for o in objects)
         assert all(o.header.frame_id == "world" and o.objects[0].type == "person" for o in objects)
         s = watch.status
