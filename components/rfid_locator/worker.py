@@ -28,6 +28,7 @@ from mmr.messages import DetectedObjects, Header, ObjectMsg, Odometry, RfidRead,
 from mmr.odometry import OdometryError, PoseHistory
 
 MAX_UNKNOWN_EPCS = 10_000  # distinct unknown EPCs remembered for the report (a warehouse has many)
+MAX_WAITING_WINDOWS = 1000  # closed windows waiting for odometry; beyond, they are rejected at once
 
 
 def normalise_epc(epc: str) -> str:
@@ -39,6 +40,11 @@ def normalise_epc(epc: str) -> str:
 class _Window:
     start: float
     reads: list[RfidRead] = field(default_factory=list)
+
+    @property
+    def last_t(self) -> float:
+        """The newest read's time: the window's estimate is stamped with it."""
+        return max(r.t for r in self.reads)
 
 
 class RfidWorker:
@@ -206,7 +212,7 @@ class RfidWorker:
     def _close(self, epc: str) -> list[ObjectMsg]:
         window = self._windows.pop(epc)
         end = window.start + self.config.window.window_s
-        self._closed_until[epc] = max(end, max(r.t for r in window.reads))
+        self._closed_until[epc] = max(end, window.last_t)
         self._count("windows", 1)
         if len(window.reads) < self.config.window.min_reads:
             self._reject("too_few_reads", f"{epc}: {len(window.reads)} read(s) in the window at "
@@ -216,12 +222,12 @@ class RfidWorker:
 
     def _emit(self, epc: str, window: _Window, *, final: bool) -> list[ObjectMsg]:
         """Locates a closed window; one whose odometry has not arrived yet waits for it (not `final`)."""
-        t = max(r.t for r in window.reads)
+        t = window.last_t
         out = self.config.output
         pose = self.poses.at(t)
         if pose is None and out.require_odometry:
             # odometry and reads travel separately: wait while odometry has not reached t yet
-            if not final and self.poses.latest_t < t and len(self._waiting) < 1000:
+            if not final and self.poses.latest_t < t and len(self._waiting) < MAX_WAITING_WINDOWS:
                 self._waiting.append((epc, window))
                 return []
             self._reject("no_odometry", f"{epc}: no odometry within {out.odom_max_age_s} s of t={t}")
@@ -248,7 +254,7 @@ class RfidWorker:
         out: list[ObjectMsg] = []
         waiting, self._waiting = self._waiting, []
         for epc, window in waiting:
-            t = max(r.t for r in window.reads)
+            t = window.last_t
             if final or t < give_up_before or self.poses.latest_t >= t:
                 out.extend(self._emit(epc, window, final=True))
             else:
