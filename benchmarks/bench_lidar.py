@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from components.lidar_legs_cpp import LegClassifier, feature_names, scan_features
+from components.lidar_legs_cpp import feature_names, scan_features
 from components.lidar_legs_cpp.bags import ScanRecord
 from components.lidar_legs_cpp.detector import DEFAULT_MODEL, LegDetector
 
@@ -184,7 +184,7 @@ def main() -> None:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     scans, what = load_scans()
     det = LegDetector(DEFAULT_MODEL)
-    clf = LegClassifier.load(str(DEFAULT_MODEL))
+    clf = det.classifier
     p = clf.params
 
     # the baseline's features are the C++ ones
