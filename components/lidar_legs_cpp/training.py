@@ -110,38 +110,83 @@ def synthetic_positives(scans: list, p: TrainParams) -> ds.SegmentSet:
     return out
 
 
-def build_sets(data: Path, p: TrainParams) -> tuple[Split, Split, list, list]:
-    """(training split, held-out split, held-out labelled scans, held-out negative scans)."""
+# The TrainParams fields that decide the training data's segments (the rest decide the classifier and
+# the synthetic legs): a TrainingData serves only params that agree with it on these.
+DATA_FIELDS = (
+    "train_bags",
+    "negative_bag",
+    "negative_holdout_fraction",
+    "match_radius",
+    "jump_distance",
+    "min_points",
+)
+
+
+@dataclass
+class TrainingData:
+    """The training bags read and their segments' features computed once, shared by the model, its
+    threshold calibration and the report's variants (which differ in the classifier's parameters and
+    the synthetic legs only)."""
+
+    params: TrainParams  # what the data was built with (its DATA_FIELDS count)
+    positives_by_bag: dict[str, ds.SegmentSet]  # each training bag's leg segments matched to labels
+    labels_matched: int
+    labels_total: int
+    negative_scans: list  # the people-free bag's training scans, in bag order
+    negative_features: list[np.ndarray]  # each of those scans' segment features
+    negatives: ds.SegmentSet  # all of them, as the training split's background
+
+    def check(self, p: TrainParams) -> None:
+        diff = [n for n in DATA_FIELDS if getattr(p, n) != getattr(self.params, n)]
+        if diff:
+            raise ValueError(f"training data built with other {', '.join(diff)}")
+
+    def split(self, p: TrainParams) -> Split:
+        """The training split for `p`: every training bag's legs, p's synthetic legs, the background."""
+        self.check(p)
+        pos = ds.SegmentSet()
+        for b in p.train_bags:
+            pos = pos + self.positives_by_bag[b]
+        pos = pos + synthetic_positives(self.negative_scans, p)
+        return Split(pos, self.negatives, self.labels_matched, self.labels_total)
+
+
+def build_sets(data: Path, p: TrainParams) -> tuple[TrainingData, Split, list, list]:
+    """(training data, held-out split, held-out labelled scans, held-out negative scans)."""
     d = _data_dir(data)
     missing = [n for n in [*p.train_bags, *p.holdout_bags, p.negative_bag] if not (d / n).exists()]
     if missing:
         raise FileNotFoundError(f"training data: {missing} not found in {d}")
-    tr_pos, tr_m, tr_t = ds.positive_segments(
-        [d / b for b in p.train_bags], p.match_radius, p.jump_distance, p.min_points
-    )
+    pos_by_bag, matched, total = {}, 0, 0
+    for b in p.train_bags:
+        pos_by_bag[b], m, t = ds.positive_segments([d / b], p.match_radius, p.jump_distance, p.min_points)
+        matched, total = matched + m, total + t
     ho_pos, ho_m, ho_t = ds.positive_segments(
         [d / b for b in p.holdout_bags], p.match_radius, p.jump_distance, p.min_points
     )
     neg_train, neg_held = ds.negative_scans(d / p.negative_bag, p.negative_holdout_fraction)
-    tr_neg = ds.negative_segments(neg_train, p.jump_distance, p.min_points, p.negative_bag)
+    neg_feats = [ds.scan_features(s, p.jump_distance, p.min_points)[0] for s in neg_train]
+    tr_neg = ds.SegmentSet()
+    if neg_feats:
+        f = np.concatenate(neg_feats)
+        tr_neg.extend(f, np.zeros(len(f)), p.negative_bag)
     ho_neg = ds.negative_segments(neg_held, p.jump_distance, p.min_points, p.negative_bag)
-    tr_pos = tr_pos + synthetic_positives(neg_train, p)
     held_scans = [ls for b in p.holdout_bags for ls in ds.labelled_scans(d / b)]
-    return (Split(tr_pos, tr_neg, tr_m, tr_t), Split(ho_pos, ho_neg, ho_m, ho_t), held_scans, neg_held)
+    training = TrainingData(
+        TrainParams(**asdict(p)), pos_by_bag, matched, total, neg_train, neg_feats, tr_neg
+    )
+    return training, Split(ho_pos, ho_neg, ho_m, ho_t), held_scans, neg_held
 
 
-def calibrate_threshold(data: Path, p: TrainParams) -> dict:
+def calibrate_threshold(training: TrainingData, p: TrainParams) -> dict:
     """The margin threshold giving `target_false_per_scan` on cross-validated training data."""
-    d = _data_dir(data)
-    pos_by_bag = {
-        b: ds.positive_segments([d / b], p.match_radius, p.jump_distance, p.min_points)[0]
-        for b in p.train_bags
-    }
-    neg_train, _held = ds.negative_scans(d / p.negative_bag, p.negative_holdout_fraction)
-    neg_train = sorted(neg_train, key=lambda s: s.t)
+    training.check(p)
+    pos_by_bag = training.positives_by_bag
+    order = sorted(range(len(training.negative_scans)), key=lambda i: training.negative_scans[i].t)
+    neg_train = [training.negative_scans[i] for i in order]
+    neg_feats = [training.negative_features[i] for i in order]
     k = max(2, min(p.calibration_folds, len(p.train_bags)))
     blocks = np.array_split(np.arange(len(neg_train)), k)
-    neg_feats = [ds.scan_features(s, p.jump_distance, p.min_points)[0] for s in neg_train]
     val_pos, val_neg = [], []
     for fold in range(k):
         held_bags = p.train_bags[fold::k]
@@ -266,10 +311,11 @@ def detection_metrics(
 def run(data: Path, out: Path, p: TrainParams, ablations: bool = True) -> dict:
     """Builds the sets, trains, evaluates on the held-out data, writes the model and its report."""
     t0 = time.time()
-    train_split, held_split, labelled, neg_held = build_sets(data, p)
+    training, held_split, labelled, neg_held = build_sets(data, p)
+    train_split = training.split(p)
     t_sets = time.time() - t0
     clf = train(train_split, p)
-    calibration = calibrate_threshold(data, p)
+    calibration = calibrate_threshold(training, p)
     clf.threshold = calibration["threshold"]
     t_train = time.time() - t0 - t_sets
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -300,8 +346,8 @@ def run(data: Path, out: Path, p: TrainParams, ablations: bool = True) -> dict:
         "platform": f"{platform.python_version()} {platform.machine()}",
     }
     points = []
+    c = _lidar_legs.LegClassifier.load(str(out))
     for target, thr in calibration["operating_points"].items():
-        c = _lidar_legs.LegClassifier.load(str(out))
         c.threshold = thr
         points.append(
             {
@@ -326,9 +372,9 @@ def run(data: Path, out: Path, p: TrainParams, ablations: bool = True) -> dict:
         }
         for name, change in variants.items():
             q = TrainParams(**{**asdict(p), **change})
-            tr = build_sets(data, q)[0] if "synthetic_per_scan" in change else train_split
+            tr = training.split(q) if "synthetic_per_scan" in change else train_split
             c = train(tr, q)
-            c.threshold = calibrate_threshold(data, q)["threshold"]
+            c.threshold = calibrate_threshold(training, q)["threshold"]
             rows.append({"variant": name, **segment_metrics(c, held_split, len(neg_held))})
         report["ablations"] = rows
     report_path = out.with_name(out.name.split(".")[0] + "_report")
