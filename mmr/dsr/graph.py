@@ -449,53 +449,38 @@ class Graph:
                 s.discard(k)
 
     def _apply_nattr(self, op: NodeAttrOp, now: float) -> str | None:
+        """A node attribute op that `_apply_fresh_attrs` passed on: a bad one, a deletion, an attribute
+        of a node not held (yet), or one with a type code that is not a plain int."""
         nid = op.id
         if nid in self._dead:
             return None
-        name, code = op.name, op.code
+        name = op.name
         if op.present:
-            check = _CHECKS.get(code) if type(code) is int else None
-            allowed = KNOWN_ATTRS.get(name) if type(name) is str else None
             try:
-                if check is None or not name or type(name) is not str or (
-                        allowed is not None and code not in allowed):
-                    value = check_attr(name, code, op.value)  # the slow path, which names the fault
-                else:
-                    value = check(op.value, _WHAT[code])
+                value = check_attr(name, op.code, op.value)
             except AttrTypeError as err:
-                msg = str(err)
-                if not msg.startswith("attribute "):
-                    msg = f"attribute {name!r}: {msg}"
-                return f"bad attribute: node {nid}: {msg}"
+                return f"bad attribute: node {nid}: {err}"
             if value is not op.value:
-                op = NodeAttrOp(nid, name, op.t, op.a, code, value, True)
+                op = NodeAttrOp(nid, name, op.t, op.a, op.code, value, True)
         elif not isinstance(name, str) or not name:
             return f"bad attribute: node {nid}: attribute name {name!r} is not a non-empty string"
         attrs = self._nattrs.get(nid)
         if attrs is None:
             attrs = self._nattrs[nid] = {}
-        cur = attrs.get(op.name)
+        cur = attrs.get(name)
         if cur is not None and (cur[0], cur[1]) >= (op.t, op.a):
             return None
-        attrs[op.name] = (op.t, op.a, op.code, op.value, op.present)
-        b = ((nid * 0x9E3779B97F4A7C15) & 0xFFFFFFFFFFFFFFFF) >> 56  # bucket_of, inlined: the hot path
-        key = ("na", nid, op.name)
-        self._bucket_nodes[b].add(nid)
-        self._dirty_buckets.add(b)
-        for obs in self.observers:
-            obs(key, op)
+        attrs[name] = (op.t, op.a, op.code, op.value, op.present)
+        key = ("na", nid, name)
+        self._set_reg(key, bucket_of(nid), op)
         self.version += 1
         if nid in self._nodes:
             if name == "parent" or name == "level":
                 self.rt_version += 1
-            if not op.present:
+            if op.present:
+                self._note_attr(nid, name)
+            else:
                 self._events.append((self.node_attr_deleted, (nid, name)))
-                return None
-            names = self._attr_events.get(nid)  # _note_attr, inlined
-            if names is None:
-                names = self._attr_events[nid] = []
-                self._events.append((self.node_attrs_updated, (nid, names)))
-            names.append(name)
         else:
             self._pending[key] = (now, op)
         return None
@@ -603,7 +588,7 @@ class Graph:
         """Applies this replica's own ops (already validated) and queues them for replication."""
         with self.lock:
             now = time.monotonic()
-            for op in ops:
+            for op in self._apply_fresh_attrs(ops):  # local attribute ops are the newest: most go here
                 reason = self._apply(op, now)
                 if reason is not None:  # validated before; a reason here is a bug in the caller
                     raise DsrError(reason)
