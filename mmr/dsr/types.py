@@ -145,6 +145,8 @@ _CHECKS: dict[int, Any] = {
     AttrType.UINT64_VECTOR: _c_uints, AttrType.VEC2: _c_floats(2), AttrType.VEC3: _c_floats(3),
     AttrType.VEC4: _c_floats(4), AttrType.VEC6: _c_floats(6),
 }
+# plain int keys, not the AttrType members: an int code looked up among IntEnum keys is not the same
+# object, so each lookup pays an __eq__ call (2.5x slower, on the hot path of Graph.apply)
 _CHECKS = {int(k): v for k, v in _CHECKS.items()}
 _WHAT = {int(c): f"{c.name.lower()} (type {int(c)})" for c in AttrType}
 
