@@ -223,9 +223,9 @@ class Launcher:
         self.book.update(str(sample.key_expr), st)  # type: ignore[attr-defined]
 
     def _spawn(self, child: _Child) -> None:
-        env = {**os.environ, **child.entry.env, ENV_VAR: transport_to_env(self.transport_config),
-               LAUNCHER_ENV: str(os.getpid()), "PYTHONUNBUFFERED": "1"}
-        cmd = [sys.executable, "-m", child.entry.module, str(child.config), *child.entry.args]
+        env = component_env(child.entry, self.transport_config,
+                            {LAUNCHER_ENV: str(os.getpid()), "PYTHONUNBUFFERED": "1"})
+        cmd = component_command(child.entry, child.config)
         with child.log_path.open("ab") as logfile:
             logfile.write(f"\n=== {time.strftime('%Y-%m-%d %H:%M:%S')} launcher: {' '.join(cmd)}\n".encode())
             logfile.flush()
@@ -278,6 +278,18 @@ class Launcher:
                          else min(dep.backoff_max, child.backoff * 2))
         child.restart_at = now + child.backoff
         self._event(f"{why}. Restarting in {child.backoff:.1f} s (restart #{child.restarts + 1})")
+
+
+def component_command(entry: ComponentEntry, config: Path, *extra: str) -> list[str]:
+    """A component's command line: `python -m <module> <config> <entry's args> <extra>`."""
+    return [sys.executable, "-m", entry.module, str(config), *entry.args, *extra]
+
+
+def component_env(entry: ComponentEntry, transport: TransportConfig,
+                  extra: dict[str, str] | None = None) -> dict[str, str]:
+    """A component's environment: ours, the entry's `env`, the deployment's transport (`MMR_TRANSPORT`)
+    and `extra`."""
+    return {**os.environ, **entry.env, ENV_VAR: transport_to_env(transport), **(extra or {})}
 
 
 def transport_for(deployment: Deployment, port: int | None = None) -> TransportConfig:

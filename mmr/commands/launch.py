@@ -4,6 +4,12 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from mmr.transport import TransportConfig
+
+CHECK_TIMEOUT = 120.0  # s a component's --check may take
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -50,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     dep = loaded[0]
     if args.check:
-        return check(loaded)
+        return check(loaded, transport_for(dep, args.port))
     stop = threading.Event()
 
     def on_signal(_signum: int, _frame: object) -> None:
@@ -90,22 +96,35 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def check(loaded: tuple) -> int:
-    """Runs every component's `--check` (in parallel) and prints one line each."""
+def check(loaded: tuple, transport: TransportConfig) -> int:
+    """Runs every component's `--check` (in parallel, each with the command line and environment the
+    launcher would give it) and prints one line each; a check that does not end in 120 s fails."""
     import subprocess
-    import sys
+
+    from mmr.launcher import component_command, component_env
 
     dep, where = loaded
     procs = {}
     for e in dep.component:
-        cmd = [sys.executable, "-m", e.module, str(where[e.name][0]), *e.args, "--check"]
-        procs[e.name] = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        cmd = component_command(e, where[e.name][0], "--check")
+        procs[e.name] = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                         env=component_env(e, transport))
     bad = 0
     for name, proc in procs.items():
-        out, _ = proc.communicate(timeout=120)
+        try:
+            out, _ = proc.communicate(timeout=CHECK_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, _ = proc.communicate()
+            timed_out = True
+        else:
+            timed_out = False
         lines = [ln for ln in out.splitlines() if ln.strip()]
         last = lines[-1] if lines else ""
-        if proc.returncode == 0:
+        if timed_out:
+            bad += 1
+            print(f"FAIL  {name} (no answer within {CHECK_TIMEOUT:g} s, killed): {last}")
+        elif proc.returncode == 0:
             print(f"ok    {name}: {last}")
         else:
             bad += 1
