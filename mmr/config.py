@@ -165,6 +165,8 @@ def _name_table_keys(data: Any, schema: type, key: list[str | int], error: str) 
                 if str(err) == error:
                     key = [*key[:i], name, *key[i + 1:]]
                     break
+        else:
+            break  # no entry alone gives the error: the path below it cannot be walked
     return key
 
 

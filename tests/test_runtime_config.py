@@ -8,7 +8,7 @@ import msgspec
 import pytest
 
 from mmr.component import load_config
-from mmr.config import ComponentConfig, ConfigError, find_line, flatten, load
+from mmr.config import ComponentConfig, ConfigError, _name_table_keys, find_line, flatten, load
 from mmr.transport import ENV_VAR, TransportConfig, transport_from_env, transport_to_env
 
 
@@ -175,3 +175,23 @@ def test_a_bad_key_in_a_dict_table_is_named_with_its_table_and_line(tmp_path: Pa
         load(path, _WithTables)
     assert (info.value.key, info.value.line) == (key, line), str(info.value)
     assert needle in str(info.value)
+
+
+class _Inner(msgspec.Struct, forbid_unknown_fields=True):
+    deep: dict[str, _Override] = {}
+
+
+class _Nested(msgspec.Struct, forbid_unknown_fields=True):
+    outer: dict[str, _Inner] = {}
+
+
+def test_a_table_key_no_entry_reproduces_stays_unnamed() -> None:
+    data = {"outer": {"a": {"deep": {"x": {"depth": 1.0}}}}}
+    key = ["outer", "[...]", "deep", "[...]", "depth"]
+    # an error no single entry gives (the search for the first `[...]` finds nothing): left as it is,
+    # and the later `[...]` is not walked
+    assert _name_table_keys(data, _Nested, key, "not this error") == key
+    bad = {"outer": {"a": {"deep": {"x": {"depth": 1.0}}}, "b": {"deep": {"y": {"depth": "no"}}}}}
+    with pytest.raises(msgspec.ValidationError) as info:
+        msgspec.convert(bad, _Nested, strict=True)
+    assert _name_table_keys(bad, _Nested, key, str(info.value)) == ["outer", "b", "deep", "y", "depth"]
