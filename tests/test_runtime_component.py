@@ -86,8 +86,6 @@ def test_relay_counts_rejects_by_reason_and_stops_cleanly(tmp_path: Path, runtim
 
 def test_a_crash_in_native_code_leaves_the_python_stacks_in_the_log(tmp_path: Path, runtime_port: int,
                                                                      spawn) -> None:
-    import signal
-
     with Transport(TransportConfig(port=runtime_port)) as tr:
         watch = Watcher(tr, "r1/relay/objects", "r1/status/relay")
         proc = spawn("mmr.relay", relay_config(tmp_path, runtime_port))

@@ -120,7 +120,7 @@ class _Capture:
         self.messages.append(message)
 
 
-def test_a_burst_folds_repeated_updates_in_the_cores_order(runtime_port: int) -> None:
+def test_a_burst_folds_repeated_updates_in_the_cores_order() -> None:
     from mmr.messages import DetectedObjects, ObjectMsg
     from mpi.component import Mpi, MpiConfig
 
@@ -157,7 +157,7 @@ def test_a_burst_folds_repeated_updates_in_the_cores_order(runtime_port: int) ->
     assert len(mpi.out_set.messages) == 2 and len(mpi.out_set.messages[-1].objects) == 2
 
 
-def test_by_default_every_event_of_the_core_is_published_in_order(runtime_port: int) -> None:
+def test_by_default_every_event_of_the_core_is_published_in_order() -> None:
     from mmr.messages import DetectedObjects, ObjectMsg
     from mpi import Integrator
     from mpi.component import Mpi, MpiConfig
