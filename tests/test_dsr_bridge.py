@@ -15,6 +15,7 @@ import urllib.request
 from pathlib import Path
 
 import pytest
+from support import wait_for
 
 from agents.dsr_bridge.agent import BridgeConfig, DsrBridge
 from mmr import messages
@@ -63,14 +64,6 @@ def _events(iteration: int, *events: FusedEvent) -> bytes:
                                        iteration=iteration, events=list(events)))
 
 
-def _wait(cond, timeout: float = 5.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.01)
-    return cond()
-
 
 def test_config_typo_is_named(tmp_path: Path) -> None:
     path = _config(tmp_path, 17510)
@@ -98,7 +91,7 @@ def test_bridge_turns_events_and_odometry_into_the_graph(tmp_path: Path) -> None
             time.sleep(0.3)
             events.put(_events(1, FusedEvent(kind="created", uid=7, object=_obj(7)),
                                FusedEvent(kind="created", uid=8, object=_obj(8, "sofa", x=-1.0, y=0.5))))
-            assert _wait(lambda: "object_8" in g)
+            wait_for(lambda: "object_8" in g, 5, "object_8")
             person = g.get_node("person_7")
             assert person.type == "person" and person.get("obj_uid") == 7 and person.get("obj_id") == "id7"
             assert person.get("obj_sources") == "lidar,vision" and person.get("obj_pose_err")[0] == 0.2
@@ -109,7 +102,7 @@ def test_bridge_turns_events_and_odometry_into_the_graph(tmp_path: Path) -> None
             assert pos == pytest.approx([1.0, 2.0, 0.0]) and rot[2] == pytest.approx(0.3)
             # update in place: same node, new pose and confidence
             events.put(_events(2, FusedEvent(kind="updated", uid=7, object=_obj(7, x=3.0, c_type=0.4))))
-            assert _wait(lambda: rt.pose("world", "person_7")[0][0] == pytest.approx(3.0))
+            wait_for(lambda: rt.pose("world", "person_7")[0][0] == pytest.approx(3.0), 5, "person_7 to move")
             assert g.get_node("person_7").id == person.id
             assert math.isclose(g.get_node("person_7").get("obj_c_type"), 0.4, rel_tol=1e-6)
             # bad input is rejected by reason and the rest of the message goes on
@@ -118,26 +111,27 @@ def test_bridge_turns_events_and_odometry_into_the_graph(tmp_path: Path) -> None
                                FusedEvent(kind="created", uid=10, object=_obj(10, "chair")),
                                FusedEvent(kind="removed", uid=999)))
             events.put(b"\x93garbage")
-            assert _wait(lambda: "chair_10" in g)
-            assert _wait(lambda: bridge._rejected.get("malformed", 0) == 1)
+            wait_for(lambda: "chair_10" in g, 5, "chair_10")
+            wait_for(lambda: bridge._rejected.get("malformed", 0) == 1, 5, "the malformed message counted")
             assert "person_9" not in g and bridge._rejected["invalid c_type"] == 1
             assert bridge._rejected["unknown uid"] == 1
             # removed: node and its RT edge go
             events.put(_events(4, FusedEvent(kind="removed", uid=8)))
-            assert _wait(lambda: "object_8" not in g)
+            wait_for(lambda: "object_8" not in g, 5, "object_8 to go")
             # the robot follows odometry
             odom.put(messages.encode(Odometry(header=Header(stamp=4.0, frame_id="world"), x=0.5, y=-0.25,
                                               yaw=1.0)))
-            assert _wait(lambda: rt.pose("world", "robot")[0][0] == pytest.approx(0.5))
+            wait_for(lambda: rt.pose("world", "robot")[0][0] == pytest.approx(0.5), 5,
+                     "the robot to follow odometry")
             assert rt.pose("world", "robot")[1][2] == pytest.approx(1.0)
             odom.put(messages.encode(Odometry(header=Header(stamp=5.0, frame_id="world"), x=math.nan, y=0,
                                               yaw=0)))
-            assert _wait(lambda: bridge._rejected.get("invalid odometry", 0) == 1)
+            wait_for(lambda: bridge._rejected.get("invalid odometry", 0) == 1, 5, "the bad odometry counted")
             # another participant joining sees the same graph
             other = Participant(tx.session, DsrSection(graph="world", agent_id=5, join_timeout=2.0))
             try:
                 assert other.joined >= 1
-                assert _wait(lambda: other.graph.digest() == g.digest())
+                wait_for(lambda: other.graph.digest() == g.digest(), 5, "the other participant's digest")
                 assert "person_7" in other.graph and "object_8" not in other.graph
             finally:
                 other.close()
@@ -151,17 +145,18 @@ def test_bridge_turns_events_and_odometry_into_the_graph(tmp_path: Path) -> None
             sets = tx.publisher("r1/mpi/objects")
             stale = FusedSet(header=Header(stamp=3.0, frame_id="world"), iteration=3, objects=[])
             sets.put(messages.encode(stale))  # older than the latest events (4): ignored
-            assert _wait(lambda: bridge.status().counters.get("sets_stale", 0) == 1)
+            wait_for(lambda: bridge.status().counters.get("sets_stale", 0) == 1, 5, "the stale set counted")
             assert "chair_10" in g
             full = FusedSet(header=Header(stamp=6.0, frame_id="world"), iteration=6,
                             objects=[_obj(7, x=3.0, c_type=0.4), _obj(20, "chair", x=-2.0)])
             sets.put(messages.encode(full))
-            assert _wait(lambda: "chair_20" in g and "chair_10" not in g)
+            wait_for(lambda: "chair_20" in g and "chair_10" not in g, 5, "chair_20 in and chair_10 out")
             assert "person_7" in g and g.get_node("person_7").id == person.id
             assert rt.pose("world", "chair_20")[0][0] == pytest.approx(-2.0)
             # the removal event of chair_10 arriving after the set is no error
             events.put(_events(7, FusedEvent(kind="removed", uid=10)))
-            assert _wait(lambda: bridge.status().counters.get("removed_by_set_first", 0) == 1)
+            wait_for(lambda: bridge.status().counters.get("removed_by_set_first", 0) == 1, 5,
+                     "the removal after the set counted")
             assert bridge._rejected["unknown uid"] == 1
 
 
@@ -211,7 +206,7 @@ def test_kill_9_loses_no_acknowledged_change(tmp_path: Path) -> None:
 
             feeder = threading.Thread(target=feed, daemon=True)
             feeder.start()
-            assert _wait(lambda: acked["iteration"] >= 600, 30.0), "no acknowledgement"
+            wait_for(lambda: acked["iteration"] >= 600, 30.0, "an acknowledgement of iteration 600")
             os.kill(agent.pid, signal.SIGKILL)  # no clean shutdown, no last commit
             agent.wait(10)
             stop.set()

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import msgspec
 import pytest
+from support import wait_for
 
 from agents.dsr_bridge.agent import BridgeConfig, DsrBridge
 from mmr import messages as m
@@ -17,14 +18,6 @@ from mmr.transport import Transport, TransportConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 
-
-def _wait(cond, timeout: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.02)
-    return cond()
 
 
 def test_detected_objects_become_graph_nodes_through_the_mpi(tmp_path: Path) -> None:
@@ -55,14 +48,15 @@ def test_detected_objects_become_graph_nodes_through_the_mpi(tmp_path: Path) -> 
                 objects.put(m.encode(m.DetectedObjects(header=m.Header(stamp=t, frame_id="world"),
                                                        objects=[person])))
                 time.sleep(0.05)
-            assert _wait(lambda: len(g.nodes("person")) == 1)
+            wait_for(lambda: len(g.nodes("person")) == 1, 10, "the person's node")
             node = g.nodes("person")[0]
             assert node.get("obj_sources") == "lidar" and node.get("obj_c_type") == pytest.approx(0.8)
-            assert _wait(lambda: RTTree(g).pose("world", node.id)[0][0] == pytest.approx(2.2, abs=0.15))
+            wait_for(lambda: RTTree(g).pose("world", node.id)[0][0] == pytest.approx(2.2, abs=0.15), 10,
+                     "the person's pose in the graph")
             # no more input: the MPI forgets the person on the odometry clock, the node goes
             for k in range(40):
                 odom.put(m.encode(m.Odometry(header=m.Header(stamp=11.0 + 0.1 * k, frame_id="world"),
                                              x=0.0, y=0.0, yaw=0.0)))
                 time.sleep(0.01)
-            assert _wait(lambda: not g.nodes("person")), "the forgotten person's node stayed"
+            wait_for(lambda: not g.nodes("person"), 10, "the forgotten person's node to go")
             assert "robot" in g and g.root() is not None
