@@ -289,19 +289,18 @@ def run(args: argparse.Namespace) -> int:
             return 0
         if args.action == "import":
             data = json.loads(open(args.path).read())
-            nodes, edges = dsrjson.load_into(g, data, args.path)
+            loaded = dsrjson.load_into(g, data, args.path)
             if source.file:
                 dsrjson.write(g, source.file)
             else:
-                ids = {n["id"] for n in dsrjson.parse(data, args.path)[0]}
                 source.participant.replica.flush()  # type: ignore[union-attr]
-                who = _confirm(source, ids, timeout=max(5.0, args.join_timeout))
+                who = _confirm(source, set(loaded.ids), timeout=max(5.0, args.join_timeout))
                 if who is None:
                     print(f"error: sent, but no participant of {source.where} confirmed the imported nodes",
                           file=sys.stderr)
                     return 1
                 print(f"confirmed by agent {who}")
-            print(f"imported {nodes} nodes and {edges} edges from {args.path}")
+            print(f"imported {loaded.nodes} nodes and {loaded.edges} edges from {args.path}")
             return 0
         if args.action == "serve":
             from mmr.dsr.viewer import ViewerServer

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from mmr.dsr.graph import Graph, Typed
 from mmr.dsr.types import AttrTypeError, coerce_json_value, to_json_value
@@ -96,8 +96,16 @@ def parse(data: Any, source: str = "<json>") -> tuple[list[dict[str, Any]], list
     return nodes, edges
 
 
-def load_into(graph: Graph, data: Any, source: str = "<json>") -> tuple[int, int]:
-    """Inserts a DSR JSON document's nodes and edges (with their ids) into `graph`; (nodes, edges)."""
+class Loaded(NamedTuple):
+    """What `load_into` put into the graph: how many nodes and edges, and the ids of the nodes."""
+
+    nodes: int
+    edges: int
+    ids: frozenset[int]
+
+
+def load_into(graph: Graph, data: Any, source: str = "<json>") -> Loaded:
+    """Inserts a DSR JSON document's nodes and edges (with their ids) into `graph`."""
     nodes, edges = parse(data, source)
     for n in nodes:
         if graph.id_of(n["id"]) is not None:
@@ -108,7 +116,7 @@ def load_into(graph: Graph, data: Any, source: str = "<json>") -> tuple[int, int
             graph.insert_node(n["type"], n["name"], n["attrs"], node_id=n["id"])
     for e in edges:
         graph.insert_or_assign_edge(e["src"], e["dst"], e["type"], e["attrs"])
-    return len(nodes), len(edges)
+    return Loaded(len(nodes), len(edges), frozenset(n["id"] for n in nodes))
 
 
 def read(path: str | Path, agent_id: int = 0) -> Graph:
