@@ -100,14 +100,20 @@ def main(argv: list[str] | None = None) -> int:
         t_start = time.time()
         start = time.perf_counter()
         period = 1.0 / args.rate if args.rate > 0 else 0.0
-        # above 2,000/s messages leave in 1 ms chunks (sleeping between them, not spinning)
-        early = 0.001 if 0 < period < 0.0005 else 0.0
+        # Message `seq` is due at start + seq * period and never leaves before that. time.sleep wakes up to
+        # ~0.1 ms late, so the loop sleeps until `spin` before the due time and busy-waits the rest. Above
+        # 2,000/s (period < 0.5 ms) that would spin a core nearly all the time, so there it sleeps at
+        # least `chunk` at once and on waking sends every message that has come due: the same average
+        # rate, in bursts of a few messages, each a millisecond or so late.
+        spin, chunk = 0.0003, 0.001
         for seq in range(args.count):
             if period:
-                target = start + seq * period - early
+                target = start + seq * period
                 while (now := time.perf_counter()) < target:
-                    if target - now > 0.0005 or early:
-                        time.sleep(max(0.0, target - now - (0.0 if early else 0.0003)))
+                    if period < 0.0005:
+                        time.sleep(max(chunk, target - now))
+                    elif target - now > spin:
+                        time.sleep(target - now - spin)
             stamp = time.time() if args.clock == "wall" else time.perf_counter() - start
             msg = make(seq, args.places, rng, args.source, stamp)
             if args.bad_every and seq % args.bad_every == args.bad_every - 1:
