@@ -167,7 +167,7 @@ class Integrator:
             fused = fusion.fused
             index.replace(fusion.candidate, fused)
             counters["fused"] += 1
-            self._updated(fused, events)
+            self._updated(fused, events, self._trusted(r))
             self._note(fused)
             if self.merge_duplicates:
                 self._merge(fused, events)
@@ -180,7 +180,7 @@ class Integrator:
             new = make_fused(r.id, r.c_id, r.type, r.c_type, r.pose, err, t, r.source, uid,
                              (r.source,) if r.source else ())
             index.add(new)
-            if r.c_id < self.confirm_below and r.c_type < self.confirm_below:
+            if not self._trusted(r):
                 self._tentative[uid] = 1
                 counters["tentative"] += 1
             else:
@@ -253,13 +253,19 @@ class Integrator:
                 lb = e
         self._expiry_lb = lb
 
-    def _updated(self, o: FusedObject, events: list[Event]) -> None:
+    def _trusted(self, r: DetectedObject | FusedObject) -> bool:
+        """An input confident enough (C_id or C_type at least `confirm_below`) to publish an object on
+        its own word: it creates a new object at once, and confirms the tentative one it fuses into."""
+        return r.c_id >= self.confirm_below or r.c_type >= self.confirm_below
+
+    def _updated(self, o: FusedObject, events: list[Event], trusted: bool = False) -> None:
         """An object changed: "updated", or "created" when this confirms a tentative object (its
-        `confirm_inputs`-th input); a tentative object that is not confirmed yet makes no event."""
+        `confirm_inputs`-th input, or a `trusted` one); a tentative object that is not confirmed yet
+        makes no event."""
         tentative = self._tentative
         if tentative and o.uid in tentative:
             seen = tentative[o.uid] + 1
-            if seen < self.confirm_inputs:
+            if seen < self.confirm_inputs and not trusted:
                 tentative[o.uid] = seen
                 return
             del tentative[o.uid]

@@ -111,3 +111,14 @@ def test_confirm_inputs_below_two_is_refused() -> None:
 
     with pytest.raises(InvalidSettings, match="confirm_inputs"):
         Integrator(confirm_inputs=1)
+
+
+def test_a_strong_input_confirms_the_tentative_object_it_fuses_into() -> None:
+    # the tag's reading would have created a published object on its own; fusing into a tentative leg
+    # must not make it wait for the leg's remaining confirmations
+    m = Integrator(confirm_below=0.5, confirm_inputs=3)
+    assert m.process(leg(1.0, 0.0)) == []
+    fused = m.process(tag(1.05, 0.05))
+    assert [(o.uid, o.id) for o in fused] == [(1, "ale")]
+    assert [(e.kind, e.uid) for e in m.events] == [("created", 1)]
+    assert m.counters["confirmed"] == 1 and m.counters["created"] == 1

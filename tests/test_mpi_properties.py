@@ -211,8 +211,8 @@ def test_invalid_objects_never_change_the_fused_set(stream, bad):
 @given(streams(), integrator_settings, st.integers(2, 4))
 def test_confirmation_only_hides_objects_seen_fewer_times(stream, kw, confirm_inputs):
     """Without merging, tentative objects fuse exactly as published ones do: the confirmed run's set is
-    the plain run's set less the objects that have had fewer than `confirm_inputs` inputs (a sensor of
-    full confidence in C_id or C_type is published at once)."""
+    the plain run's set less the objects that have had fewer than `confirm_inputs` inputs (an object
+    that an input of full confidence in C_id or C_type created or fused into is published at once)."""
     kw = {**kw, "merge_duplicates": False}
     plain = Integrator(**kw)
     confirmed = Integrator(**kw, confirm_below=1.0, confirm_inputs=confirm_inputs)
@@ -230,7 +230,7 @@ def test_confirmation_only_hides_objects_seen_fewer_times(stream, kw, confirm_in
             for e in plain.events:
                 if e.kind in ("created", "updated"):
                     inputs[e.uid] = inputs.get(e.uid, 0) + 1
-                    if e.kind == "created" and (item.c_id >= 1.0 or item.c_type >= 1.0):
+                    if item.c_id >= 1.0 or item.c_type >= 1.0:
                         trusted.add(e.uid)
         shown = [as_tuple(o) for o in a if inputs.get(o.uid, 0) >= confirm_inputs or o.uid in trusted]
         assert [as_tuple(o) for o in b] == shown
