@@ -17,6 +17,7 @@ without depth, from the box's size (`[output] without_depth`).
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Sequence
 
 from components.vision import _vision
@@ -110,55 +111,53 @@ class FaceLocator:
         return out, dropped
 
 
-class FaceComponent(Component[FacesConfig]):
-    """Faces: face-ID results (or dlib on colour frames) + depth -> identified persons in the fixed frame."""
+class FaceWorker:
+    """The component's work without its transport: face-ID results (or colour frames, with the
+    recogniser) + depth + odometry in, identified persons out; bad input raises Rejected, what happened
+    is counted in `counts`. The component and `mmr experiment paper --in-process` both run it."""
 
-    config_type = FacesConfig
-
-    def setup(self) -> None:
-        cfg = self.config
-        self.device = (FaceLocator(cfg, cfg.camera.mount), mount_pose(cfg.camera.mount))
-        self.poses = PoseHistory(cfg.output.frame, cfg.output.odom_max_age)
+    def __init__(self, config: FacesConfig) -> None:
+        self.config = config
+        self.device = (FaceLocator(config, config.camera.mount), mount_pose(config.camera.mount))
+        self.poses = PoseHistory(config.output.frame, config.output.odom_max_age)
+        self.counts: Counter[str] = Counter()
         self.recogniser = None
-        if cfg.recogniser.enabled:
+        if config.recogniser.enabled:
             from components.vision.facerec import FaceRecogniser
 
-            r = cfg.recogniser
+            r = config.recogniser
             self.recogniser = FaceRecogniser.from_gallery(
                 resolve(r.gallery), threshold=r.threshold, upsample=r.upsample, jitters=r.jitters
             )
-            self.camera = (FaceLocator(cfg, r.mount), mount_pose(r.mount))
-            self.subscribe(self.key("sensors", "rgbd", r.camera), RGBDFrame, self.on_frame, queue_size=2)
-        self.out = self.publisher(self.key("objects", cfg.output.generator), block=True)
-        self.subscribe(self.key("sensors", "faceid", cfg.camera.name), FaceIdResult, self.on_faces)
-        if cfg.output.require_odometry:
-            self.subscribe(self.key("odom"), Odometry, self.on_odometry)
+            self.camera = (FaceLocator(config, r.mount), mount_pose(r.mount))
 
-    def on_odometry(self, msg: Odometry, key: str) -> None:
+    def on_odometry(self, msg: Odometry) -> None:
         self.poses.add(msg)  # unusable odometry raises OdometryError, a Rejected: counted by reason
 
-    def on_faces(self, msg: FaceIdResult, key: str) -> None:
+    def on_faces(self, msg: FaceIdResult) -> DetectedObjects | None:
         faces = [(f.box, f.identity, f.score) for f in msg.faces]
-        self._handle(
+        return self._objects(
             self.device, msg.header, faces, array(msg.depth, "depth"), msg.depth_scale, msg.intrinsics
         )
 
-    def on_frame(self, msg: RGBDFrame, key: str) -> None:
+    def on_frame(self, msg: RGBDFrame) -> DetectedObjects | None:
         color = array(msg.color, "color")
         if color is None:
             raise Rejected("no_color", "an RGBDFrame without a colour image")
-        assert self.recogniser is not None
+        if self.recogniser is None:
+            raise RuntimeError("colour frames need [recogniser] enabled")
         faces = [
             (f.box, f.identity, f.score if f.identity != UNKNOWN else 1.0)
             for f in self.recogniser.recognise(color)
         ]
-        self.count("frames")
-        if faces:
-            self._handle(
-                self.camera, msg.header, faces, array(msg.depth, "depth"), msg.depth_scale, msg.intrinsics
-            )
+        self.counts["frames"] += 1
+        if not faces:
+            return None
+        return self._objects(
+            self.camera, msg.header, faces, array(msg.depth, "depth"), msg.depth_scale, msg.intrinsics
+        )
 
-    def _handle(
+    def _objects(
         self,
         where: tuple[FaceLocator, _vision.Pose6],
         header: Header,
@@ -166,7 +165,7 @@ class FaceComponent(Component[FacesConfig]):
         depth: object,
         depth_scale: float,
         intrinsics: CameraIntrinsics | None,
-    ) -> None:
+    ) -> DetectedObjects | None:
         locator, mount = where
         by_size = locator.located_by_size
         try:
@@ -174,11 +173,11 @@ class FaceComponent(Component[FacesConfig]):
         except VisionInputError as err:
             raise Rejected(err.reason, str(err)) from err
         for reason, n in dropped.items():
-            self.count(f"dropped_{reason}", n)
+            self.counts[f"dropped_{reason}"] += n
         if locator.located_by_size > by_size:
-            self.count("located_by_size", locator.located_by_size - by_size)
+            self.counts["located_by_size"] += locator.located_by_size - by_size
         if not found:
-            return
+            return None
         out = self.config.output
         pose = robot_pose(self.poses, header.stamp, out.require_odometry)
         ids = {id(o): identity for o, identity in found}
@@ -199,12 +198,44 @@ class FaceComponent(Component[FacesConfig]):
             ident,
         )
         objs = [o for o in objs if all(math.isfinite(v) for v in o.pose)]
-        self.count("objects", len(objs))
-        self.out.put(
-            DetectedObjects(
-                header=Header(stamp=header.stamp, frame_id=out.frame, seq=header.seq), objects=objs
-            )
+        self.counts["objects"] += len(objs)
+        return DetectedObjects(
+            header=Header(stamp=header.stamp, frame_id=out.frame, seq=header.seq), objects=objs
         )
+
+
+class FaceComponent(Component[FacesConfig]):
+    """Faces: face-ID results (or dlib on colour frames) + depth -> identified persons in the fixed frame.
+    The work is `FaceWorker`'s; this class connects it to the runtime."""
+
+    config_type = FacesConfig
+
+    def setup(self) -> None:
+        cfg = self.config
+        self.worker = FaceWorker(cfg)
+        if cfg.recogniser.enabled:
+            r = cfg.recogniser
+            self.subscribe(self.key("sensors", "rgbd", r.camera), RGBDFrame, self.on_frame, queue_size=2)
+        self.out = self.publisher(self.key("objects", cfg.output.generator), block=True)
+        self.subscribe(self.key("sensors", "faceid", cfg.camera.name), FaceIdResult, self.on_faces)
+        if cfg.output.require_odometry:
+            self.subscribe(self.key("odom"), Odometry, self.on_odometry)
+
+    def on_odometry(self, msg: Odometry, key: str) -> None:
+        self.worker.on_odometry(msg)
+
+    def on_faces(self, msg: FaceIdResult, key: str) -> None:
+        self._publish(self.worker.on_faces(msg))
+
+    def on_frame(self, msg: RGBDFrame, key: str) -> None:
+        self._publish(self.worker.on_frame(msg))
+
+    def _publish(self, objects: DetectedObjects | None) -> None:
+        if objects is not None:
+            self.out.put(objects)
+
+    def extra_counters(self) -> dict[str, int]:
+        return dict(self.worker.counts) if hasattr(self, "worker") else {}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -16,6 +16,7 @@ counted in the heartbeat; detections that give no object are counted under `drop
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
@@ -98,17 +99,76 @@ def world_objects(
     return msgs
 
 
+class VisionWorker:
+    """The component's work without its transport: detections (or frames) + depth + odometry in,
+    DetectedObjects out; bad input raises Rejected, what happened is counted in `counts`. The component
+    and `mmr experiment paper --in-process` both run it."""
+
+    def __init__(self, config: VisionConfig) -> None:
+        self.config = config
+        # The network is loaded only when frames are to be detected; a missing model fails here, by name.
+        self.pipeline = ObjectPipeline(config, with_detector=config.camera.frames)
+        self.mount = mount_pose(config.camera.mount)
+        self.poses = PoseHistory(config.output.frame, config.output.odom_max_age)
+        self.counts: Counter[str] = Counter()
+
+    def on_odometry(self, msg: Odometry) -> None:
+        self.poses.add(msg)  # unusable odometry raises OdometryError, a Rejected: counted by reason
+
+    def on_frame(self, msg: RGBDFrame) -> DetectedObjects | None:
+        color = array(msg.color, "color")
+        if color is None:
+            raise Rejected("no_color", "an RGBDFrame without a colour image")
+        depth = array(msg.depth, "depth")
+        try:
+            found = self.pipeline.detect_and_locate(
+                color, depth, msg.depth_scale, intrinsics_tuple(msg.intrinsics)
+            )
+        except VisionInputError as err:
+            raise Rejected(err.reason, str(err)) from err
+        self.counts["frames"] += 1
+        return self._objects(msg.header, found)
+
+    def on_detections(self, msg: Detections2D) -> DetectedObjects | None:
+        depth = array(msg.depth, "depth")
+        dets = [(d.label, d.score, d.box) for d in msg.detections]
+        try:
+            found = self.pipeline.locate(dets, depth, msg.depth_scale, intrinsics_tuple(msg.intrinsics))
+        except VisionInputError as err:
+            raise Rejected(err.reason, str(err)) from err
+        self.counts["detection_sets"] += 1
+        return self._objects(msg.header, found)
+
+    def _objects(self, header: Header, found: Located) -> DetectedObjects | None:
+        for reason, n in found.dropped.items():
+            self.counts[f"dropped_{reason}"] += n
+        if not found.objects:
+            return None
+        out = self.config.output
+        pose = robot_pose(self.poses, header.stamp, out.require_odometry)
+        objs = world_objects(
+            found.objects,
+            header.stamp,
+            pose,
+            self.mount,
+            out.generator,
+            lambda o: o.score * out.confidence.get(o.type, out.default_confidence),
+        )
+        self.counts["objects"] += len(objs)
+        return DetectedObjects(
+            header=Header(stamp=header.stamp, frame_id=out.frame, seq=header.seq), objects=objs
+        )
+
+
 class VisionObjects(Component[VisionConfig]):
-    """Vision: SSD detections (or upstream ones) + depth -> 3D boxes -> typed objects in the fixed frame."""
+    """Vision: SSD detections (or upstream ones) + depth -> 3D boxes -> typed objects in the fixed frame.
+    The work is `VisionWorker`'s; this class connects it to the runtime."""
 
     config_type = VisionConfig
 
     def setup(self) -> None:
         cfg = self.config
-        # The network is loaded only when frames are to be detected; a missing model fails here, by name.
-        self.pipeline = ObjectPipeline(cfg, with_detector=cfg.camera.frames)
-        self.mount = mount_pose(cfg.camera.mount)
-        self.poses = PoseHistory(cfg.output.frame, cfg.output.odom_max_age)
+        self.worker = VisionWorker(cfg)
         self.out = self.publisher(self.key("objects", cfg.output.generator), block=True)
         cam = cfg.camera.name
         if cfg.camera.frames:
@@ -124,54 +184,20 @@ class VisionObjects(Component[VisionConfig]):
             self.subscribe(self.key("odom"), Odometry, self.on_odometry)
 
     def on_odometry(self, msg: Odometry, key: str) -> None:
-        self.poses.add(msg)  # unusable odometry raises OdometryError, a Rejected: counted by reason
+        self.worker.on_odometry(msg)
 
     def on_frame(self, msg: RGBDFrame, key: str) -> None:
-        color = array(msg.color, "color")
-        if color is None:
-            raise Rejected("no_color", "an RGBDFrame without a colour image")
-        depth = array(msg.depth, "depth")
-        try:
-            found = self.pipeline.detect_and_locate(
-                color, depth, msg.depth_scale, intrinsics_tuple(msg.intrinsics)
-            )
-        except VisionInputError as err:
-            raise Rejected(err.reason, str(err)) from err
-        self.count("frames")
-        self._publish(msg.header, found)
+        self._publish(self.worker.on_frame(msg))
 
     def on_detections(self, msg: Detections2D, key: str) -> None:
-        depth = array(msg.depth, "depth")
-        dets = [(d.label, d.score, d.box) for d in msg.detections]
-        try:
-            found = self.pipeline.locate(dets, depth, msg.depth_scale, intrinsics_tuple(msg.intrinsics))
-        except VisionInputError as err:
-            raise Rejected(err.reason, str(err)) from err
-        self.count("detection_sets")
-        self._publish(msg.header, found)
+        self._publish(self.worker.on_detections(msg))
 
-    def _publish(self, header: Header, found: Located) -> None:
-        for reason, n in found.dropped.items():
-            self.count(f"dropped_{reason}", n)
-        if not found.objects:
-            return
-        pose = robot_pose(self.poses, header.stamp, self.config.output.require_odometry)
-        out = self.config.output
-        objs = world_objects(
-            found.objects,
-            header.stamp,
-            pose,
-            self.mount,
-            out.generator,
-            lambda o: o.score * out.confidence.get(o.type, out.default_confidence),
-        )
-        self.count("objects", len(objs))
-        self.out.put(
-            DetectedObjects(
-                header=Header(stamp=header.stamp, frame_id=self.config.output.frame, seq=header.seq),
-                objects=objs,
-            )
-        )
+    def _publish(self, objects: DetectedObjects | None) -> None:
+        if objects is not None:
+            self.out.put(objects)
+
+    def extra_counters(self) -> dict[str, int]:
+        return dict(self.worker.counts) if hasattr(self, "worker") else {}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
