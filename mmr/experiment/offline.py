@@ -39,19 +39,31 @@ def events_of(records: Iterable[Record]) -> list[tuple]:
     return out
 
 
-def fusion_overrides(settings: Iterable[str]) -> dict[str, Any]:
-    """``KEY=VALUE`` strings (TOML values: ``confirm_inputs=3``, ``match="best"``) as a [fusion] table."""
+def key_values(settings: Iterable[str], option: str, example: str) -> dict[str, Any]:
+    """``KEY=VALUE`` strings (TOML values; a dotted KEY names a nested table: ``detector.jitter=0.2``)
+    as a table; a malformed one is a ValueError naming `option`."""
     table: dict[str, Any] = {}
     for item in settings:
         key, sep, value = item.partition("=")
-        key = key.strip()
-        if not sep or not key:
-            raise ValueError(f"--fusion {item!r}: expected KEY=VALUE, e.g. confirm_inputs=3")
+        parts = [k.strip() for k in key.split(".")]
+        if not sep or not all(parts):
+            raise ValueError(f"{option} {item!r}: expected KEY=VALUE, e.g. {example}")
         try:
-            table[key] = tomllib.loads(f"v = {value.strip()}")["v"]
+            parsed = tomllib.loads(f"v = {value.strip()}")["v"]
         except tomllib.TOMLDecodeError as err:
-            raise ValueError(f"--fusion {item!r}: {value!r} is not a TOML value ({err})") from err
+            raise ValueError(f"{option} {item!r}: {value!r} is not a TOML value ({err})") from err
+        where = table
+        for k in parts[:-1]:
+            where = where.setdefault(k, {})
+            if not isinstance(where, dict):
+                raise ValueError(f"{option} {item!r}: {k} is both a value and a table")
+        where[parts[-1]] = parsed
     return table
+
+
+def fusion_overrides(settings: Iterable[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` strings (TOML values: ``confirm_inputs=3``, ``match="best"``) as a [fusion] table."""
+    return key_values(settings, "--fusion", "confirm_inputs=3")
 
 
 def load_mpi_config(mpi_config: str | Path, overrides: Mapping[str, Any] | None = None) -> MpiConfig:
