@@ -157,3 +157,18 @@ def test_a_recording_is_scored_again_with_other_fusion_settings(run: ExperimentR
     capsys.readouterr()
     assert main(["experiment", "paper", "--from-recording", str(path), "--fusion", "thetta=1"]) == 2
     assert "thetta" in capsys.readouterr().err
+
+
+def test_the_in_process_run_agrees_with_the_live_one(run: ExperimentResult) -> None:
+    """The same workers fed the same simulated streams in one process: the live run's tables, up to what
+    the running system adds (the order of arrival at the MPI, odometry arriving after a scan)."""
+    from mmr.experiment.inprocess import run_in_process
+
+    here = run_in_process(ExperimentOptions(scenario="away", duration=DURATION))
+    live = _person(run)
+    for source in ("LIDAR", "objDetect", "RFID", "Fused"):
+        a, b = here.evaluation.tables["person"][source], live[source]
+        assert abs(a["type_count"] - b["type_count"]) <= max(3, 0.05 * b["type_count"]), source
+        if b["err_mean"] is not None:
+            assert a["err_mean"] == pytest.approx(b["err_mean"], abs=0.01), source
+    assert here.evaluation.mot["MOTA"] == pytest.approx(run.evaluation.mot["MOTA"], abs=0.05)

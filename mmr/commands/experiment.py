@@ -42,10 +42,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="also print how each source's person error is made (bias, what averaging leaves, "
                         "error correlation of sensor pairs) and add it to the JSON as \"error_structure\"")
     offline = p.add_argument_group(
-        "offline", "score a recorded run again, its recorded objects fused by the fusion core with other "
-                   "settings, instead of launching the system (seconds, deterministic)")
-    offline.add_argument("--from-recording", type=Path, default=None, metavar="MCAP",
-                         help="a recording of this experiment (--record, or the demo's); give its --scenario")
+        "offline", "instead of launching the system: score a recorded run again, its recorded objects "
+                   "fused by the fusion core with other settings, or run everything in this process "
+                   "(seconds, deterministic)")
+    where = offline.add_mutually_exclusive_group()
+    where.add_argument("--from-recording", type=Path, default=None, metavar="MCAP",
+                       help="a recording of this experiment (--record, or the demo's); give its --scenario")
+    where.add_argument("--in-process", action="store_true",
+                       help="the simulator and every sensor component's worker in this process, in "
+                            "simulation-time order, then the fusion core: no processes, no transport, the "
+                            "same tables for the same configs; for sweeps of the sensor models (--sim)")
+    offline.add_argument("--sim", action="append", default=[], metavar="KEY=VALUE",
+                         help="with --in-process: replace one setting of etc/sim.toml (a TOML value; "
+                              "TABLE.KEY), e.g. --sim detector.jitter=0.2; repeatable")
     offline.add_argument("--mpi-config", type=Path, default=None,
                          help="the MPI config whose [fusion] settings are used (default etc/mpi.toml)")
     offline.add_argument("--fusion", action="append", default=[], metavar="KEY=VALUE",
@@ -61,14 +70,21 @@ def run(args: argparse.Namespace) -> int:
 
     console = Console(width=max(Console().width, 120))
     err = Console(stderr=True)
+    if args.sim and not args.in_process:
+        err.print("mmr experiment: --sim needs --in-process (a live run uses the deployment's configs)")
+        return 2
     if args.from_recording is not None:
         result = _refused(args, err)
         if result is None:
             return 2
+    elif args.in_process:
+        result = _in_process(args, err)
+        if result is None:
+            return 2
     else:
         if args.fusion or args.mpi_config is not None:
-            err.print("mmr experiment: --fusion and --mpi-config need --from-recording (a live run uses the "
-                      "deployment's configs)")
+            err.print("mmr experiment: --fusion and --mpi-config need --from-recording or --in-process (a "
+                      "live run uses the deployment's configs)")
             return 2
         result = _launched(args, err)
         if result is None:
@@ -119,6 +135,42 @@ def _launched(args: argparse.Namespace, err: Console) -> ExperimentResult | None
     if args.out is not None:
         opts.out_dir = args.out
     return run_with_progress(opts, err)
+
+
+def _in_process(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
+    """The whole experiment in this process (mmr.experiment.inprocess), with a progress bar."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from mmr.config import ConfigError
+    from mmr.experiment.inprocess import run_in_process
+    from mmr.experiment.offline import fusion_overrides, key_values
+    from mmr.experiment.runner import ExperimentOptions
+    from mmr.sim.scenario import ScenarioError
+    from mpi import InvalidSettings
+
+    opts = ExperimentOptions(scenario=args.scenario, duration=args.duration, gate=args.gate,
+                             sensors=args.sensors.split(",") if args.sensors else None)
+    if args.deployment is not None:
+        opts.deployment = args.deployment
+    try:
+        sim = key_values(args.sim, "--sim", "detector.jitter=0.2")
+        fusion = fusion_overrides(args.fusion)
+        with Progress(TextColumn("in process"), BarColumn(), TextColumn("{task.completed:.0f} of "
+                      "{task.total:.0f} s simulated"), TimeElapsedColumn(), console=err,
+                      transient=True) as bar:
+            task = bar.add_task("sim", total=1.0)
+
+            def progress(t: float, duration: float) -> None:
+                bar.update(task, completed=t, total=duration)
+
+            result = run_in_process(opts, sim=sim, fusion=fusion, mpi_config=args.mpi_config,
+                                    progress=progress)
+    except (ValueError, OSError, ConfigError, ScenarioError, InvalidSettings, RuntimeError) as exc:
+        err.print(f"mmr experiment: {exc}", markup=False)
+        return None
+    replaced = ", ".join([*args.sim, *args.fusion]) or "none"
+    err.print(f"ran {args.scenario} in process (replaced: {replaced})")
+    return result
 
 
 def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:

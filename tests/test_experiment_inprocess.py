@@ -1,0 +1,76 @@
+"""`mmr experiment paper --in-process`: the simulator and the sensor components' workers in one process,
+fused by the core offline. Deterministic, and its --sim overrides reach the simulated sensors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from mmr.cli import main
+from mmr.experiment.inprocess import merged, run_in_process
+from mmr.experiment.offline import key_values
+from mmr.experiment.runner import ExperimentOptions
+
+DURATION = 8.0
+
+
+def _person(result) -> dict:
+    return result.evaluation.tables["person"]
+
+
+@pytest.fixture(scope="module")
+def default_run():
+    return run_in_process(ExperimentOptions(scenario="away", duration=DURATION))
+
+
+def test_the_same_configs_give_the_same_tables(default_run) -> None:
+    again = run_in_process(ExperimentOptions(scenario="away", duration=DURATION))
+    assert again.evaluation.to_json() == default_run.evaluation.to_json()
+    person = _person(default_run)
+    assert person["LIDAR"]["type_count"] > 100 and person["objDetect"]["type_count"] > 10
+    assert person["Fused"]["err_mean"] < 0.15
+
+
+def test_a_sim_override_reaches_the_simulated_detector(default_run) -> None:
+    # boxes jittered by 40 % of their size: the object detector's person is located worse
+    worse = run_in_process(ExperimentOptions(scenario="away", duration=DURATION),
+                           sim={"detector": {"jitter": 0.4}})
+    assert _person(worse)["objDetect"]["err_mean"] > _person(default_run)["objDetect"]["err_mean"] + 0.005
+    # the LIDAR's inputs do not depend on the camera's noise
+    assert _person(worse)["LIDAR"] == _person(default_run)["LIDAR"]
+
+
+def test_an_ablation_leaves_the_sensor_out(default_run) -> None:
+    lidar_only = run_in_process(ExperimentOptions(scenario="away", duration=DURATION, sensors=["lidar"]))
+    person = _person(lidar_only)
+    assert person["objDetect"]["type_count"] == 0 and person["RFID"]["type_count"] == 0
+    assert person["LIDAR"] == _person(default_run)["LIDAR"]
+    assert set(lidar_only.evaluation.extra["left_out"]) == {"objDetect", "faceRecog", "RFID"}
+
+
+def test_key_values_nest_dotted_keys_and_name_bad_ones() -> None:
+    assert key_values(["detector.jitter=0.2", "laser.range_noise=0.02", "seed=3"], "--sim", "x=1") == {
+        "detector": {"jitter": 0.2}, "laser": {"range_noise": 0.02}, "seed": 3}
+    with pytest.raises(ValueError, match=r"--sim 'detector\.jitter'"):
+        key_values(["detector.jitter"], "--sim", "x=1")
+    with pytest.raises(ValueError, match="not a TOML value"):
+        key_values(["detector.jitter=abc"], "--sim", "x=1")
+    assert merged({"a": {"b": 1, "c": 2}}, {"a": {"b": 3}}) == {"a": {"b": 3, "c": 2}}
+
+
+def test_the_command_runs_and_refuses_what_it_cannot_use(tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "r.json"
+    assert main(["experiment", "paper", "--scenario", "closer", "--duration", "4", "--in-process",
+                 "--sim", "detector.jitter=0.1", "--fusion", "confirm_inputs=2", "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["tables"]["person"]["LIDAR"]["type_count"] > 40
+    capsys.readouterr()
+    # a typo in a simulator key is an error naming it, not ignored
+    assert main(["experiment", "paper", "--duration", "2", "--in-process",
+                 "--sim", "detector.jiter=0.2"]) == 2
+    assert "jiter" in capsys.readouterr().err
+    # --sim changes nothing in a live run, so it is refused there
+    assert main(["experiment", "paper", "--sim", "detector.jitter=0.2"]) == 2
+    assert "--in-process" in capsys.readouterr().err
