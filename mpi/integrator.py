@@ -167,7 +167,7 @@ class Integrator:
             fused = fusion.fused
             index.replace(fusion.candidate, fused)
             counters["fused"] += 1
-            self._updated(fused, events, self._trusted(r))
+            self._updated(fused, events, r)
             self._note(fused)
             if self.merge_duplicates:
                 self._merge(fused, events)
@@ -258,14 +258,14 @@ class Integrator:
         its own word: it creates a new object at once, and confirms the tentative one it fuses into."""
         return r.c_id >= self.confirm_below or r.c_type >= self.confirm_below
 
-    def _updated(self, o: FusedObject, events: list[Event], trusted: bool = False) -> None:
-        """An object changed: "updated", or "created" when this confirms a tentative object (its
-        `confirm_inputs`-th input, or a `trusted` one); a tentative object that is not confirmed yet
-        makes no event."""
+    def _updated(self, o: FusedObject, events: list[Event], r: DetectedObject | None = None) -> None:
+        """An object changed by input `r` (None: a merge): "updated", or "created" when this confirms a
+        tentative object (its `confirm_inputs`-th input, or a trusted one); a tentative object that is
+        not confirmed yet makes no event."""
         tentative = self._tentative
         if tentative and o.uid in tentative:
             seen = tentative[o.uid] + 1
-            if seen < self.confirm_inputs and not trusted:
+            if seen < self.confirm_inputs and (r is None or not self._trusted(r)):
                 tentative[o.uid] = seen
                 return
             del tentative[o.uid]

@@ -87,8 +87,9 @@ class FusionSettings(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     C_type below this is *tentative*: it is kept and later inputs fuse with it as usual, but it is not
     in the fused set the Integrator returns and makes no event until a second input fuses with it
     (then "created"), or until an input with C_id or C_type at least this fuses with it (that input
-    would have published an object on its own); forgotten while tentative, it leaves no trace. A one-off false detection of a
-    weak detector (a leg-like table leg) then never becomes a fused object."""
+    would have published an object on its own); forgotten while tentative, it leaves no trace. A
+    one-off false detection of a weak detector (a leg-like table leg) then never becomes a fused
+    object."""
 
     confirm_inputs: Annotated[int, msgspec.Meta(ge=2)] = 2
     """With `confirm_below`: how many inputs a tentative object needs (its first included) before it is
