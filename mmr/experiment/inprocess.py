@@ -17,7 +17,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import msgspec
 import tomllib
@@ -35,6 +35,9 @@ from mmr.experiment.runner import (
     available_entries,
     evaluate_records,
 )
+
+if TYPE_CHECKING:
+    from mmr.sim.config import SimConfig
 
 
 @dataclass
@@ -103,7 +106,8 @@ def merged(table: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, 
     return out
 
 
-def sim_config(path: Path, scenario: str, duration: float, overrides: Mapping[str, Any] | None = None):
+def load_sim_config(path: Path, scenario: str, duration: float,
+                    overrides: Mapping[str, Any] | None = None) -> SimConfig:
     """The simulator's config file with `overrides` (nested tables, e.g. {"detector": {"jitter": 0.2}})
     laid over it, validated as the simulator validates its file: an unknown key is an error naming it."""
     from mmr.sim.config import SimConfig
@@ -133,7 +137,7 @@ def run_in_process(opts: ExperimentOptions, *, sim: Mapping[str, Any] | None = N
     names = [e.name for e in dep.component if e.name in SENSOR_ENTRIES and e.name in where]
     left_out = [SENSOR_ENTRIES[n] for n in names if not _wanted(n, opts.sensors)]
     sensors = [_sensor(n, where[n][0], robot) for n in names if _wanted(n, opts.sensors)]
-    simulator = Simulator(sim_config(where["sim"][0], opts.scenario, duration, sim))
+    simulator = Simulator(load_sim_config(where["sim"][0], opts.scenario, duration, sim))
     routes: dict[type, list[tuple[_Sensor, Callable[[Any], Any]]]] = {}
     for s in sensors:
         for kind, handler in s.handlers.items():
