@@ -42,6 +42,18 @@ def test_a_sim_override_reaches_the_simulated_detector(default_run) -> None:
     assert _person(worse)["LIDAR"] == _person(default_run)["LIDAR"]
 
 
+def test_workers_get_what_their_components_subscribe_to(default_run) -> None:
+    # the laser renamed: its scans go to sensors/laser/rear, which the LIDAR component does not read
+    renamed = run_in_process(ExperimentOptions(scenario="away", duration=DURATION),
+                             sim={"laser": {"name": "rear"}})
+    assert _person(renamed)["LIDAR"]["type_count"] == 0
+    assert _person(renamed)["objDetect"] == _person(default_run)["objDetect"]
+    # records are stamped with simulation time, so a replay of a --record file is paced by it
+    stamps = [r.log_ns for r in default_run.records]
+    assert stamps == sorted(stamps) and len(set(stamps)) > 0.5 * len(stamps)  # the MPI's share its input's
+    assert stamps[-1] / 1e9 == pytest.approx(DURATION, abs=0.1)
+
+
 def test_an_ablation_leaves_the_sensor_out(default_run) -> None:
     lidar_only = run_in_process(ExperimentOptions(scenario="away", duration=DURATION, sensors=["lidar"]))
     person = _person(lidar_only)
@@ -74,3 +86,5 @@ def test_the_command_runs_and_refuses_what_it_cannot_use(tmp_path: Path,
     # --sim changes nothing in a live run, so it is refused there
     assert main(["experiment", "paper", "--sim", "detector.jitter=0.2"]) == 2
     assert "--in-process" in capsys.readouterr().err
+    assert main(["experiment", "paper", "--in-process", "--port", "7999"]) == 2
+    assert "--port and --out are for a live run" in capsys.readouterr().err

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from rich.console import Console
 
-    from mmr.experiment.runner import ExperimentResult
+    from mmr.experiment.runner import ExperimentOptions, ExperimentResult
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,7 +33,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--markdown", type=Path, default=None,
                    help="write the tables as Markdown, each cell 'this run / paper', to this file")
     p.add_argument("--record", type=Path, default=None, help="write every stream to this MCAP file")
-    p.add_argument("--speed", type=float, default=1.0, help="simulation seconds per wall second (default 1)")
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="simulation seconds per wall second (default 1; a live run)")
     p.add_argument("--port", type=int, default=None, help="Zenoh hub port (default: etc/paper.toml's)")
     p.add_argument("--deployment", type=Path, default=None, help="deployment file (default etc/paper.toml)")
     p.add_argument("--out", type=Path, default=None, help="folder for logs (default out/experiment)")
@@ -72,6 +73,9 @@ def run(args: argparse.Namespace) -> int:
     err = Console(stderr=True)
     if args.sim and not args.in_process:
         err.print("mmr experiment: --sim needs --in-process (a live run uses the deployment's configs)")
+        return 2
+    if args.in_process and (args.port is not None or args.out is not None):
+        err.print("mmr experiment: --port and --out are for a live run; --in-process launches nothing")
         return 2
     if args.from_recording is not None:
         result = _refused(args, err)
@@ -124,8 +128,8 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _launched(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
-    from mmr.experiment.progress import run_with_progress
+def _options(args: argparse.Namespace) -> ExperimentOptions:
+    """The run the command line asks for (a live or an in-process one)."""
     from mmr.experiment.runner import ExperimentOptions
 
     opts = ExperimentOptions(scenario=args.scenario, duration=args.duration, speed=args.speed, port=args.port,
@@ -134,37 +138,31 @@ def _launched(args: argparse.Namespace, err: Console) -> ExperimentResult | None
         opts.deployment = args.deployment
     if args.out is not None:
         opts.out_dir = args.out
-    return run_with_progress(opts, err)
+    return opts
+
+
+def _launched(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
+    from mmr.experiment.progress import run_with_progress
+
+    return run_with_progress(_options(args), err)
 
 
 def _in_process(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
     """The whole experiment in this process (mmr.experiment.inprocess), with a progress bar."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
     from mmr.config import ConfigError
     from mmr.experiment.inprocess import run_in_process
     from mmr.experiment.offline import fusion_overrides, key_values
-    from mmr.experiment.runner import ExperimentOptions
+    from mmr.experiment.progress import progress_bar
     from mmr.sim.scenario import ScenarioError
     from mpi import InvalidSettings
 
-    opts = ExperimentOptions(scenario=args.scenario, duration=args.duration, gate=args.gate,
-                             sensors=args.sensors.split(",") if args.sensors else None)
-    if args.deployment is not None:
-        opts.deployment = args.deployment
+    opts = _options(args)
     try:
         sim = key_values(args.sim, "--sim", "detector.jitter=0.2")
         fusion = fusion_overrides(args.fusion)
-        with Progress(TextColumn("in process"), BarColumn(), TextColumn("{task.completed:.0f} of "
-                      "{task.total:.0f} s simulated"), TimeElapsedColumn(), console=err,
-                      transient=True) as bar:
-            task = bar.add_task("sim", total=1.0)
-
-            def progress(t: float, duration: float) -> None:
-                bar.update(task, completed=t, total=duration)
-
+        with progress_bar(err, f"in process {args.scenario}", "loading the models") as (on_progress, _):
             result = run_in_process(opts, sim=sim, fusion=fusion, mpi_config=args.mpi_config,
-                                    progress=progress)
+                                    progress=on_progress)
     except (ValueError, OSError, ConfigError, ScenarioError, InvalidSettings, RuntimeError) as exc:
         err.print(f"mmr experiment: {exc}", markup=False)
         return None

@@ -14,8 +14,9 @@ answers "what if the detector's boxes jittered twice as much" in seconds, and is
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -31,9 +32,9 @@ from mmr.experiment.runner import (
     SENSOR_ENTRIES,
     ExperimentOptions,
     ExperimentResult,
-    _wanted,
-    available_entries,
     evaluate_records,
+    plan,
+    wanted,
 )
 
 if TYPE_CHECKING:
@@ -42,47 +43,69 @@ if TYPE_CHECKING:
 
 @dataclass
 class _Sensor:
-    """One sensor entry's worker: which message types it takes (method per type) and where its objects go."""
+    """One sensor entry's worker: the keys (relative to the robot) it subscribes to, each with the
+    worker's method, where its objects go, and its rejections by reason (the heartbeat's `rejected`)."""
 
     name: str
     key: str  # <robot>/objects/<generator>
-    handlers: dict[type, Callable[[Any], Any]]
+    handlers: dict[str, Callable[[Any], Any]] = field(default_factory=dict)
     flush: Callable[[], Any] | None = None
-    rejected: int = 0
+    rejected: Counter[str] = field(default_factory=Counter)
+
+    def reject(self, reason: str, _detail: str = "") -> None:
+        self.rejected[reason] += 1
 
 
 def _sensor(name: str, config: Path, robot: str) -> _Sensor:
-    """The worker of deployment entry `name` (one of SENSOR_ENTRIES) with its config."""
+    """The worker of deployment entry `name` (one of SENSOR_ENTRIES) with its config, subscribed to the
+    keys its component's `setup` subscribes to (components/*/component.py, vision/objects.py, faces.py)."""
     if name == "lidar":
         from components.lidar_legs_cpp.settings import LidarLegsConfig
         from components.lidar_legs_cpp.worker import LidarWorker
 
         lidar = LidarWorker(load(config, LidarLegsConfig))
-        return _Sensor(name, f"{robot}/objects/{lidar.config.output.generator}",
-                       {m.LaserScan: lidar.on_scan, m.Odometry: lidar.on_odometry})
+        c = lidar.config
+        s = _Sensor(name, f"{robot}/objects/{c.output.generator}")
+        s.handlers[c.input.odom_key] = lidar.on_odometry
+        if c.input.laser_key:
+            s.handlers[c.input.laser_key] = lidar.on_scan
+        return s
     if name == "vision":
         from components.vision.objects import VisionWorker
         from components.vision.settings import VisionConfig
 
-        vision = VisionWorker(load(config, VisionConfig))
-        handlers: dict[type, Callable[[Any], Any]] = {m.Odometry: vision.on_odometry}
-        if vision.config.camera.detections:
-            handlers[m.Detections2D] = vision.on_detections
-        return _Sensor(name, f"{robot}/objects/{vision.config.output.generator}", handlers)
+        c = load(config, VisionConfig)
+        # the simulator sends no colour frames, so the SSD network is neither loaded nor needed
+        no_frames = msgspec.structs.replace(c.camera, frames=False)
+        vision = VisionWorker(msgspec.structs.replace(c, camera=no_frames))
+        s = _Sensor(name, f"{robot}/objects/{c.output.generator}")
+        if c.camera.detections:
+            s.handlers[f"sensors/rgbd/{c.camera.name}/detections"] = vision.on_detections
+        if c.output.require_odometry:
+            s.handlers["odom"] = vision.on_odometry
+        return s
     if name == "faces":
         from components.vision.faces import FaceWorker
         from components.vision.settings import FacesConfig
 
         faces = FaceWorker(load(config, FacesConfig))
-        return _Sensor(name, f"{robot}/objects/{faces.config.output.generator}",
-                       {m.FaceIdResult: faces.on_faces, m.Odometry: faces.on_odometry})
+        c = faces.config
+        s = _Sensor(name, f"{robot}/objects/{c.output.generator}")
+        s.handlers[f"sensors/faceid/{c.camera.name}"] = faces.on_faces
+        if c.output.require_odometry:
+            s.handlers["odom"] = faces.on_odometry
+        return s
     if name == "rfid":
         from components.rfid_locator.settings import RfidLocatorConfig
         from components.rfid_locator.worker import RfidWorker
 
-        rfid = RfidWorker(load(config, RfidLocatorConfig))
-        return _Sensor(name, f"{robot}/objects/{rfid.config.output.generator}",
-                       {m.RfidReads: rfid.on_reads, m.Odometry: rfid.on_odometry}, flush=rfid.flush)
+        c = load(config, RfidLocatorConfig)
+        s = _Sensor(name, f"{robot}/objects/{c.output.generator}")
+        rfid = RfidWorker(c, on_reject=s.reject)  # it reports rejections rather than raising them
+        s.handlers[f"sensors/rfid/{c.reader.name}"] = rfid.on_reads
+        s.handlers["odom"] = rfid.on_odometry
+        s.flush = rfid.flush
+        return s
     raise ValueError(f"no in-process worker for deployment entry {name!r}")
 
 
@@ -124,53 +147,54 @@ def run_in_process(opts: ExperimentOptions, *, sim: Mapping[str, Any] | None = N
                    progress: Callable[[float, float], None] | None = None) -> ExperimentResult:
     """Runs the experiment of `opts` (scenario, duration, sensors, deployment, gate) in this process,
     with the simulator's config replaced by `sim` and the MPI's [fusion] by `fusion`."""
-    from mmr.sim.scenario import load_scenario
     from mmr.sim.simulator import Simulator
 
-    duration = opts.duration if opts.duration else load_scenario(opts.scenario).duration
-    dep, where, missing = available_entries(opts.deployment)
-    if "sim" not in where:
-        raise RuntimeError(f"{opts.deployment}: no runnable 'sim' entry ({missing})")
+    duration, dep, where, missing, left_out = plan(opts)
     if "mpi" not in where and mpi_config is None:
         raise RuntimeError(f"{opts.deployment}: no runnable 'mpi' entry ({missing})")
     robot = where["sim"][1].robot
-    names = [e.name for e in dep.component if e.name in SENSOR_ENTRIES and e.name in where]
-    left_out = [SENSOR_ENTRIES[n] for n in names if not _wanted(n, opts.sensors)]
-    sensors = [_sensor(n, where[n][0], robot) for n in names if _wanted(n, opts.sensors)]
+    sensors = [_sensor(e.name, where[e.name][0], robot) for e in dep.component
+               if e.name in SENSOR_ENTRIES and e.name in where and wanted(e.name, opts.sensors)]
     simulator = Simulator(load_sim_config(where["sim"][0], opts.scenario, duration, sim))
-    routes: dict[type, list[tuple[_Sensor, Callable[[Any], Any]]]] = {}
+    routes: dict[str, list[tuple[_Sensor, Callable[[Any], Any]]]] = {}
     for s in sensors:
-        for kind, handler in s.handlers.items():
-            routes.setdefault(kind, []).append((s, handler))
+        for key, handler in s.handlers.items():
+            routes.setdefault(key, []).append((s, handler))
 
     records: list[Record] = []
+    clock = [0]  # log_ns: the simulation time in ns, strictly increasing, so a replay is paced by it
 
-    def record(key: str, msg: msgspec.Struct) -> None:
-        # log_ns orders the records as they were made; there is no arrival time here
-        records.append(Record(len(records), key, m.encode(msg)))
+    def record(key: str, msg: msgspec.Struct, t: float) -> None:
+        clock[0] = max(int(t * 1e9), clock[0] + 1)
+        records.append(Record(clock[0], key, m.encode(msg)))
 
     last_progress = -1.0
     for t, key, msg in simulator.events(duration):
-        record(f"{robot}/{key}", msg)
-        for s, handler in routes.get(type(msg), ()):
+        record(f"{robot}/{key}", msg, t)
+        for s, handler in routes.get(key, ()):
             try:
                 out = handler(msg)
-            except Rejected:
-                s.rejected += 1  # as the component counts and drops it
+            except Rejected as err:
+                s.reject(err.reason)
+                continue
+            except Exception as err:  # as the component's dispatch: counted, and the run goes on
+                s.reject(f"error {type(err).__name__}")
                 continue
             for objects in _outputs(out):
-                record(s.key, objects)
+                record(s.key, objects, t)
         if progress is not None and t - last_progress >= 1.0:
             progress(t, duration)
             last_progress = t
+    if progress is not None:
+        progress(duration, duration)
     for s in sensors:
         if s.flush is not None:
             for objects in _outputs(s.flush()):
-                record(s.key, objects)
+                record(s.key, objects, duration)
     cfg = load_mpi_config(mpi_config or where["mpi"][0], fusion)
     records = refuse(records, cfg)
     ev = evaluate_records(records, opts.scenario, duration, gate=opts.gate, mot_period=opts.mot_period,
                           left_out=left_out)
-    ev.extra["rejected_inputs"] = {s.name: s.rejected for s in sensors}
+    ev.extra["rejected_inputs"] = {s.name: dict(s.rejected) for s in sensors}
     return ExperimentResult(evaluation=ev, records=records, launched=[s.name for s in sensors],
                             missing=missing, deaths=[], events=[], duration=duration, logs=None)

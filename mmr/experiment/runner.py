@@ -74,6 +74,20 @@ class _Section(msgspec.Struct, kw_only=True):
     component: ComponentSection
 
 
+def plan(opts: ExperimentOptions) -> tuple[float, Deployment, dict[str, tuple[Path, ComponentSection]],
+                                          list[str], list[str]]:
+    """What a run of `opts` is made of: its duration (the scenario's unless given), the deployment, the
+    entries that can run (name -> config path and [component] section), why others cannot, and the
+    columns an ablation leaves out on purpose. A deployment without a runnable simulator is an error."""
+    duration = opts.duration if opts.duration else load_scenario(opts.scenario).duration
+    dep, where, missing = available_entries(opts.deployment)
+    if "sim" not in where:
+        raise RuntimeError(f"{opts.deployment}: no runnable 'sim' entry ({missing})")
+    left_out = [SENSOR_ENTRIES[e.name] for e in dep.component
+                if e.name in SENSOR_ENTRIES and e.name in where and not wanted(e.name, opts.sensors)]
+    return duration, dep, where, missing, left_out
+
+
 def available_entries(path: Path) -> tuple[Deployment, dict[str, tuple[Path, ComponentSection]], list[str]]:
     """The deployment, the entries that can run (module importable, config present) and why others can't."""
     dep = load(path, Deployment)
@@ -113,7 +127,7 @@ def generator_wanted(generator: str, sensors: list[str] | None) -> bool:
     return generator.lower() in want or (column is not None and column.lower() in want)
 
 
-def _wanted(name: str, sensors: list[str] | None) -> bool:
+def wanted(name: str, sensors: list[str] | None) -> bool:
     """Deployment entries that are not sensors always run."""
     return name not in SENSOR_ENTRIES or generator_wanted(name, sensors)
 
@@ -126,16 +140,10 @@ def run_experiment(opts: ExperimentOptions, *, progress: Callable[[float, float]
     from mmr.launcher import Launcher
     from mmr.transport import TransportConfig
 
-    scenario = load_scenario(opts.scenario)
-    duration = opts.duration if opts.duration else scenario.duration
-    dep, where, missing = available_entries(opts.deployment)
-    left_out = [SENSOR_ENTRIES[e.name] for e in dep.component
-                if e.name in SENSOR_ENTRIES and e.name in where and not _wanted(e.name, opts.sensors)]
-    if "sim" not in where:
-        raise RuntimeError(f"{opts.deployment}: no runnable 'sim' entry ({missing})")
+    duration, dep, where, missing, left_out = plan(opts)
     if "mpi" not in where:
         missing.append("mpi: the experiment has no fused output")
-    keep = [e for e in dep.component if e.name in where and _wanted(e.name, opts.sensors)
+    keep = [e for e in dep.component if e.name in where and wanted(e.name, opts.sensors)
             and (e.name in SENSOR_ENTRIES or e.name in ("sim", "mpi") or e.name in opts.include)]
     others = [where[e.name][1].name for e in keep if e.name != "sim"]
     entries: list[ComponentEntry] = []
