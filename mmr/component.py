@@ -395,6 +395,9 @@ class Component(Generic[C]):
         self._status_pub = transport.publisher(status_key, block=False)
         transport.queryable(status_key, self._on_query)
         self._heartbeat()
+        # Taken out of the environment, as systemd's sd_listen_fds does with its variables: a process this
+        # component starts is not the launcher's child and would take the launcher for gone at once.
+        launcher = int(os.environ.pop(LAUNCHER_ENV, "0") or 0)
         try:
             self.setup()
         except Exception as err:
@@ -411,7 +414,6 @@ class Component(Generic[C]):
         self._worker.start()
         self._heartbeat()
         self._started.set()
-        launcher = int(os.environ.get(LAUNCHER_ENV, "0") or 0)
         while not self._stop.wait(self.config.component.heartbeat_period):
             self._heartbeat()
             if launcher and os.getppid() != launcher:
@@ -434,16 +436,15 @@ class Component(Generic[C]):
         if not failed:
             self._call(self.teardown)
         self._heartbeat()
-        time.sleep(0.2)  # the last publications leave: Zenoh drops what is still queued at close
-        self._close()
+        self._close(linger=0.2)  # the last publications and the final heartbeat leave
         self.log.info("stopped: received %d, published %d, dropped %d, rejected %s",
                       self._counts["received"], self._counts["published"], self._counts["dropped"],
                       self._rejected or 0)
         return 1 if failed else 0
 
-    def _close(self) -> None:
+    def _close(self, linger: float = 0.0) -> None:
         if self._own_transport and self.transport is not None:
-            self.transport.close()
+            self.transport.close(linger=linger)
 
     def _install_signals(self) -> None:
         def handler(signum: int, _frame: Any) -> None:

@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"loadgen: {args.wait_for} did not receive all {args.count} messages within "
                       f"{args.linger} s", file=sys.stderr)
         else:
-            time.sleep(0.1)  # let the last samples leave before the session closes
+            tr.close(linger=0.1)  # the last samples leave
     print(json.dumps({"sent": args.count, "valid": valid, "bad": bad, "seconds": seconds,
                       "rate": args.count / seconds if seconds > 0 else 0.0, "t_start": t_start,
                       "t_end": t_end}), flush=True)

@@ -202,8 +202,18 @@ class Transport:
             self._declared.append(entity)
         return entity
 
-    def close(self) -> None:
-        """Undeclares everything declared here (newest first), then closes the session. Idempotent."""
+    def close(self, linger: float = 0.0) -> None:
+        """Undeclares everything declared here (newest first), then closes the session. Idempotent.
+
+        Args:
+            linger: seconds to wait first, so that what was just published leaves: Zenoh drops what is
+                still queued when the session closes.
+        """
+        with self._lock:
+            if self._closed:
+                return
+        if linger > 0.0:
+            time.sleep(linger)
         with self._lock:
             if self._closed:
                 return

@@ -168,3 +168,22 @@ def test_raw_subscription_passes_bytes_and_counts_what_its_handler_rejects(runti
 
 if __name__ == "__main__":
     raise SystemExit(pytest.main([__file__, "-q"]))
+
+
+def test_a_component_whose_launcher_is_gone_stops_and_children_do_not_inherit_the_watch(
+        runtime_port: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    from mmr.component import LAUNCHER_ENV, Component
+    from mmr.config import ComponentConfig, ComponentSection
+
+    class Idle(Component):
+        def setup(self) -> None:
+            # what a process started from here would inherit
+            self.env_in_setup = os.environ.get(LAUNCHER_ENV)
+
+    cfg = ComponentConfig(component=ComponentSection(name="idle", robot="q", heartbeat_period=0.1),
+                          transport=TransportConfig(port=runtime_port))
+    # a "launcher" that is not this process's parent: as if the real one had died and we were adopted
+    monkeypatch.setenv(LAUNCHER_ENV, str(os.getpid()))
+    comp = Idle(cfg).start()
+    assert comp.join(timeout=10) == 0, "the component did not stop when its launcher was gone"
+    assert comp.env_in_setup is None and LAUNCHER_ENV not in os.environ

@@ -188,6 +188,6 @@ def publish(args: argparse.Namespace) -> int:
         if not pub.matching_status.matching:
             print(f"warning: nobody subscribes to {key} yet; publishing anyway", file=sys.stderr)
         n = pump(source, lambda m: pub.put(messages.encode(m)), speed=args.speed)
-        time.sleep(0.2)  # let the last samples leave before the session closes
+        tr.close(linger=0.2)  # the last samples leave
     print(f"published {n} read cycles on {key}")
     return 0
