@@ -18,7 +18,7 @@ from components.lidar_legs_cpp.detector import DEFAULT_MODEL, LegDetector
 from components.lidar_legs_cpp.settings import LidarLegsConfig
 from mmr.component import Rejected
 from mmr.messages import Array, DetectedObjects, Header, LaserScan, MessageError, ObjectMsg, Odometry
-from mmr.odometry import PoseHistory
+from mmr.odometry import PoseHistory, to_fixed_frame
 
 UNKNOWN_ID = "unknown"
 
@@ -134,18 +134,16 @@ class LidarWorker:
         """Persons (p, 5: x, y, score, ex, ey in the laser frame) as objects of the fused frame."""
         cfg = self.config
         mx, my, _mz, myaw = cfg.laser.mount  # z: the laser height, not a person coordinate
-        rx, ry, ryaw = pose
-        cr, sr = math.cos(ryaw), math.sin(ryaw)
-        ox, oy = rx + cr * mx - sr * my, ry + sr * mx + cr * my  # the laser's origin in the fused frame
-        yaw = ryaw + myaw
-        c, s = math.cos(yaw), math.sin(yaw)
+        ox, oy = to_fixed_frame(pose, mx, my)  # the laser's origin in the fused frame
+        laser = (ox, oy, pose[2] + myaw)
+        c, s = math.cos(laser[2]), math.sin(laser[2])
         out = []
         offset = cfg.output.surface_offset
         for x, y, score, ex, ey in persons.tolist():  # Python floats: msgspec does not encode numpy's
             r = math.hypot(x, y)
             if offset and r > 0.0:
                 x, y = x * (1.0 + offset / r), y * (1.0 + offset / r)
-            wx, wy = ox + c * x - s * y, oy + s * x + c * y
+            wx, wy = to_fixed_frame(laser, x, y)
             # the error ellipse's axes rotate with the laser: the diagonal of R diag(ex^2, ey^2) R^T
             wex = math.sqrt((c * ex) ** 2 + (s * ey) ** 2)
             wey = math.sqrt((s * ex) ** 2 + (c * ey) ** 2)

@@ -29,6 +29,7 @@ import msgspec
 import numpy as np
 
 from mmr.messages import RfidRead
+from mmr.odometry import to_fixed_frame
 
 
 class ModelError(ValueError):
@@ -181,10 +182,8 @@ def robot_from_world(xy_world: np.ndarray | Sequence[float],
 def world_from_robot(xy_robot: np.ndarray | Sequence[float],
                      robot_pose: tuple[float, float, float]) -> np.ndarray:
     """A robot-frame position (..., 2) in the world, for a robot at (x, y, yaw)."""
-    x, y, yaw = robot_pose
     p = np.asarray(xy_robot, dtype=float)
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.stack([c * p[..., 0] - s * p[..., 1] + x, s * p[..., 0] + c * p[..., 1] + y], axis=-1)
+    return np.stack(to_fixed_frame(robot_pose, p[..., 0], p[..., 1]), axis=-1)
 
 
 def default_antennas() -> list[AntennaConfig]:

@@ -13,6 +13,7 @@ from typing import Protocol
 import numpy as np
 
 from mmr import messages as m
+from mmr.odometry import to_fixed_frame
 from mmr.sim.config import CameraConfig, DetectorConfig, FaceConfig, LaserConfig, RfidConfig, SimConfig
 from mmr.sim.raycast import cast_2d, cast_3d, cast_3d_level
 from mmr.sim.world import Snapshot, World
@@ -24,12 +25,6 @@ class Sensor(Protocol):
     rate: float
 
     def measure(self, snap: Snapshot) -> m._Message | None: ...
-
-
-def _robot_to_world(robot: tuple[float, float, float], x: float, y: float) -> tuple[float, float]:
-    rx, ry, ryaw = robot
-    c, s = math.cos(ryaw), math.sin(ryaw)
-    return rx + c * x - s * y, ry + s * x + c * y
 
 
 class Laser:
@@ -46,7 +41,7 @@ class Laser:
     def ranges(self, snap: Snapshot) -> tuple[np.ndarray, np.ndarray]:
         """Noise-free ranges and the owner of each beam (for tests and the benchmark)."""
         c = self.cfg
-        ox, oy = _robot_to_world(snap.robot, c.mount[0], c.mount[1])
+        ox, oy = to_fixed_frame(snap.robot, c.mount[0], c.mount[1])
         yaw = snap.robot[2] + c.mount[3]
         return cast_2d(snap.geometry, (ox, oy, c.mount[2]), yaw + self.local_angles, c.range_max)
 
@@ -81,7 +76,7 @@ class DepthCamera:
     def pose(self, snap: Snapshot) -> tuple[np.ndarray, np.ndarray]:
         """The camera's origin and rotation (camera body frame -> world)."""
         c = self.cfg
-        ox, oy = _robot_to_world(snap.robot, c.mount[0], c.mount[1])
+        ox, oy = to_fixed_frame(snap.robot, c.mount[0], c.mount[1])
         yaw, pitch = snap.robot[2] + c.mount[3], c.mount[4]
         cy_, sy_, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
         rz = np.array([[cy_, -sy_, 0], [sy_, cy_, 0], [0, 0, 1]])
