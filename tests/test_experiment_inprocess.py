@@ -83,6 +83,9 @@ def test_the_command_runs_and_refuses_what_it_cannot_use(tmp_path: Path,
     assert main(["experiment", "paper", "--duration", "2", "--in-process",
                  "--sim", "detector.jiter=0.2"]) == 2
     assert "jiter" in capsys.readouterr().err
+    # what --scenario and --duration decide is not silently replaced
+    assert main(["experiment", "paper", "--in-process", "--sim", "sim.scenario='closer'"]) == 2
+    assert "--sim sim.scenario" in capsys.readouterr().err
     # --sim changes nothing in a live run, so it is refused there
     assert main(["experiment", "paper", "--sim", "detector.jitter=0.2"]) == 2
     assert "--in-process" in capsys.readouterr().err

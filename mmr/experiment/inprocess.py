@@ -135,6 +135,11 @@ def load_sim_config(path: Path, scenario: str, duration: float,
     laid over it, validated as the simulator validates its file: an unknown key is an error naming it."""
     from mmr.sim.config import SimConfig
 
+    given = set((overrides or {}).get("sim", {})) & {"scenario", "duration", "speed"}
+    if given:
+        raise ValueError(f"--sim sim.{sorted(given)[0]}: the run's scenario and duration come from "
+                         "--scenario and --duration, and an in-process run has no speed (it runs as fast "
+                         "as it can)")
     text = path.read_text()
     data = merged(tomllib.loads(text), overrides or {})
     data["sim"] = {**data.get("sim", {}), "scenario": scenario, "duration": duration, "speed": 0.0}
