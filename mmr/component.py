@@ -406,7 +406,7 @@ class Component(Generic[C]):
             self._heartbeat()
             time.sleep(0.5)  # a just-opened session may not know its subscribers yet: say it twice
             self._heartbeat()
-            self._close()
+            self._close(linger=0.2)
             return 1
         self.state = "running"
         self.log.info("running: %s (zenoh %s, %s)", status_key, transport.session.zid(), transport.role)

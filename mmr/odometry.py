@@ -9,20 +9,13 @@ from __future__ import annotations
 
 import bisect
 import math
-from typing import Any
 
 from mmr.component import Rejected
+from mmr.frames import Pose2, to_fixed_frame
 from mmr.messages import Odometry
 
-Pose2 = tuple[float, float, float]  # x, y, yaw in the fixed frame
+__all__ = ["OdometryError", "Pose2", "PoseHistory", "to_fixed_frame"]
 
-
-def to_fixed_frame(pose: Pose2, x: Any, y: Any) -> tuple[Any, Any]:
-    """A point (x, y) of the frame at `pose` (a robot, or a sensor on it) in the frame `pose` is given
-    in: rotated by its yaw, then moved to its origin. `x` and `y` may be floats or numpy arrays."""
-    px, py, yaw = pose
-    c, s = math.cos(yaw), math.sin(yaw)
-    return px + c * x - s * y, py + s * x + c * y
 
 
 class OdometryError(Rejected):

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from mmr.experiment.offline import consistent, events_of, fuse_offline
+from mmr.experiment.offline import consistent, events_of, fuse_offline, load_mpi_config
 from mmr.experiment.recording import Recorder, read_mcap, replay, select, write_mcap
 from mmr.experiment.runner import ROOT, ExperimentOptions, ExperimentResult, available_entries, run_experiment
 
@@ -108,10 +108,10 @@ def test_replaying_the_objects_gives_the_same_fused_output(run: ExperimentResult
             time.sleep(0.1)
     replayed = events_of(recorder.snapshot())
     assert consistent(replayed, expected) is None, consistent(replayed, expected)
-    from mmr.experiment.offline import load_mpi_config
-
     if not load_mpi_config(mpi_config).mpi.fold_updates:  # nothing folded: event for event the core's
-        assert replayed == expected, next((a, b) for a, b in zip(replayed, expected, strict=False) if a != b)
+        first_difference = next(((a, b) for a, b in zip(replayed, expected, strict=False) if a != b),
+                                (len(replayed), len(expected)))
+        assert replayed == expected, first_difference
     # and the live MPI saw the same inputs: about as many events (the order in which inputs of different
     # processes arrive, and so the folding within bursts, may differ)
     live = events_of(run.records)

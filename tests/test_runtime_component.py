@@ -166,10 +166,6 @@ def test_raw_subscription_passes_bytes_and_counts_what_its_handler_rejects(runti
     assert comp.join() == 0
 
 
-if __name__ == "__main__":
-    raise SystemExit(pytest.main([__file__, "-q"]))
-
-
 def test_a_component_whose_launcher_is_gone_stops_and_children_do_not_inherit_the_watch(
         runtime_port: int, monkeypatch: pytest.MonkeyPatch) -> None:
     from mmr.component import LAUNCHER_ENV, Component
@@ -187,3 +183,8 @@ def test_a_component_whose_launcher_is_gone_stops_and_children_do_not_inherit_th
     comp = Idle(cfg).start()
     assert comp.join(timeout=10) == 0, "the component did not stop when its launcher was gone"
     assert comp.env_in_setup is None and LAUNCHER_ENV not in os.environ
+
+
+if __name__ == "__main__":
+    raise SystemExit(pytest.main([__file__, "-q"]))
+

@@ -17,8 +17,9 @@ import numpy as np
 from components.lidar_legs_cpp.detector import DEFAULT_MODEL, LegDetector
 from components.lidar_legs_cpp.settings import LidarLegsConfig
 from mmr.component import Rejected
+from mmr.frames import to_fixed_frame
 from mmr.messages import Array, DetectedObjects, Header, LaserScan, MessageError, ObjectMsg, Odometry
-from mmr.odometry import PoseHistory, to_fixed_frame
+from mmr.odometry import PoseHistory
 
 UNKNOWN_ID = "unknown"
 

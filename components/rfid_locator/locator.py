@@ -31,6 +31,7 @@ from numpy.polynomial.hermite import hermgauss
 from scipy.special import log_ndtr, logsumexp
 
 from components.rfid_locator.model import ModelError, ReaderModel, expected_rssi
+from mmr.frames import to_fixed_frame
 
 
 class GridConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
@@ -193,13 +194,14 @@ class GridLocator:
         rng, brg = math.hypot(x, y), math.atan2(y, x)
         q = self.grid.coverage
         cell_xy = self._half_cell_r + rng * self._half_cell_b
-        px, py, yaw = robot_pose
-        c, s = math.cos(yaw), math.sin(yaw)
+        fx, fy = to_fixed_frame(robot_pose, x, y)
+        yaw = robot_pose[2]
+        c, s = math.cos(yaw), math.sin(yaw)  # the error box turns with the robot
         dx, dy = cells[:, 0] - x, cells[:, 1] - y
         return Estimate(x=x, y=y,
                         x_err=_half_width(dx, w, q) + cell_xy,
                         y_err=_half_width(dy, w, q) + cell_xy,
-                        fx=px + c * x - s * y, fy=py + s * x + c * y,
+                        fx=fx, fy=fy,
                         fx_err=_half_width(c * dx - s * dy, w, q) + cell_xy,
                         fy_err=_half_width(s * dx + c * dy, w, q) + cell_xy,
                         range_m=rng, bearing=brg,

@@ -28,8 +28,8 @@ from collections.abc import Mapping, Sequence
 import msgspec
 import numpy as np
 
+from mmr.frames import to_fixed_frame
 from mmr.messages import RfidRead
-from mmr.odometry import to_fixed_frame
 
 
 class ModelError(ValueError):

@@ -135,7 +135,10 @@ def load_sim_config(path: Path, scenario: str, duration: float,
     laid over it, validated as the simulator validates its file: an unknown key is an error naming it."""
     from mmr.sim.config import SimConfig
 
-    given = set((overrides or {}).get("sim", {})) & {"scenario", "duration", "speed"}
+    sim_table = (overrides or {}).get("sim", {})
+    if not isinstance(sim_table, Mapping):
+        raise ValueError("--sim sim=...: [sim] is a table; give its keys, e.g. --sim sim.start_delay=0")
+    given = set(sim_table) & {"scenario", "duration", "speed"}
     if given:
         raise ValueError(f"--sim sim.{sorted(given)[0]}: the run's scenario and duration come from "
                          "--scenario and --duration, and an in-process run has no speed (it runs as fast "

@@ -13,7 +13,7 @@ from typing import Protocol
 import numpy as np
 
 from mmr import messages as m
-from mmr.odometry import to_fixed_frame
+from mmr.frames import to_fixed_frame
 from mmr.sim.config import CameraConfig, DetectorConfig, FaceConfig, LaserConfig, RfidConfig, SimConfig
 from mmr.sim.raycast import cast_2d, cast_3d, cast_3d_level
 from mmr.sim.world import Snapshot, World
