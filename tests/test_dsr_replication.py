@@ -148,6 +148,18 @@ def test_tombstones_are_compacted_and_a_delayed_copy_does_not_bring_a_node_back(
     assert fresh in a
 
 
+def test_after_a_compaction_an_old_node_never_held_still_arrives() -> None:
+    # a participant whose join missed a peer: its first compaction must not shut out the peer's old
+    # nodes, only the ones it deleted itself
+    a, c = Graph(1, "w"), Graph(3, "w")
+    old = a.insert_node("chair", "chair_1", {"i": 1})
+    gone = c.insert_node("person", "p")
+    c.delete_node(gone)
+    assert c.compact_tombstones(a.clock.now() + 1) == 1  # the chair's stamp is older than the horizon
+    assert not c.apply(a.all_ops())
+    assert old in c and c.get_node("chair_1").get("i") == 1 and c.stale_ignored == 0
+
+
 def test_the_replicator_compacts_tombstones_older_than_its_horizon() -> None:
     import pytest
 

@@ -8,9 +8,10 @@ state whatever the order, duplication or delay of the ops (see `ops.py` for the 
 - node ids are never reused, so a node tombstone is final: it removes the node's attributes and every
   edge that touches it, and later ops for that id are ignored (remove wins);
 - tombstones are kept until `compact_tombstones(horizon)` drops those older than the horizon (the
-  replicator does it every digest period with `tombstone_horizon`); after that the replica also ignores
-  any node op older than the horizon for a node it does not hold, so a delayed copy of a compacted node
-  cannot bring it back. A replica cut off for longer than the horizon must rejoin from a peer's snapshot;
+  replicator does it every digest period with `tombstone_horizon`); the replica remembers the ids it
+  compacted (an int each, not the registers) and ignores any later op for them, so a delayed copy of a
+  compacted node cannot bring it back, while an old node it never held still arrives by anti-entropy.
+  A replica cut off for longer than the horizon must rejoin from a peer's snapshot;
 - an edge may be deleted and inserted again: an edge's attributes older than its latest insert or delete
   are dropped;
 - ops for a node this replica has not seen yet (an attribute, an edge) are kept, invisible, until the
@@ -153,9 +154,9 @@ class Graph:
         self.lock = threading.RLock()
         self._nodes: dict[int, list[Any]] = {}  # id -> [t, a, name, type, creator]
         self._dead: dict[int, tuple[int, int]] = {}  # id -> tombstone stamp
-        self._compacted_before = 0  # ns: tombstones older than this were dropped (compact_tombstones)
+        self._compacted_ids: set[int] = set()  # nodes whose tombstones were dropped (ids are never reused)
         self.compacted = 0  # tombstones dropped so far
-        self.stale_ignored = 0  # node ops older than the compaction horizon, for nodes not held
+        self.stale_ignored = 0  # node ops for compacted nodes, ignored
         self._nattrs: dict[int, dict[str, tuple[int, int, int, Any, bool]]] = {}
         self._edges: dict[EdgeKey, list[Any]] = {}  # key -> [t, a, alive]
         self._eattrs: dict[EdgeKey, dict[str, tuple[int, int, int, Any, bool]]] = {}
@@ -353,8 +354,8 @@ class Graph:
     def _apply_node(self, op: NodeOp) -> str | None:
         nid = op.id
         dead = self._dead.get(nid)
-        if dead is None and op.t < self._compacted_before and nid not in self._nodes:
-            # deleted here and its tombstone compacted, or a copy too old to trust: not an error
+        if dead is None and nid in self._compacted_ids:
+            # deleted here and its tombstone compacted: a late copy, not an error
             self.stale_ignored += 1
             return None
         if dead is not None:
@@ -823,8 +824,8 @@ class Graph:
 
     def compact_tombstones(self, horizon_ns: int) -> int:
         """Drops the tombstones of nodes deleted before `horizon_ns` (a stamp time, ns since the epoch)
-        and from then on ignores node ops older than it for nodes this replica does not hold; returns how
-        many were dropped. Without it a long-running graph keeps one tombstone per node ever deleted.
+        and from then on ignores the ops for those nodes (their ids are kept); returns how many were
+        dropped. Without it a long-running graph keeps one tombstone per node ever deleted.
         Replicas that compact at different moments differ in a few digest buckets meanwhile; the
         tombstones a not yet compacted peer sends back are ignored, so they agree again once both have
         compacted."""
@@ -835,8 +836,7 @@ class Graph:
                 b = bucket_of(nid)
                 self._bucket_nodes[b].discard(nid)  # a dead node has no other register in its bucket
                 self._set_reg(("n", nid), b, None)
-            if horizon_ns > self._compacted_before:
-                self._compacted_before = horizon_ns
+            self._compacted_ids.update(gone)
             if gone:
                 self.version += 1
                 self.compacted += len(gone)
