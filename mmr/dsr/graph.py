@@ -155,6 +155,7 @@ class Graph:
         self._nodes: dict[int, list[Any]] = {}  # id -> [t, a, name, type, creator]
         self._dead: dict[int, tuple[int, int]] = {}  # id -> tombstone stamp
         self._compacted_ids: set[int] = set()  # nodes whose tombstones were dropped (ids are never reused)
+        self._oldest_dead: float = float("inf")  # ns, at most the oldest tombstone's stamp
         self.compacted = 0  # tombstones dropped so far
         self.stale_ignored = 0  # node ops for compacted nodes, ignored
         self._nattrs: dict[int, dict[str, tuple[int, int, int, Any, bool]]] = {}
@@ -419,6 +420,8 @@ class Graph:
             self._pending.pop(("na", nid, name), None)
             self._set_reg(("na", nid, name), b, None)
         self._dead[nid] = (op.t, op.a)
+        if op.t < self._oldest_dead:
+            self._oldest_dead = op.t
         self._set_reg(("n", nid), b, op)
         self.rt_version += 1
         self.version += 1
@@ -830,7 +833,16 @@ class Graph:
         tombstones a not yet compacted peer sends back are ignored, so they agree again once both have
         compacted."""
         with self.lock:
-            gone = [nid for nid, (t, _a) in self._dead.items() if t < horizon_ns]
+            if horizon_ns <= self._oldest_dead:  # the replicator asks every second; mostly nothing is due
+                return 0
+            gone = []
+            oldest: float = float("inf")
+            for nid, (t, _a) in self._dead.items():
+                if t < horizon_ns:
+                    gone.append(nid)
+                elif t < oldest:
+                    oldest = t
+            self._oldest_dead = oldest
             for nid in gone:
                 del self._dead[nid]
                 b = bucket_of(nid)
