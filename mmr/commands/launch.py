@@ -100,6 +100,7 @@ def check(loaded: tuple, transport: TransportConfig) -> int:
     """Runs every component's `--check` (in parallel, each with the command line and environment the
     launcher would give it) and prints one line each; a check that does not end in 120 s fails."""
     import subprocess
+    import time
 
     from mmr.launcher import component_command, component_env
 
@@ -110,9 +111,10 @@ def check(loaded: tuple, transport: TransportConfig) -> int:
         procs[e.name] = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                          env=component_env(e, transport))
     bad = 0
+    deadline = time.monotonic() + CHECK_TIMEOUT  # they run together, so they share one deadline
     for name, proc in procs.items():
         try:
-            out, _ = proc.communicate(timeout=CHECK_TIMEOUT)
+            out, _ = proc.communicate(timeout=max(0.0, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
             proc.kill()
             out, _ = proc.communicate()
