@@ -12,7 +12,7 @@ errors: the best fixed weighting of the pair, found with the ground truth, which
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -75,8 +75,7 @@ def source_structure(e: np.ndarray) -> dict[str, object]:
             "err_mean_after_averaging": after}
 
 
-def error_structure(ev: Evaluation, row: str = "person", columns: Sequence[str] | None = None
-                    ) -> dict[str, object]:
+def error_structure(ev: Evaluation, row: str = "person") -> dict[str, object]:
     """Each source's error structure for one row of the tables, and for every pair of sensors the
     pair bound at the first one's output times. Sources with fewer than MIN_OUTPUTS outputs are left out.
     """
@@ -86,7 +85,7 @@ def error_structure(ev: Evaluation, row: str = "person", columns: Sequence[str] 
         raise ValueError(f"no row {row!r} in this run (rows: {', '.join(tracked)})")
     index = gt.index(tracked[row])
     outs = [o for o, _d in ev.series["errors"].get(row, [])]  # type: ignore[union-attr]
-    names = list(columns) if columns is not None else list(dict.fromkeys(o.source for o in outs))
+    names = list(dict.fromkeys(o.source for o in outs))
     errors = {c: error_vectors((o for o in outs if o.source == c), gt, index) for c in names}
     errors = {c: e for c, e in errors.items() if len(e) >= MIN_OUTPUTS}
     sensors = [c for c in errors if c != FUSED]
