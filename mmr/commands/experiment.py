@@ -57,7 +57,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                          help="with --in-process: replace one setting of etc/sim.toml (a TOML value; "
                               "TABLE.KEY), e.g. --sim detector.jitter=0.2; repeatable")
     offline.add_argument("--mpi-config", type=Path, default=None,
-                         help="the MPI config whose [fusion] settings are used (default etc/mpi.toml)")
+                         help="the MPI config whose [fusion] settings are used (default: the deployment's, "
+                              "etc/mpi.toml)")
     offline.add_argument("--fusion", action="append", default=[], metavar="KEY=VALUE",
                          help="replace one [fusion] setting (a TOML value), e.g. --fusion confirm_inputs=3; "
                               "repeatable")
@@ -178,10 +179,17 @@ def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
     from mmr.config import ConfigError
     from mmr.experiment.offline import fusion_overrides, leave_out, load_mpi_config, refuse
     from mmr.experiment.recording import read_mcap, recorded_duration
-    from mmr.experiment.runner import ROOT, ExperimentResult, evaluate_records
+    from mmr.experiment.runner import ExperimentResult, available_entries, evaluate_records
     from mpi import InvalidSettings
 
-    mpi_config = args.mpi_config or ROOT / "etc" / "mpi.toml"
+    mpi_config = args.mpi_config
+    if mpi_config is None:  # the deployment's MPI, as --in-process and a live run use it
+        _, where, missing = available_entries(_options(args).deployment)
+        if "mpi" not in where:
+            err.print(f"mmr experiment: no runnable 'mpi' entry in the deployment ({missing}); "
+                      "give --mpi-config")
+            return None
+        mpi_config = where["mpi"][0]
     try:
         cfg = load_mpi_config(mpi_config, fusion_overrides(args.fusion))
         records = list(read_mcap(args.from_recording))
