@@ -131,12 +131,17 @@ def negative_scans(bag: Path, holdout_fraction: float) -> tuple[list[ScanRecord]
     return train, held
 
 
-def negative_segments(
-    scans: Iterable[ScanRecord], jump_distance: float, min_points: int, source: str
-) -> SegmentSet:
+def background(per_scan: Iterable[np.ndarray], source: str) -> SegmentSet:
+    """Segments' features of people-free scans (one (m, F) array per scan), all labelled background."""
     out = SegmentSet()
-    feats = [scan_features(s, jump_distance, min_points)[0] for s in scans]
+    feats = list(per_scan)
     if feats:
         f = np.concatenate(feats)
         out.extend(f, np.zeros(len(f)), source)
     return out
+
+
+def negative_segments(
+    scans: Iterable[ScanRecord], jump_distance: float, min_points: int, source: str
+) -> SegmentSet:
+    return background((scan_features(s, jump_distance, min_points)[0] for s in scans), source)

@@ -166,10 +166,7 @@ def build_sets(data: Path, p: TrainParams) -> tuple[TrainingData, Split, list, l
     )
     neg_train, neg_held = ds.negative_scans(d / p.negative_bag, p.negative_holdout_fraction)
     neg_feats = [ds.scan_features(s, p.jump_distance, p.min_points)[0] for s in neg_train]
-    tr_neg = ds.SegmentSet()
-    if neg_feats:
-        f = np.concatenate(neg_feats)
-        tr_neg.extend(f, np.zeros(len(f)), p.negative_bag)
+    tr_neg = ds.background(neg_feats, p.negative_bag)
     ho_neg = ds.negative_segments(neg_held, p.jump_distance, p.min_points, p.negative_bag)
     held_scans = [ls for b in p.holdout_bags for ls in ds.labelled_scans(d / b)]
     training = TrainingData(
@@ -196,9 +193,8 @@ def calibrate_threshold(training: TrainingData, p: TrainParams) -> dict:
             if b not in held_bags:
                 pos = pos + pos_by_bag[b]
         pos = pos + synthetic_positives([s for i, s in enumerate(neg_train) if i not in held_block], p)
-        neg = ds.SegmentSet()
-        rows = [neg_feats[i] for i in range(len(neg_train)) if i not in held_block and len(neg_feats[i])]
-        neg.extend(np.concatenate(rows), np.zeros(sum(len(r) for r in rows)), p.negative_bag)
+        neg = ds.background((neg_feats[i] for i in range(len(neg_train)) if i not in held_block),
+                            p.negative_bag)
         clf = train(Split(pos, neg), p)
         for b in held_bags:
             val_pos.append(clf.margins(pos_by_bag[b].features))
