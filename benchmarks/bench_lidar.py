@@ -69,7 +69,7 @@ def numpy_features(
         gap_a = np.hypot(*(pts[e] - pts[e - 1])) if k + 1 < len(runs) else -1.0
         occ_b = occlusion(idx, r, s - 1, s) if k > 0 else np.inf
         occ_a = occlusion(idx, r, e, e - 1) if k + 1 < len(runs) else np.inf
-        occ = np.clip(np.minimum([occ_b, occ_a], OCCLUSION_CAP), -OCCLUSION_CAP, OCCLUSION_CAP)
+        occ = np.clip([occ_b, occ_a], -OCCLUSION_CAP, OCCLUSION_CAP)
         ins_u, ins_v = p[0] - p[1:-1], p[-1] - p[1:-1]
         ins_ok = (np.hypot(*ins_u.T) >= 1e-9) & (np.hypot(*ins_v.T) >= 1e-9)
         ins = np.abs(

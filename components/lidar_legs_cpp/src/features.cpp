@@ -204,10 +204,10 @@ FeatureVector features_of(const Segment& segment, const SegmentGeometry& g) {
   const std::array<double, 2> inscribed = inscribed_angles(pts);
   f[kInscribedAngleMean] = static_cast<float>(inscribed[0]);
   f[kInscribedAngleStd] = static_cast<float>(inscribed[1]);
-  const double occ_before = std::min(segment.occlusion_before, kOcclusionCap);  // +inf: free space
-  const double occ_after = std::min(segment.occlusion_after, kOcclusionCap);
-  f[kOcclusionMin] = static_cast<float>(clamp_abs(std::min(occ_before, occ_after), kOcclusionCap));
-  f[kOcclusionMax] = static_cast<float>(clamp_abs(std::max(occ_before, occ_after), kOcclusionCap));
+  const double occ_before = clamp_abs(segment.occlusion_before, kOcclusionCap);  // +inf: free space
+  const double occ_after = clamp_abs(segment.occlusion_after, kOcclusionCap);
+  f[kOcclusionMin] = static_cast<float>(std::min(occ_before, occ_after));
+  f[kOcclusionMax] = static_cast<float>(std::max(occ_before, occ_after));
   // Main axis of the scatter matrix, against the ray to the centroid; a blob has no axis (0).
   const double axis = 0.5 * std::atan2(2.0 * g.sxy, g.sxx - g.syy);
   f[kIncidence] = static_cast<float>(root > 1e-12 * (g.sxx + g.syy) && range > 1e-9
