@@ -11,11 +11,8 @@ import bisect
 import math
 
 from mmr.component import Rejected
-from mmr.frames import Pose2, to_fixed_frame
+from mmr.frames import Pose2
 from mmr.messages import Odometry
-
-__all__ = ["OdometryError", "Pose2", "PoseHistory", "to_fixed_frame"]
-
 
 
 class OdometryError(Rejected):

@@ -209,10 +209,7 @@ class Transport:
             linger: seconds to wait first, so that what was just published leaves: Zenoh drops what is
                 still queued when the session closes.
         """
-        with self._lock:
-            if self._closed:
-                return
-        if linger > 0.0:
+        if linger > 0.0 and not self._closed:
             time.sleep(linger)
         with self._lock:
             if self._closed:

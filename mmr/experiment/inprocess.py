@@ -7,7 +7,7 @@ very code the component processes run: `LidarWorker`, `VisionWorker`, `FaceWorke
 the configs of the deployment's entries), their objects into the fusion core (`offline.refuse`, as a
 re-fused recording), and the result is scored as a live run. There is no transport and no wall clock,
 so a run is a function of the scenario and the configs alone (the same seed gives the same tables, and
-60 s of scenario take about 15 s). What it does not show is what the running system adds: processes,
+60 s of scenario take about 10 s). What it does not show is what the running system adds: processes,
 queues, arrival order, rates under load. The live run (`runner.run_experiment`) is the experiment; this
 answers "what if the detector's boxes jittered twice as much" in seconds, and is tested to agree with it.
 """
