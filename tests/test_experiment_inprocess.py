@@ -1,5 +1,6 @@
 """`mmr experiment paper --in-process`: the simulator and the sensor components' workers in one process,
-fused by the core offline. Deterministic, and its --sim overrides reach the simulated sensors."""
+fused by the core offline. Deterministic; its --sim overrides reach the simulated sensors and its --set
+overrides the sensor components' configs."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from mmr.cli import main
+from mmr.config import ConfigError
 from mmr.experiment.inprocess import merged, run_in_process
 from mmr.experiment.offline import key_values
 from mmr.experiment.runner import ExperimentOptions
@@ -40,6 +42,22 @@ def test_a_sim_override_reaches_the_simulated_detector(default_run) -> None:
     assert _person(worse)["objDetect"]["err_mean"] > _person(default_run)["objDetect"]["err_mean"] + 0.005
     # the LIDAR's inputs do not depend on the camera's noise
     assert _person(worse)["LIDAR"] == _person(default_run)["LIDAR"]
+
+
+def test_a_component_override_reaches_that_worker_only(default_run) -> None:
+    # RFID windows of 0.25 s instead of 0.5 s: about twice the estimates while the tag is in range
+    faster = run_in_process(ExperimentOptions(scenario="away", duration=DURATION),
+                            components={"rfid": {"window": {"window_s": 0.25}}})
+    assert _person(faster)["RFID"]["type_count"] > 1.5 * _person(default_run)["RFID"]["type_count"] > 0
+    assert _person(faster)["LIDAR"] == _person(default_run)["LIDAR"]
+    # a typo in a component's key is the component's own config error, naming the key
+    with pytest.raises(ConfigError, match="windw_s"):
+        run_in_process(ExperimentOptions(scenario="away", duration=1.0),
+                       components={"rfid": {"window": {"windw_s": 0.25}}})
+    # an entry that does not run is named, not ignored
+    with pytest.raises(ValueError, match="--set vision"):
+        run_in_process(ExperimentOptions(scenario="away", duration=1.0, sensors=["lidar"]),
+                       components={"vision": {"box": {"shrink": 0.1}}})
 
 
 def test_workers_get_what_their_components_subscribe_to(default_run) -> None:
@@ -76,7 +94,8 @@ def test_the_command_runs_and_refuses_what_it_cannot_use(tmp_path: Path,
                                                          capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "r.json"
     assert main(["experiment", "paper", "--scenario", "closer", "--duration", "4", "--in-process",
-                 "--sim", "detector.jitter=0.1", "--fusion", "confirm_inputs=2", "--json", str(out)]) == 0
+                 "--sim", "detector.jitter=0.1", "--set", "lidar.detector.min_points=4",
+                 "--fusion", "confirm_inputs=2", "--json", str(out)]) == 0
     assert json.loads(out.read_text())["tables"]["person"]["LIDAR"]["type_count"] > 40
     capsys.readouterr()
     # a typo in a simulator key is an error naming it, not ignored
@@ -86,8 +105,13 @@ def test_the_command_runs_and_refuses_what_it_cannot_use(tmp_path: Path,
     # what --scenario and --duration decide is not silently replaced
     assert main(["experiment", "paper", "--in-process", "--sim", "sim.scenario='closer'"]) == 2
     assert "--sim sim.scenario" in capsys.readouterr().err
-    # --sim changes nothing in a live run, so it is refused there
+    # --sim and --set change nothing in a live run, so they are refused there
     assert main(["experiment", "paper", "--sim", "detector.jitter=0.2"]) == 2
     assert "--in-process" in capsys.readouterr().err
+    assert main(["experiment", "paper", "--set", "rfid.window.window_s=0.25"]) == 2
+    assert "--in-process" in capsys.readouterr().err
+    # --set names an entry's table and key
+    assert main(["experiment", "paper", "--duration", "1", "--in-process", "--set", "rfid=1"]) == 2
+    assert "ENTRY.TABLE.KEY" in capsys.readouterr().err
     assert main(["experiment", "paper", "--in-process", "--port", "7999"]) == 2
     assert "--port and --out are for a live run" in capsys.readouterr().err

@@ -56,6 +56,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     offline.add_argument("--sim", action="append", default=[], metavar="KEY=VALUE",
                          help="with --in-process: replace one setting of etc/sim.toml (a TOML value; "
                               "TABLE.KEY), e.g. --sim detector.jitter=0.2; repeatable")
+    offline.add_argument("--set", action="append", default=[], metavar="ENTRY.KEY=VALUE", dest="settings",
+                         help="with --in-process: replace one setting of a sensor entry's config (lidar, "
+                              "vision, faces, rfid; a TOML value; ENTRY.TABLE.KEY), e.g. --set "
+                              "rfid.window.window_s=0.25; repeatable")
     offline.add_argument("--mpi-config", type=Path, default=None,
                          help="the MPI config whose [fusion] settings are used (default: the deployment's, "
                               "etc/mpi.toml)")
@@ -72,8 +76,9 @@ def run(args: argparse.Namespace) -> int:
 
     console = Console(width=max(Console().width, 120))
     err = Console(stderr=True)
-    if args.sim and not args.in_process:
-        err.print("mmr experiment: --sim needs --in-process (a live run uses the deployment's configs)")
+    if (args.sim or args.settings) and not args.in_process:
+        err.print("mmr experiment: --sim and --set need --in-process (a live run uses the deployment's "
+                  "configs)")
         return 2
     if args.in_process and (args.port is not None or args.out is not None):
         err.print("mmr experiment: --port and --out are for a live run; --in-process launches nothing")
@@ -160,14 +165,19 @@ def _in_process(args: argparse.Namespace, err: Console) -> ExperimentResult | No
     opts = _options(args)
     try:
         sim = key_values(args.sim, "--sim", "detector.jitter=0.2")
+        components = key_values(args.settings, "--set", "rfid.window.window_s=0.25")
+        not_tables = [k for k, v in components.items() if not isinstance(v, dict)]
+        if not_tables:
+            raise ValueError(f"--set {not_tables[0]}=...: give ENTRY.TABLE.KEY=VALUE, e.g. "
+                             "rfid.window.window_s=0.25")
         fusion = fusion_overrides(args.fusion)
         with progress_bar(err, f"in process {args.scenario}", "loading the models") as (on_progress, _):
-            result = run_in_process(opts, sim=sim, fusion=fusion, mpi_config=args.mpi_config,
-                                    progress=on_progress)
+            result = run_in_process(opts, sim=sim, components=components, fusion=fusion,
+                                    mpi_config=args.mpi_config, progress=on_progress)
     except (ValueError, OSError, ConfigError, ScenarioError, InvalidSettings, RuntimeError) as exc:
         err.print(f"mmr experiment: {exc}", markup=False)
         return None
-    replaced = ", ".join([*args.sim, *args.fusion]) or "none"
+    replaced = ", ".join([*args.sim, *args.settings, *args.fusion]) or "none"
     err.print(f"ran {args.scenario} in process (replaced: {replaced})")
     return result
 

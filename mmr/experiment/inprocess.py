@@ -9,7 +9,8 @@ re-fused recording), and the result is scored as a live run. There is no transpo
 so a run is a function of the scenario and the configs alone (the same seed gives the same tables, and
 60 s of scenario take about 10 s). What it does not show is what the running system adds: processes,
 queues, arrival order, rates under load. The live run (`runner.run_experiment`) is the experiment; this
-answers "what if the detector's boxes jittered twice as much" in seconds, and is tested to agree with it.
+answers "what if the detector's boxes jittered twice as much" (`sim`) or "what if the RFID locator
+closed its windows twice as often" (`components`) in seconds, and is tested to agree with it.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from collections import Counter
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import msgspec
 import tomllib
@@ -40,6 +41,8 @@ from mmr.experiment.runner import (
 if TYPE_CHECKING:
     from mmr.sim.config import SimConfig
 
+T = TypeVar("T")
+
 
 @dataclass
 class _Sensor:
@@ -56,14 +59,15 @@ class _Sensor:
         self.rejected[reason] += 1
 
 
-def _sensor(name: str, config: Path, robot: str) -> _Sensor:
-    """The worker of deployment entry `name` (one of SENSOR_ENTRIES) with its config, subscribed to the
-    keys its component's `setup` subscribes to (components/*/component.py, vision/objects.py, faces.py)."""
+def _sensor(name: str, config: Path, robot: str, overrides: Mapping[str, Any] | None = None) -> _Sensor:
+    """The worker of deployment entry `name` (one of SENSOR_ENTRIES) with its config (`overrides` laid
+    over it), subscribed to the keys its component's `setup` subscribes to (components/*/component.py,
+    vision/objects.py, faces.py)."""
     if name == "lidar":
         from components.lidar_legs_cpp.settings import LidarLegsConfig
         from components.lidar_legs_cpp.worker import LidarWorker
 
-        lidar = LidarWorker(load(config, LidarLegsConfig))
+        lidar = LidarWorker(load_with_overrides(config, LidarLegsConfig, overrides, name))
         c = lidar.config
         s = _Sensor(name, f"{robot}/objects/{c.output.generator}")
         s.handlers[c.input.odom_key] = lidar.on_odometry
@@ -74,7 +78,7 @@ def _sensor(name: str, config: Path, robot: str) -> _Sensor:
         from components.vision.objects import VisionWorker
         from components.vision.settings import VisionConfig
 
-        c = load(config, VisionConfig)
+        c = load_with_overrides(config, VisionConfig, overrides, name)
         # the simulator sends no colour frames, so the SSD network is neither loaded nor needed
         no_frames = msgspec.structs.replace(c.camera, frames=False)
         vision = VisionWorker(msgspec.structs.replace(c, camera=no_frames))
@@ -88,7 +92,7 @@ def _sensor(name: str, config: Path, robot: str) -> _Sensor:
         from components.vision.faces import FaceWorker
         from components.vision.settings import FacesConfig
 
-        faces = FaceWorker(load(config, FacesConfig))
+        faces = FaceWorker(load_with_overrides(config, FacesConfig, overrides, name))
         c = faces.config
         s = _Sensor(name, f"{robot}/objects/{c.output.generator}")
         s.handlers[f"sensors/faceid/{c.camera.name}"] = faces.on_faces
@@ -99,7 +103,7 @@ def _sensor(name: str, config: Path, robot: str) -> _Sensor:
         from components.rfid_locator.settings import RfidLocatorConfig
         from components.rfid_locator.worker import RfidWorker
 
-        c = load(config, RfidLocatorConfig)
+        c = load_with_overrides(config, RfidLocatorConfig, overrides, name)
         s = _Sensor(name, f"{robot}/objects/{c.output.generator}")
         rfid = RfidWorker(c, on_reject=s.reject)  # it reports rejections rather than raising them
         s.handlers[f"sensors/rfid/{c.reader.name}"] = rfid.on_reads
@@ -129,6 +133,17 @@ def merged(table: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, 
     return out
 
 
+def load_with_overrides(path: Path, schema: type[T], overrides: Mapping[str, Any] | None,
+                        entry: str) -> T:
+    """A component's config file with `overrides` (nested tables) laid over it, validated as the
+    component validates its file: an unknown key is an error naming the file, `entry` and the key."""
+    if not overrides:
+        return load(path, schema)
+    text = path.read_text()
+    return load_data(merged(tomllib.loads(text), overrides), schema,
+                     file=f"{path} (with --set {entry}.* overrides)", text=text)
+
+
 def load_sim_config(path: Path, scenario: str, duration: float,
                     overrides: Mapping[str, Any] | None = None) -> SimConfig:
     """The simulator's config file with `overrides` (nested tables, e.g. {"detector": {"jitter": 0.2}})
@@ -151,18 +166,27 @@ def load_sim_config(path: Path, scenario: str, duration: float,
 
 
 def run_in_process(opts: ExperimentOptions, *, sim: Mapping[str, Any] | None = None,
+                   components: Mapping[str, Mapping[str, Any]] | None = None,
                    fusion: Mapping[str, Any] | None = None, mpi_config: Path | None = None,
                    progress: Callable[[float, float], None] | None = None) -> ExperimentResult:
     """Runs the experiment of `opts` (scenario, duration, sensors, deployment, gate) in this process,
-    with the simulator's config replaced by `sim` and the MPI's [fusion] by `fusion`."""
+    with the simulator's config replaced by `sim`, each sensor entry's by its table in `components`
+    (entry name -> nested tables, e.g. {"rfid": {"window": {"window_s": 0.25}}}) and the MPI's [fusion]
+    by `fusion`."""
     from mmr.sim.simulator import Simulator
 
     duration, dep, where, missing, left_out = plan(opts)
     if "mpi" not in where and mpi_config is None:
         raise RuntimeError(f"{opts.deployment}: no runnable 'mpi' entry ({missing})")
     robot = where["sim"][1].robot
-    sensors = [_sensor(e.name, where[e.name][0], robot) for e in dep.component
+    entries = [e.name for e in dep.component
                if e.name in SENSOR_ENTRIES and e.name in where and wanted(e.name, opts.sensors)]
+    unused = sorted(set(components or {}) - set(entries))
+    if unused:
+        raise ValueError(f"--set {unused[0]}.*: no sensor entry {unused[0]!r} runs here (running: "
+                         f"{', '.join(entries) or 'none'}; the simulator's settings are --sim, the MPI's "
+                         "--fusion)")
+    sensors = [_sensor(name, where[name][0], robot, (components or {}).get(name)) for name in entries]
     simulator = Simulator(load_sim_config(where["sim"][0], opts.scenario, duration, sim))
     routes: dict[str, list[tuple[_Sensor, Callable[[Any], Any]]]] = {}
     for s in sensors:
