@@ -13,6 +13,7 @@ Decoding validates structure and types and raises `MessageError` naming what is 
 
 from __future__ import annotations
 
+import math
 from typing import Any, Literal, TypeVar, Union
 
 import msgspec
@@ -41,6 +42,7 @@ class Header(msgspec.Struct, kw_only=True):
 
 
 _DTYPES = {"uint8", "uint16", "int16", "int32", "float32", "float64"}
+_MAX_DIMENSION = 2**31  # longer than any image, scan or cloud axis; far larger ones overflow numpy
 
 
 class Array(msgspec.Struct, kw_only=True):
@@ -63,8 +65,10 @@ class Array(msgspec.Struct, kw_only=True):
             raise MessageError(f"Array: unknown dtype {self.dtype!r}")
         if any(s < 0 for s in self.shape):
             raise MessageError(f"Array: negative dimension in shape {self.shape}")
+        if any(s > _MAX_DIMENSION for s in self.shape):
+            raise MessageError(f"Array: a dimension of shape {self.shape} exceeds {_MAX_DIMENSION}")
         dtype = np.dtype(self.dtype).newbyteorder("<")
-        expected = int(np.prod(self.shape, dtype=np.int64)) * dtype.itemsize
+        expected = math.prod(self.shape) * dtype.itemsize  # Python ints: no overflow to a small number
         if len(self.data) != expected:
             raise MessageError(
                 f"Array: {len(self.data)} bytes for shape {self.shape} of {self.dtype} (expected {expected})"

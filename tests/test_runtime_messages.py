@@ -82,6 +82,11 @@ def test_array_checks_dtype_shape_and_size() -> None:
         m.Array(dtype="complex64", shape=(1,), data=b"12345678").to_numpy()
     with pytest.raises(m.MessageError, match="not one of"):
         m.Array.from_numpy(np.zeros(3, dtype=np.int64))
+    # shapes whose element count overflows 64 bits (legal on the wire) are the codec's error too
+    for shape in [(2**62, 4), (2**63, 2), (2**64 - 1,), (2**40, 0)]:
+        with pytest.raises(m.MessageError, match="exceeds"):
+            m.Array(dtype="float32", shape=shape, data=b"").to_numpy()
+    assert m.Array(dtype="uint8", shape=(0, 5), data=b"").to_numpy().shape == (0, 5)
 
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
