@@ -62,6 +62,7 @@ from __future__ import annotations
 import argparse
 import faulthandler
 import logging
+import math
 import os
 import signal
 import sys
@@ -78,7 +79,7 @@ import zenoh
 
 from mmr import messages
 from mmr.config import ComponentConfig, ConfigError, flatten, load
-from mmr.messages import ComponentStatus, MessageError
+from mmr.messages import ComponentStatus, Header, MessageError
 from mmr.transport import Transport, transport_from_env
 
 M = TypeVar("M")
@@ -98,6 +99,15 @@ class Rejected(ValueError):
     def __init__(self, reason: str, detail: str = "") -> None:
         super().__init__(f"{reason}: {detail}" if detail else reason)
         self.reason, self.detail = reason, detail
+
+
+def checked_stamp(header: Header, what: str) -> float:
+    """The header's stamp, or Rejected("bad_stamp") when it is NaN or infinite: a perception time
+    every output inherits, so it is checked before any work."""
+    t = header.stamp
+    if not math.isfinite(t):
+        raise Rejected("bad_stamp", f"{what} stamp {t}")
+    return t
 
 
 def reject_reason(err: MessageError) -> str:

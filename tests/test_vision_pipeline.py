@@ -71,11 +71,14 @@ def test_detections_that_give_no_object_are_counted_by_reason(pipe: ObjectPipeli
         ("Chair", math.inf, box),
         ("Chair", 0.9, (700.0, 10.0, 800.0, 100.0)),  # outside the image
         ("Chair", 0.9, (100.0, 100.0, 100.0, 200.0)),  # empty
+        ("Chair", 0.9, (200.0, 200.0, 100.0, 100.0)),  # inverted
+        ("Chair", 0.9, (-1e308, 0.0, 1e308, 10.0)),  # finite corners, a width that is not
+        ("Chair", 0.9, (0.0, 0.0, 1e20, 1e20)),  # far beyond any pixel index: shrunk off the image
         ("Chair", 0.9, box),  # the one good detection
     ]
     found = pipe.locate(dets, depth, 1000.0, K)
     assert len(found.objects) == 1
-    assert dict(found.dropped) == {"unmapped_class": 1, "bad_box": 2, "bad_score": 2, "no_depth_object": 2}
+    assert dict(found.dropped) == {"unmapped_class": 1, "bad_box": 5, "bad_score": 2, "no_depth_object": 2}
 
 
 def test_bad_frames_are_named(pipe: ObjectPipeline) -> None:

@@ -16,7 +16,7 @@ import numpy as np
 
 from components.lidar_legs_cpp.detector import DEFAULT_MODEL, LegDetector
 from components.lidar_legs_cpp.settings import LidarLegsConfig
-from mmr.component import Rejected
+from mmr.component import Rejected, checked_stamp
 from mmr.frames import to_fixed_frame
 from mmr.messages import Array, DetectedObjects, Header, LaserScan, MessageError, ObjectMsg, Odometry
 from mmr.odometry import PoseHistory
@@ -89,9 +89,7 @@ class LidarWorker:
 
     def on_scan(self, scan: LaserScan) -> DetectedObjects | None:
         cfg = self.config
-        t = scan.header.stamp
-        if not math.isfinite(t):
-            raise Rejected("bad_stamp", f"scan stamp {t}")
+        t = checked_stamp(scan.header, "scan")
         if cfg.laser.frame_id and scan.header.frame_id != cfg.laser.frame_id:
             raise Rejected(
                 "wrong_frame", f"scan in frame {scan.header.frame_id!r}, expected {cfg.laser.frame_id!r}"

@@ -39,7 +39,7 @@ from components.vision.pipeline import (
     check_intrinsics,
 )
 from components.vision.settings import FacesConfig, Mount, resolve
-from mmr.component import Component, Rejected
+from mmr.component import Component, Rejected, checked_stamp
 from mmr.messages import CameraIntrinsics, DetectedObjects, FaceIdResult, Header, Odometry, RGBDFrame
 from mmr.odometry import PoseHistory
 
@@ -135,12 +135,14 @@ class FaceWorker:
         self.poses.add(msg)  # unusable odometry raises OdometryError, a Rejected: counted by reason
 
     def on_faces(self, msg: FaceIdResult) -> DetectedObjects | None:
+        checked_stamp(msg.header, "face-ID result")
         faces = [(f.box, f.identity, f.score) for f in msg.faces]
         return self._objects(
             self.device, msg.header, faces, array(msg.depth, "depth"), msg.depth_scale, msg.intrinsics
         )
 
     def on_frame(self, msg: RGBDFrame) -> DetectedObjects | None:
+        checked_stamp(msg.header, "frame")
         color = array(msg.color, "color")
         if color is None:
             raise Rejected("no_color", "an RGBDFrame without a colour image")

@@ -24,7 +24,7 @@ import numpy as np
 from components.vision import _vision
 from components.vision.pipeline import Located, Object3D, ObjectPipeline, VisionInputError
 from components.vision.settings import Mount, VisionConfig
-from mmr.component import Component, Rejected
+from mmr.component import Component, Rejected, checked_stamp
 from mmr.messages import (
     CameraIntrinsics,
     DetectedObjects,
@@ -116,6 +116,7 @@ class VisionWorker:
         self.poses.add(msg)  # unusable odometry raises OdometryError, a Rejected: counted by reason
 
     def on_frame(self, msg: RGBDFrame) -> DetectedObjects | None:
+        checked_stamp(msg.header, "frame")
         color = array(msg.color, "color")
         if color is None:
             raise Rejected("no_color", "an RGBDFrame without a colour image")
@@ -130,6 +131,7 @@ class VisionWorker:
         return self._objects(msg.header, found)
 
     def on_detections(self, msg: Detections2D) -> DetectedObjects | None:
+        checked_stamp(msg.header, "detections")
         depth = array(msg.depth, "depth")
         dets = [(d.label, d.score, d.box) for d in msg.detections]
         try:

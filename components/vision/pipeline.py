@@ -205,6 +205,8 @@ def check_box(box: Sequence[float], score: float) -> tuple[Box2D, float]:
     b = tuple(float(x) for x in box)
     if len(b) != 4 or not all(math.isfinite(x) for x in b):
         raise VisionInputError("bad_box", f"box {box}: need 4 finite pixel coordinates")
+    if not (b[2] > b[0] and b[3] > b[1] and math.isfinite(b[2] - b[0]) and math.isfinite(b[3] - b[1])):
+        raise VisionInputError("bad_box", f"box {box}: need x_min < x_max and y_min < y_max")
     if not (math.isfinite(score) and 0.0 <= score <= 1.0):
         raise VisionInputError("bad_score", f"score {score}: outside [0, 1]")
     return b, float(score)  # type: ignore[return-value]

@@ -34,6 +34,9 @@ void validate(const DepthView& d, const Intrinsics& k, const BoxParams& p, doubl
     throw std::invalid_argument("box3d: intrinsics must be finite with positive focal lengths");
   if (!(std::isfinite(x0) && std::isfinite(y0) && std::isfinite(x1) && std::isfinite(y1)))
     throw std::invalid_argument("box3d: the 2D box has a non-finite coordinate");
+  // the shrink margins are fractions of the size, so the size itself must be a finite number
+  if (!(std::isfinite(x1 - x0) && std::isfinite(y1 - y0)))
+    throw std::invalid_argument("box3d: the 2D box is too large to measure");
   if (!(p.min_depth >= 0.0 && p.max_depth > p.min_depth))
     throw std::invalid_argument("box3d: need 0 <= min_depth < max_depth");
   if (!(p.shrink >= 0.0 && p.shrink < 0.5)) throw std::invalid_argument("box3d: shrink must lie in [0, 0.5)");
@@ -308,10 +311,12 @@ std::optional<Box3D> extract_box(const DepthView& depth, const Intrinsics& intr,
   (void)quiet;
   const double sw = (x_max - x_min) * p.shrink;
   const double sh = (y_max - y_min) * p.shrink;
-  const int u0 = static_cast<int>(std::max(0.0, std::floor(x_min + sw)));
-  const int v0 = static_cast<int>(std::max(0.0, std::floor(y_min + sh)));
-  const int u1 = static_cast<int>(std::min(static_cast<double>(depth.width), std::ceil(x_max - sw)));
-  const int v1 = static_cast<int>(std::min(static_cast<double>(depth.height), std::ceil(y_max - sh)));
+  // clamped to the image before the conversion: a box far outside it must not overflow an int
+  const double width = depth.width, height = depth.height;
+  const int u0 = static_cast<int>(std::clamp(std::floor(x_min + sw), 0.0, width));
+  const int v0 = static_cast<int>(std::clamp(std::floor(y_min + sh), 0.0, height));
+  const int u1 = static_cast<int>(std::clamp(std::ceil(x_max - sw), 0.0, width));
+  const int v1 = static_cast<int>(std::clamp(std::ceil(y_max - sh), 0.0, height));
   if (u1 <= u0 || v1 <= v0) return std::nullopt;
 
   // 1. sample on a grid into an organised cloud

@@ -168,12 +168,17 @@ TEST(Box3D, NoObjectWithoutDepthOrOutsideTheImage) {
   EXPECT_FALSE(extract_box(f, kK, 100, 100, 300, 300, p));
   // a box half outside the image is clipped, and still finds what is inside
   EXPECT_TRUE(extract_box(view(img), kK, -200, -200, 400, 400, p));
+  // so is one whose corners lie far beyond any int (a detector's garbage must not overflow the pixel grid)
+  EXPECT_TRUE(extract_box(view(img), kK, -1e20, -1e20, 1e20, 1e20, p));
+  EXPECT_FALSE(extract_box(view(img), kK, 1e20, 1e20, 3e20, 3e20, p));
 }
 
 TEST(Box3D, RejectsUnusableInput) {
   const std::vector<std::uint16_t> img(static_cast<std::size_t>(kW * kH), 1000);
   const BoxParams p;
   EXPECT_THROW(extract_box(view(img), kK, std::nan(""), 0, 10, 10, p), std::invalid_argument);
+  // finite corners whose distance is not: the shrink margins could not be computed
+  EXPECT_THROW(extract_box(view(img), kK, -1e308, 0, 1e308, 10, p), std::invalid_argument);
   EXPECT_THROW(extract_box(view(img), Intrinsics{0, 525, 319.5, 239.5}, 0, 0, 10, 10, p), std::invalid_argument);
   DepthView bad = view(img);
   bad.scale = 0;
