@@ -334,10 +334,15 @@ class Component(Generic[C]):
         except Rejected as err:
             self.reject(err.reason, f"{key}: {err.detail or err.reason}")
         except Exception as err:
-            reason = f"error {type(err).__name__}"
-            if self._rejected.get(reason, 0) < 3:
-                self.log.error("handler of %s failed on %s:\n%s", sub.key, key, traceback.format_exc())
-            self.reject(reason, f"{key}: {err}")
+            self.reject_error(err, f"handler of {sub.key}", key)
+
+    def reject_error(self, err: Exception, what: str, key: str) -> None:
+        """Counts an unexpected exception of `what` on an input from `key` as the rejection
+        "error <type>", with the traceback in the log for its first three; call it from an except block."""
+        reason = f"error {type(err).__name__}"
+        if self._rejected.get(reason, 0) < 3:
+            self.log.error("%s failed on %s:\n%s", what, key, traceback.format_exc())
+        self.reject(reason, f"{key}: {err}")
 
     def _work(self) -> None:
         try:

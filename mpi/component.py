@@ -144,6 +144,9 @@ class Mpi(Component[MpiConfig]):
             except InvalidObject as err:
                 self.reject(f"invalid {err.reason}", f"{key}: object from {obj.source!r}: {err}")
                 continue
+            except Exception as err:  # a fault of the core on one object must not lose the others
+                self.reject_error(err, f"fusion of an object from {obj.source!r}", key)
+                continue
             if obj.t > self._stamp:
                 self._stamp = obj.t
             self._take_events(integrator.events)

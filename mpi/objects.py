@@ -22,6 +22,11 @@ POSE_NAMES = ("x", "y", "z", "yaw", "pitch", "roll")
 
 Vec6 = tuple[float, float, float, float, float, float]
 
+MAX_MAGNITUDE = 1e9
+"""The largest position coordinate (m) and pose error accepted. Far beyond any map (UTM northings are
+1e7 m), and small enough that the sums, products and squares of fusion stay finite: a finite 1e308 would
+otherwise overflow to inf, and inf - inf to NaN, inside the fused set."""
+
 _isfinite = math.isfinite
 _remainder = math.remainder
 _PI = math.pi
@@ -104,6 +109,8 @@ def _validate_plain(id: Any, c_id: Any, type_: Any, c_type: Any, pose: Any, pose
     e = [float(v) for v in pose_err]
     if not (all(map(_isfinite, p)) and all(map(_isfinite, e))):
         return None
+    if max(abs(p[0]), abs(p[1]), abs(p[2]), *e) > MAX_MAGNITUDE:
+        return None
     a, b, c = p[3], p[4], p[5]
     if not (-_PI < a <= _PI and -_PI < b <= _PI and -_PI < c <= _PI):
         return None
@@ -136,6 +143,11 @@ def _validate_full(id: Any, c_id: Any, type: Any, c_type: Any, pose: Any, pose_e
         if ek < 0.0 and ek != -1.0:
             raise InvalidObject(f"pose_err[{k}]", "must be >= 0, or exactly -1 for an unknown coordinate",
                                 pose_err[k])
+        if ek > MAX_MAGNITUDE:
+            raise InvalidObject(f"pose_err[{k}]", f"must be at most {MAX_MAGNITUDE:g}", pose_err[k])
+    for k in range(3):
+        if abs(p[k]) > MAX_MAGNITUDE:
+            raise InvalidObject(f"pose[{k}]", f"must lie within +-{MAX_MAGNITUDE:g} m", pose[k])
     for k in (3, 4, 5):
         p[k] = wrap_angle(p[k])
     tf = _number(t, "t")

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import pytest
 
-from mpi import UNKNOWN, DetectedObject, FusedObject, InvalidObject
+from mpi import UNKNOWN, DetectedObject, FusedObject, Integrator, InvalidObject
 from mpi.objects import as_detected, wrap_angle
 
 GOOD = dict(id="ana", c_id=1.0, type="person", c_type=0.9, pose=(1, 2, 0, 0, 0, 0),
@@ -59,6 +60,10 @@ def test_angles_are_wrapped_to_minus_pi_exclusive_pi_inclusive(angle, wrapped):
     ({"pose_err": (0.1, 0.1, math.inf, 0, 0, 0)}, "pose_err[2]", "finite"),
     ({"pose_err": (0.1, 0.1, 0, 0, 0, -2)}, "pose_err[5]", "exactly -1"),
     ({"pose_err": (0.1,) * 7}, "pose_err", "6 values"),
+    # finite but beyond any map: their sums and products would overflow to inf and NaN inside fusion
+    ({"pose": (-1e308, 0, 0, 0, 0, 0)}, "pose[0]", "within"),
+    ({"pose": (0, 2e9, 0, 0, 0, 0)}, "pose[1]", "within"),
+    ({"pose_err": (1e308, 1, -1, -1, -1, -1)}, "pose_err[0]", "at most"),
     ({"t": math.inf}, "t", "finite"),
     ({"t": "now"}, "t", "number"),
     ({"t": None}, "t", "number"),
@@ -104,3 +109,19 @@ def test_as_detected_validates_message_structs():
         as_detected(bad)
     with pytest.raises(InvalidObject, match="missing field"):
         as_detected(object())
+
+
+def test_huge_finite_inputs_never_put_a_nan_into_the_fused_set():
+    # two finite inputs at -+1e308 with an error of 1e308 once fused to x = NaN and broke every later input
+    mpi = Integrator()
+
+    def msg(x: float, e: float) -> SimpleNamespace:  # as a decoded message: validated by the MPI
+        return SimpleNamespace(**{**GOOD, "pose": (x, 0, 0, 0, 0, 0), "pose_err": (e, 1, -1, -1, -1, -1)})
+
+    for x in (-1e308, 1e308):
+        with pytest.raises(InvalidObject, match="pose"):
+            mpi.process(msg(x, 1e308))
+    mpi.process(msg(1e8, 1e8))
+    fused = mpi.process(msg(-1e8, 1e8))
+    assert len(fused) == 1 and all(math.isfinite(v) for v in fused[0].pose)
+    assert mpi.counters["rejected"] == 2 and mpi.rejected == {"rfid": {"pose_err": 2}}

@@ -178,3 +178,28 @@ def test_by_default_every_event_of_the_core_is_published_in_order() -> None:
     (batch,) = mpi.out_events.messages
     assert [(e.kind, e.uid, e.object.pose) for e in batch.events] == expected
     assert [k for k, _, _ in expected] == ["created", "created", "updated", "updated", "updated", "created"]
+
+
+def test_a_fault_of_the_core_on_one_object_loses_none_of_the_others() -> None:
+    from mmr.messages import DetectedObjects, ObjectMsg
+    from mpi.component import Mpi, MpiConfig
+
+    cfg = load(ROOT / "etc" / "mpi.toml", MpiConfig)
+    cfg = msgspec.structs.replace(cfg, fusion=msgspec.structs.replace(cfg.fusion, confirm_below=0.0))
+    mpi = Mpi(cfg)
+    mpi.out_set, mpi.out_events = _Capture(), _Capture()
+    real = mpi.integrator.process
+
+    def faulty(obj):  # a bug of the core, injected: the component must count it and go on
+        if obj.source == "bad":
+            raise ZeroDivisionError("injected")
+        return real(obj)
+
+    mpi.integrator.process = faulty
+    objects = [ObjectMsg(id="unknown", c_id=0.0, type="person", c_type=0.5, pose=(x, 0.0, 0.0, 0.0, 0.0, 0.0),
+                         pose_err=(0.2, 0.2, -1.0, -1.0, -1.0, -1.0), t=1.0, source=s)
+               for x, s in [(0.0, "s"), (5.0, "bad"), (10.0, "s")]]
+    mpi.on_objects(DetectedObjects(header=Header(stamp=1.0, frame_id="world"), objects=objects), "k")
+    mpi.on_idle()
+    assert sorted(o.pose[0] for o in mpi.out_set.messages[-1].objects) == [0.0, 10.0]
+    assert mpi.status().rejected == {"error ZeroDivisionError": 1}
