@@ -29,7 +29,8 @@ def _without_odometry(cfg):
 @pytest.fixture(scope="module")
 def vision() -> VisionWorker:
     cfg = _without_odometry(load(ROOT / "etc" / "vision.toml", VisionConfig))
-    return VisionWorker(msgspec.structs.replace(cfg, camera=msgspec.structs.replace(cfg.camera, frames=False)))
+    no_frames = msgspec.structs.replace(cfg.camera, frames=False)  # the simulator's path: no SSD network
+    return VisionWorker(msgspec.structs.replace(cfg, camera=no_frames))
 
 
 @pytest.fixture(scope="module")
