@@ -13,13 +13,15 @@ its own tables:
 
     cfg = mmr.config.load("etc/lidar_legs.toml", LegsConfig)
 
-A missing key, a wrong type, a value out of its declared range (`msgspec.Meta(ge=..)`) or an unknown key
-raises `ConfigError`, e.g. `etc/x.toml:7: key 'component.nmae': unknown key (not in ComponentSection)`.
+A missing key, a wrong type, a value out of its declared range (`msgspec.Meta(ge=..)`, or one of the
+shared number types below: `Finite`, `Positive`, `NonNegative`, `Fraction`), NaN anywhere, or an unknown
+key raises `ConfigError`, e.g. `etc/x.toml:7: key 'component.nmae': unknown key (not in ComponentSection)`.
 tomllib keeps no positions, so the line is found by scanning the text for the key within its table.
 """
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
@@ -31,10 +33,26 @@ from mmr.transport import TransportConfig
 
 T = TypeVar("T")
 
+LARGEST = 1e9
+"""The magnitude beyond which no setting (metres, seconds, hertz, pixels) is meant: it keeps infinity
+out of the fields declared with the types below."""
+Finite = Annotated[float, msgspec.Meta(ge=-LARGEST, le=LARGEST)]
+"""A finite number, e.g. a mount's coordinate or angle."""
+Positive = Annotated[float, msgspec.Meta(gt=0.0, le=LARGEST)]
+"""A finite number above 0, e.g. a rate or a scale."""
+NonNegative = Annotated[float, msgspec.Meta(ge=0.0, le=LARGEST)]
+"""A finite number at or above 0, e.g. a noise's standard deviation."""
+Fraction = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
+"""A number in [0, 1], e.g. a probability."""
+
 __all__ = [
     "ComponentConfig",
     "ComponentSection",
     "ConfigError",
+    "Finite",
+    "Fraction",
+    "NonNegative",
+    "Positive",
     "TransportConfig",
     "find_line",
     "flatten",
@@ -111,6 +129,10 @@ def load(path: str | Path, schema: type[T]) -> T:
 
 def load_data(data: dict[str, Any], schema: type[T], *, file: str = "<config>", text: str = "") -> T:
     """Validates already-parsed config data against `schema` (the TOML `text`, if given, gives lines)."""
+    nan = _nan_key(data)
+    if nan is not None:  # TOML has a nan literal, but no setting means "not a number"
+        raise ConfigError(file, ".".join(str(k) for k in nan), find_line(text, nan) if text else 0,
+                          "nan is not a usable value")
     try:
         return msgspec.convert(data, schema, strict=True)
     except msgspec.ValidationError as err:
@@ -118,6 +140,18 @@ def load_data(data: dict[str, Any], schema: type[T], *, file: str = "<config>", 
         key = _name_table_keys(data, schema, key, str(err))
         line = find_line(text, key) if text else 0
         raise ConfigError(file, ".".join(str(k) for k in key), line, reason) from err
+
+
+def _nan_key(value: Any, path: tuple[str | int, ...] = ()) -> list[str | int] | None:
+    """The path of the first NaN in parsed TOML data, or None."""
+    if isinstance(value, float):
+        return list(path) if math.isnan(value) else None
+    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
+    for k, v in items:
+        found = _nan_key(v, (*path, k))
+        if found is not None:
+            return found
+    return None
 
 
 _AT = re.compile(r"^(?P<msg>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", re.S)

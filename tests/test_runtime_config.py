@@ -195,3 +195,37 @@ def test_a_table_key_no_entry_reproduces_stays_unnamed() -> None:
     with pytest.raises(msgspec.ValidationError) as info:
         msgspec.convert(bad, _Nested, strict=True)
     assert _name_table_keys(bad, _Nested, key, str(info.value)) == ["outer", "b", "deep", "y", "depth"]
+
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.mark.parametrize(("config", "schema", "old", "new", "key", "needle"), [
+    # NaN loads as a float, so every numeric field took it: now it is refused wherever it stands
+    ("lidar_legs.toml", "components.lidar_legs_cpp.settings:LidarLegsConfig",
+     "mount = [0.0, 0.0, 0.3, 0.0]", "mount = [0.0, nan, 0.3, 0.0]", "laser.mount.1", "nan"),
+    ("vision.toml", "components.vision.settings:VisionConfig",
+     "shrink = 0.05", "shrink = nan", "box.shrink", "nan"),
+    # an infinite mount angle once failed later in a math domain error that named no key
+    ("faces.toml", "components.vision.settings:FacesConfig", "pitch = -0.35, roll = 0.0",
+     "pitch = -0.35, roll = inf", "camera.mount.roll", "<= 1000000000.0"),
+    # a negative rate silently removed the laser's stream, a negative noise failed inside numpy
+    ("sim.toml", "mmr.sim.config:SimConfig", "rate = 20.0            # Hz", "rate = -1.0", "laser.rate", "> 0"),
+    ("sim.toml", "mmr.sim.config:SimConfig", "range_noise = 0.015", "range_noise = -1", "laser.range_noise",
+     ">= 0"),
+    ("sim.toml", "mmr.sim.config:SimConfig", "jitter = 0.04", "jitter = inf", "detector.jitter", "<="),
+])
+def test_non_finite_and_out_of_range_numbers_are_named(tmp_path: Path, config: str, schema: str, old: str,
+                                                      new: str, key: str, needle: str) -> None:
+    import importlib
+
+    module, name = schema.split(":")
+    cls = getattr(importlib.import_module(module), name)
+    text = (ROOT / "etc" / config).read_text()
+    assert old in text
+    path = tmp_path / config
+    path.write_text(text.replace(old, new, 1))
+    with pytest.raises(ConfigError) as info:
+        load(path, cls)
+    assert info.value.key == key and info.value.line > 0, str(info.value)
+    assert needle in str(info.value)

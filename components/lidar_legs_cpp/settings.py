@@ -6,7 +6,7 @@ from typing import Annotated
 
 import msgspec
 
-from mmr.config import ComponentConfig
+from mmr.config import ComponentConfig, Finite
 
 
 class _S(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
@@ -32,7 +32,7 @@ class LaserSection(_S):
 
     frame_id: str = "laser"
     """Expected header.frame_id of the scans; a scan in another frame is rejected ("" = accept any)."""
-    mount: tuple[float, float, float, float] = (0.0, 0.0, 0.3, 0.0)
+    mount: tuple[Finite, Finite, Finite, Finite] = (0.0, 0.0, 0.3, 0.0)
     """Extrinsics: x, y, z (metres) and yaw (radians) of the laser in the robot frame."""
 
 

@@ -21,11 +21,7 @@ from typing import Annotated, Literal
 
 import msgspec
 
-from mmr.config import ComponentConfig
-
-Fraction = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
-Positive = Annotated[float, msgspec.Meta(gt=0.0)]
-NonNegative = Annotated[float, msgspec.Meta(ge=0.0)]
+from mmr.config import ComponentConfig, Finite, Fraction, NonNegative, Positive
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 
@@ -146,12 +142,12 @@ class Mount(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """A sensor's pose on the robot (base frame, REP-103): metres and radians, R = Rz(yaw) Ry(pitch) Rx(roll);
     positive pitch looks down."""
 
-    x: float = 0.0
-    y: float = 0.0
-    z: float = 0.0
-    yaw: float = 0.0
-    pitch: float = 0.0
-    roll: float = 0.0
+    x: Finite = 0.0
+    y: Finite = 0.0
+    z: Finite = 0.0
+    yaw: Finite = 0.0
+    pitch: Finite = 0.0
+    roll: Finite = 0.0
 
 
 class CameraSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):

@@ -5,9 +5,11 @@ Table 1 (LIDAR ~20 Hz, objDetect ~3 Hz person / ~7 Hz chair, RFID ~2 Hz near the
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import msgspec
 
-from mmr.config import ComponentConfig, ComponentSection
+from mmr.config import ComponentConfig, ComponentSection, Finite, Fraction, NonNegative, Positive
 
 
 class _C(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
@@ -20,15 +22,16 @@ class LaserConfig(_C):
     enabled: bool = True
     name: str = "front"  # key: <robot>/sensors/laser/<name>
     frame_id: str = "laser"
-    rate: float = 20.0  # scans per second
-    mount: tuple[float, float, float, float] = (0.0, 0.0, 0.3, 0.0)  # x, y, z, yaw on the robot (m, rad)
-    beams: int = 768
-    fov: float = 4.71238898  # radians, centred on the laser's x axis
-    range_min: float = 0.05  # metres
-    range_max: float = 25.0  # metres
-    range_noise: float = 0.015  # metres, std of each reading (a UTM-30LX class scanner: +-30 mm); 2-3 cm
-    #                            made the leg detector see false persons on walls at grazing angles
-    dropout: float = 0.002  # probability that a beam returns nothing (NaN)
+    rate: Positive = 20.0  # scans per second
+    mount: tuple[Finite, Finite, Finite, Finite] = (0.0, 0.0, 0.3, 0.0)  # x, y, z, yaw on the robot (m, rad)
+    beams: Annotated[int, msgspec.Meta(ge=2)] = 768
+    fov: Positive = 4.71238898  # radians, centred on the laser's x axis
+    range_min: NonNegative = 0.05  # metres
+    range_max: Positive = 25.0  # metres
+    # metres, std of each reading (a UTM-30LX class scanner: +-30 mm); 2-3 cm made the leg detector see
+    # false persons on walls at grazing angles
+    range_noise: NonNegative = 0.015
+    dropout: Fraction = 0.002  # probability that a beam returns nothing (NaN)
 
 
 class CameraConfig(_C):
@@ -37,17 +40,17 @@ class CameraConfig(_C):
     enabled: bool = True
     name: str = "front"  # key: <robot>/sensors/rgbd/<name>/detections
     frame_id: str = "camera"
-    rate: float = 7.5  # frames per second
-    mount: tuple[float, float, float, float, float] = (0.1, 0.0, 1.0, 0.0, 0.0)  # x, y, z, yaw, pitch
-    width: int = 160  # pixels
-    height: int = 120  # pixels
-    fx: float = 138.6  # pixels (about 60 degrees horizontal field of view at 160 px)
-    fy: float = 138.6
-    cx: float = 79.5
-    cy: float = 59.5
-    depth_max: float = 8.0  # metres; farther is invalid (0)
-    depth_noise: float = 0.01  # metres of standard deviation at 1 m; grows with range squared
-    depth_scale: float = 1000.0  # depth units per metre (uint16 millimetres)
+    rate: Positive = 7.5  # frames per second
+    mount: tuple[Finite, Finite, Finite, Finite, Finite] = (0.1, 0.0, 1.0, 0.0, 0.0)  # x, y, z, yaw, pitch
+    width: Annotated[int, msgspec.Meta(ge=1)] = 160  # pixels
+    height: Annotated[int, msgspec.Meta(ge=1)] = 120  # pixels
+    fx: Positive = 138.6  # pixels (about 60 degrees horizontal field of view at 160 px)
+    fy: Positive = 138.6
+    cx: Finite = 79.5
+    cy: Finite = 59.5
+    depth_max: Positive = 8.0  # metres; farther is invalid (0)
+    depth_noise: NonNegative = 0.01  # metres of standard deviation at 1 m; grows with range squared
+    depth_scale: Positive = 1000.0  # depth units per metre (uint16 millimetres)
 
 
 class DetectorConfig(_C):
@@ -55,19 +58,19 @@ class DetectorConfig(_C):
 
     labels: dict[str, str] = msgspec.field(
         default_factory=lambda: {"person": "Person", "chair": "Chair", "table": "Table"})  # type -> label
-    p_detect: dict[str, float] = msgspec.field(
+    p_detect: dict[str, Fraction] = msgspec.field(
         default_factory=lambda: {"person": 0.45, "chair": 0.92, "table": 0.6})  # per frame, if visible
-    min_pixels: int = 60  # visible pixels an object needs to be detectable
-    score_mean: dict[str, float] = msgspec.field(
+    min_pixels: Annotated[int, msgspec.Meta(ge=0)] = 60  # visible pixels an object needs to be detectable
+    score_mean: dict[str, Fraction] = msgspec.field(
         default_factory=lambda: {"person": 0.99, "chair": 0.94, "table": 0.7})
     # person and chair: the paper's objDetect confidences; table: the OIDv4 SSD's desk score (~0.65)
-    score_std: float = 0.02
-    jitter: float = 0.04  # standard deviation of each box edge, as a fraction of the box's size
-    p_confuse: float = 0.01  # probability that a detection carries the wrong label
+    score_std: NonNegative = 0.02
+    jitter: NonNegative = 0.04  # standard deviation of each box edge, as a fraction of the box's size
+    p_confuse: Fraction = 0.01  # probability that a detection carries the wrong label
     confuse_with: dict[str, str] = msgspec.field(
         default_factory=lambda: {"person": "Chair", "chair": "Table", "table": "Chair"})
-    false_positives: float = 0.01  # spurious detections per frame (a random box and label)
-    false_score: float = 0.55  # their score
+    false_positives: NonNegative = 0.01  # spurious detections per frame (a random box and label)
+    false_score: Fraction = 0.55  # their score
 
 
 class RfidConfig(_C):
@@ -77,8 +80,8 @@ class RfidConfig(_C):
     enabled: bool = True
     name: str = "reader"  # key: <robot>/sensors/rfid/<name>
     frame_id: str = "base_link"
-    rate: float = 4.0  # read cycles per second
-    max_range: float = 2.0  # metres: beyond this (or below the model's sensitivity) a tag is not read
+    rate: Positive = 4.0  # read cycles per second
+    max_range: NonNegative = 2.0  # metres: beyond this (or below the model's sensitivity) a tag is not read
 
 
 class FaceConfig(_C):
@@ -86,11 +89,11 @@ class FaceConfig(_C):
 
     enabled: bool = True
     name: str = "front"  # key: <robot>/sensors/faceid/<name>
-    rate: float = 0.15  # recognitions per second while a face is visible
-    max_range: float = 1.6  # metres
-    max_angle: float = 0.6  # radians: how far the face may be turned away from the robot
-    score_mean: float = 0.893
-    score_std: float = 0.02
+    rate: Positive = 0.15  # recognitions per second while a face is visible
+    max_range: NonNegative = 1.6  # metres
+    max_angle: NonNegative = 0.6  # radians: how far the face may be turned away from the robot
+    score_mean: Fraction = 0.893
+    score_std: NonNegative = 0.02
     # The device's own camera, looking up at faces; its depth image comes registered with the result.
     camera: CameraConfig = msgspec.field(default_factory=lambda: CameraConfig(
         name="face", frame_id="face_camera", rate=0.15, mount=(0.1, 0.0, 1.1, 0.0, -0.35)))
@@ -98,19 +101,19 @@ class FaceConfig(_C):
 
 class RateConfig(_C):
     enabled: bool = True
-    rate: float = 20.0  # messages per second
+    rate: Positive = 20.0  # messages per second
 
 
 class SimSection(_C):
     """`[sim]`: what to simulate and how fast."""
 
     scenario: str = "away"  # a name in etc/scenarios/ or a path to a scenario file
-    duration: float = 0.0  # seconds of simulation; 0 = the scenario's own
-    speed: float = 1.0  # simulation seconds per wall second (0 = as fast as possible)
-    start_delay: float = 0.0  # wall seconds to wait before the first message (subscribers connecting)
+    duration: NonNegative = 0.0  # seconds of simulation; 0 = the scenario's own
+    speed: NonNegative = 1.0  # simulation seconds per wall second (0 = as fast as possible)
+    start_delay: NonNegative = 0.0  # wall seconds to wait before the first message (subscribers connecting)
     world_frame: str = "world"  # the fixed frame of odometry and ground truth
     wait_for: list[str] = []  # components (their [component] names) to see running before starting
-    wait_timeout: float = 120.0  # wall seconds to wait for them; then start anyway, with a warning
+    wait_timeout: NonNegative = 120.0  # wall seconds to wait for them; then start anyway, with a warning
 
 
 class SimConfig(ComponentConfig):
