@@ -83,6 +83,9 @@ class Integrator:
         self.merge_duplicates = s.merge_duplicates
         self.confirm_below = float(s.confirm_below)
         self.confirm_inputs = int(s.confirm_inputs)
+        self.max_future = float(s.max_future)
+        self._clock = -math.inf  # the latest tick's `now`
+        self._latest_allowed = math.inf  # max_future after the clock; no clock before the first tick
         # uid -> inputs so far, of the objects not confirmed yet (confirm_below)
         self._tentative: dict[int, int] = {}
         # grid cell about the query half-width (theta + the errors), see mpi.index
@@ -141,8 +144,13 @@ class Integrator:
             except InvalidObject as err:
                 self._reject(obj, err)
                 raise
-        self.iteration += 1
         t = r.t
+        if t > self._latest_allowed:
+            err = InvalidObject("t", f"{t - self._clock:.3g} s after the clock (max_future "
+                                     f"{self.max_future:g} s)", t)
+            self._reject(obj, err)
+            raise err
+        self.iteration += 1
         index = self._index
         # 1. forget the incoming object if it is too old for the present of the set
         if t < self._max_t:
@@ -197,11 +205,26 @@ class Integrator:
         if not math.isfinite(now):
             raise ValueError(f"tick: now must be finite, got {now!r}")
         self.counters["ticks"] += 1
+        self._clock = now
+        self._latest_allowed = now + self.max_future
+        if self._max_t > self._latest_allowed:
+            self._forget_future(self._latest_allowed, events)
         if now >= self._expiry_lb - _rounding_slack(self._expiry_lb):
             self._forget(now, events)
-            if events:
-                self.iteration += 1
+        if events:
+            self.iteration += 1
         return self._fused_set()
+
+    def _forget_future(self, latest: float, events: list[Event]) -> None:
+        """max_future: removes the objects stamped after `latest`, which no clock reading explains."""
+        index = self._index
+        future = [o for o in index.by_uid.values() if o.t > latest]
+        for o in future:
+            index.remove(o)
+            self._removed(o, events, "forgotten")
+        self.counters["forgotten"] += len(future)
+        index.refresh_bound()
+        self._max_t = max((o.t for o in index.by_uid.values()), default=-math.inf)
 
     # --- helpers ---------------------------------------------------------------------------------
 

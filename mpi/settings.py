@@ -96,6 +96,12 @@ class FusionSettings(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     confirmed and published. 2 confirms on the first repetition; 3 also keeps out a false detection that
     two weak detectors happen to make once each at the same place (a detector's false box on a wall
     where the leg detector sees a leg-like wall piece)."""
+    max_future: Positive = math.inf
+    """Remedy, seconds: an input stamped more than this after the clock (the latest `tick`) is rejected
+    (reason "t"), and a tick removes the objects stamped more than this after it ("forgotten"). One
+    input with a corrupt far-future stamp would otherwise make every later input "too old" (step 1) and
+    never be forgotten itself; a clock that restarts (a replay from its beginning) clears the set the same
+    way. inf: no check (the paper); without ticks there is no clock and no check."""
 
 
 def settings_from_mapping(table: Mapping[str, Any], where: str = "fusion") -> FusionSettings:

@@ -226,6 +226,28 @@ def test_an_old_input_into_a_set_emptied_by_forgetting_is_kept():
     assert len(m.process(obj(t=3.0))) == 1                   # nothing newer is left to compare with
 
 
+def test_a_far_future_stamp_locks_the_paper_out_and_max_future_keeps_it_out():
+    # the paper (max_future inf): one input stamped 1e12 makes every later one "too old", for good
+    paper = Integrator()
+    paper.process(obj(t=1e12))
+    paper.tick(10.0)
+    paper.process(obj(x=1.0, t=10.0))
+    assert paper.counters["dropped_old"] == 1 and [o.t for o in paper.objects] == [1e12]
+    # max_future: once there is a clock, an input that far ahead of it is invalid ...
+    m = Integrator(max_future=5.0)
+    m.tick(10.0)
+    with pytest.raises(InvalidObject, match="after the clock"):
+        m.process(obj(t=1e12, source="broken"))
+    assert m.rejected == {"broken": {"t": 1}}
+    assert len(m.process(obj(t=14.9))) == 1  # within 5 s of the clock: a sensor ahead of odometry
+    # ... and one that came before the first tick is forgotten by it, so the stream goes on
+    late = Integrator(max_future=5.0)
+    late.process(obj(x=3.0, t=1e12))
+    late.tick(10.0)
+    assert [(e.kind, e.reason) for e in late.events] == [("removed", "forgotten")]
+    assert len(late.process(obj(t=10.0))) == 1 and late.counters["dropped_old"] == 0
+
+
 def test_stale_objects_are_removed_before_fusion():
     m = Integrator()
     m.process(obj(x=0.0, t=0.0))
