@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Callable
 
 from mmr.component import Rejected
+from mmr.config import LARGEST
 from mmr.frames import Pose2
 from mmr.messages import Odometry
 
@@ -22,28 +24,45 @@ class OdometryError(Rejected):
 class PoseHistory:
     """Time-ordered poses (t, x, y, yaw) of one fixed frame; the newest `horizon` seconds are kept.
 
+    A pose older than the newest one is out of order and rejected, unless it is older by more than the
+    whole horizon: then the clock has restarted (a replay from its beginning, a driver restart), or the
+    newest pose was stamped in a far future by mistake, and either way the history is cleared and starts
+    again from this pose (`on_reset` is told, so that the owner counts it). Without that, one corrupt
+    stamp would reject every later pose.
+
     Args:
         frame: the fixed frame odometry must be expressed in (messages in another frame are rejected).
         max_age: seconds; a pose farther than this from the asked time is not used.
         horizon: seconds of history kept.
+        on_reset: called at each clock reset (the owners count `odom_clock_resets`).
     """
 
-    def __init__(self, frame: str, max_age: float, horizon: float = 10.0) -> None:
+    def __init__(self, frame: str, max_age: float, horizon: float = 10.0,
+                 on_reset: Callable[[], None] | None = None) -> None:
         self.frame, self.max_age, self.horizon = frame, max_age, horizon
+        self.on_reset = on_reset
         self._t: list[float] = []
         self._p: list[Pose2] = []
 
     def add(self, odom: Odometry) -> None:
-        """Raises OdometryError for another frame, a non-finite value or time going backwards."""
+        """Raises OdometryError for another frame, a non-finite or absurd value or time going backwards
+        (by less than the horizon; farther back, the history restarts)."""
         t = odom.header.stamp
         if not all(math.isfinite(v) for v in (t, odom.x, odom.y, odom.yaw)):
             raise OdometryError("odom_not_finite", f"odometry at t={t}: a non-finite value")
+        if max(abs(odom.x), abs(odom.y)) > LARGEST:
+            raise OdometryError("odom_not_finite", f"odometry at t={t}: ({odom.x}, {odom.y}) beyond any map")
         if odom.header.frame_id != self.frame:
             raise OdometryError(
                 "odom_wrong_frame", f"odometry in frame {odom.header.frame_id!r}, expected {self.frame!r}"
             )
         if self._t and t < self._t[-1]:
-            raise OdometryError("odom_time_backwards", f"odometry at t={t} after t={self._t[-1]}")
+            if t >= self._t[-1] - self.horizon:
+                raise OdometryError("odom_time_backwards", f"odometry at t={t} after t={self._t[-1]}")
+            self._t.clear()
+            self._p.clear()
+            if self.on_reset is not None:
+                self.on_reset()
         self._t.append(t)
         self._p.append((odom.x, odom.y, odom.yaw))
         cut = bisect.bisect_left(self._t, t - self.horizon)

@@ -152,6 +152,19 @@ def test_pose_history_rejects_bad_odometry() -> None:
     assert h.latest_at(1.9, 0.5) is None  # too old
     assert h.latest_at(2.0, 0.5) == (2, 0, 0)
     assert h.latest_at(0.9, 0.5) is None
+    with pytest.raises(Rejected, match="beyond any map"):
+        h.add(odom(3.0, 1e308, 0, 0))
+
+
+def test_a_jump_back_beyond_the_horizon_restarts_the_history() -> None:
+    resets = []
+    h = PoseHistory("world", max_age=0.5, horizon=10.0, on_reset=lambda: resets.append(1))
+    h.add(odom(1e12, 9, 9, 0))  # a corrupt far-future stamp: every later pose looked "backwards"
+    with pytest.raises(Rejected, match="odom_time_backwards"):
+        h.add(odom(1e12 - 5.0, 0, 0, 0))  # within the horizon: out of order
+    h.add(odom(1.0, 1, 0, 0))
+    h.add(odom(1.1, 2, 0, 0))
+    assert resets == [1] and h.latest_at(1.1, 0.5) == (2, 0, 0) and h.at(1e12) is None
 
 
 def test_ros2_cdr_scan_decodes_and_bad_cdr_is_a_message_error() -> None:

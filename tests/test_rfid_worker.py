@@ -133,6 +133,22 @@ def test_odometry_closes_windows_of_a_silent_reader_and_bad_odometry_is_counted(
                                      "odom_not_finite": 1}
 
 
+def test_one_far_future_stamp_does_not_lock_out_the_reads_or_the_odometry() -> None:
+    # stamps 1e12 once made every later message "backwards", for good; now a jump back beyond
+    # clock_reset_s (reads) or the odometry horizon restarts the clock, counted
+    worker = RfidWorker(config())
+    two = [RfidRead(epc=EPC, antenna=a, rssi_dbm=-52.0, t=0.0) for a in (1, 2)]
+    worker.on_odometry(odom(1e12, (0.0, 0.0, 0.0)))
+    worker.on_reads(reads(1e12, [msgspec.structs.replace(r, t=1e12) for r in two]))
+    worker.on_odometry(odom(0.0, (0.0, 0.0, 0.0)))
+    worker.on_reads(reads(0.0, two))
+    worker.on_reads(reads(-0.5, two))  # near: still out of order
+    [msg] = worker.on_odometry(odom(1.6, (0.0, 0.0, 0.0)))
+    assert msg.objects[0].id == "Ale" and msg.objects[0].t == pytest.approx(0.0)
+    assert worker.counters["clock_resets"] == 1 and worker.counters["odom_clock_resets"] == 1
+    assert dict(worker.rejected) == {"time_backwards": 1}
+
+
 def test_a_window_with_too_few_reads_is_counted_not_located() -> None:
     worker = RfidWorker(config(require_odometry=False))
     worker.on_reads(reads(0.0, [RfidRead(epc=EPC, antenna=1, rssi_dbm=-60.0, t=0.0)]))

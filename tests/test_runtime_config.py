@@ -210,7 +210,8 @@ ROOT = Path(__file__).resolve().parent.parent
     ("faces.toml", "components.vision.settings:FacesConfig", "pitch = -0.35, roll = 0.0",
      "pitch = -0.35, roll = inf", "camera.mount.roll", "<= 1000000000.0"),
     # a negative rate silently removed the laser's stream, a negative noise failed inside numpy
-    ("sim.toml", "mmr.sim.config:SimConfig", "rate = 20.0            # Hz", "rate = -1.0", "laser.rate", "> 0"),
+    ("sim.toml", "mmr.sim.config:SimConfig", "rate = 20.0            # Hz", "rate = -1.0", "laser.rate",
+     "> 0"),
     ("sim.toml", "mmr.sim.config:SimConfig", "range_noise = 0.015", "range_noise = -1", "laser.range_noise",
      ">= 0"),
     ("sim.toml", "mmr.sim.config:SimConfig", "jitter = 0.04", "jitter = inf", "detector.jitter", "<="),

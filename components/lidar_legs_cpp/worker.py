@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -69,8 +70,9 @@ class LidarWorker:
             lone_leg_error=d.lone_leg_error,
             min_error=d.min_error,
         )
-        self.poses = PoseHistory(config.output.frame, config.output.odom_max_age)
-        self.counts = {"scans": 0, "empty_scans": 0, "legs": 0, "persons": 0}
+        self.counts: Counter[str] = Counter({"scans": 0, "empty_scans": 0, "legs": 0, "persons": 0})
+        self.poses = PoseHistory(config.output.frame, config.output.odom_max_age,
+                                 on_reset=lambda: self.counts.update(odom_clock_resets=1))
         self._seq = 0
 
     def on_odometry(self, odom: Odometry) -> None:

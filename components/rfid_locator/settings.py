@@ -37,6 +37,10 @@ class WindowConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     close_delay_s: float = 1.0  # seconds: odometry this long past a window's end closes it; reads of a
     #                             closed window that arrive later are rejected as "late_read"
     idle_flush_s: float = 2.0  # wall-clock seconds without any input after which open windows are closed
+    # seconds: a reads message stamped this long before the newest one means that the clock restarted (a
+    # replay, a reader restart) or that the newest stamp was wrong: the open windows are dropped and
+    # reading starts again ("clock_resets"); nearer, it is out of order ("time_backwards")
+    clock_reset_s: float = 10.0
 
 
 class OutputConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):

@@ -62,9 +62,10 @@ class RfidWorker:
         self._on_reject, self._on_count = on_reject, on_count
         self.model = ReaderModel(config.reader.antennas, config.path_loss)
         self.locator = GridLocator(self.model, config.grid)
-        self.poses = PoseHistory(config.output.frame, config.output.odom_max_age_s)
-        self.people = {normalise_epc(epc): pid for epc, pid in config.people.items()}
         self.counters: Counter[str] = Counter()
+        self.poses = PoseHistory(config.output.frame, config.output.odom_max_age_s,
+                                 on_reset=lambda: self._count("odom_clock_resets"))
+        self.people = {normalise_epc(epc): pid for epc, pid in config.people.items()}
         self.rejected: Counter[str] = Counter()
         self.unknown_epcs: dict[str, int] = {}  # EPC -> reads seen, for the status report
         self.errors: list[str] = []  # the latest rejection messages (a few), for logs
@@ -103,9 +104,11 @@ class RfidWorker:
             self._reject("time_not_finite", f"reads message stamped {stamp}")
             return []
         if stamp < self._last_stamp:
-            self._count("messages_rejected", 1)
-            self._reject("time_backwards", f"reads message at t={stamp} after t={self._last_stamp}")
-            return []
+            if stamp >= self._last_stamp - self.config.window.clock_reset_s:
+                self._count("messages_rejected", 1)
+                self._reject("time_backwards", f"reads message at t={stamp} after t={self._last_stamp}")
+                return []
+            self._restart_clock()
         self._last_stamp = stamp
         out: list[ObjectMsg] = []
         for read in msg.reads:
@@ -126,6 +129,14 @@ class RfidWorker:
             patience = self.config.window.close_delay_s + self.config.output.odom_max_age_s
             out.extend(self._retry_waiting(False, stamp - patience))
         return self._message(out)
+
+    def _restart_clock(self) -> None:
+        """Forgets every time seen so far (open windows included): the reads' clock has started again."""
+        self._count("clock_resets", 1)
+        self._windows.clear()
+        self._waiting.clear()
+        self._closed_until.clear()
+        self._last_t.clear()
 
     def flush(self) -> list[DetectedObjects]:
         """Closes every open window (at the end of a stream, or after `idle_flush_s` without reads)."""

@@ -119,8 +119,9 @@ class FaceWorker:
     def __init__(self, config: FacesConfig) -> None:
         self.config = config
         self.device = (FaceLocator(config, config.camera.mount), mount_pose(config.camera.mount))
-        self.poses = PoseHistory(config.output.frame, config.output.odom_max_age)
         self.counts: Counter[str] = Counter()
+        self.poses = PoseHistory(config.output.frame, config.output.odom_max_age,
+                                 on_reset=lambda: self.counts.update(odom_clock_resets=1))
         self.recogniser = None
         if config.recogniser.enabled:
             from components.vision.facerec import FaceRecogniser

@@ -109,8 +109,9 @@ class VisionWorker:
         # The network is loaded only when frames are to be detected; a missing model fails here, by name.
         self.pipeline = ObjectPipeline(config, with_detector=config.camera.frames)
         self.mount = mount_pose(config.camera.mount)
-        self.poses = PoseHistory(config.output.frame, config.output.odom_max_age)
         self.counts: Counter[str] = Counter()
+        self.poses = PoseHistory(config.output.frame, config.output.odom_max_age,
+                                 on_reset=lambda: self.counts.update(odom_clock_resets=1))
 
     def on_odometry(self, msg: Odometry) -> None:
         self.poses.add(msg)  # unusable odometry raises OdometryError, a Rejected: counted by reason
