@@ -56,6 +56,7 @@ __all__ = [
     "TransportConfig",
     "find_line",
     "flatten",
+    "invalid_key",
     "load",
     "load_data",
 ]
@@ -154,6 +155,13 @@ def _nan_key(value: Any, path: tuple[str | int, ...] = ()) -> list[str | int] | 
     return None
 
 
+def invalid_key(key: str, reason: str) -> ValueError:
+    """The error a schema's `__post_init__` raises for one of its keys (dotted, from that struct's table,
+    e.g. "box.types.chiar"): the ConfigError then names the key and its line, as for msgspec's own."""
+    return ValueError(f"`{key}`: {reason}")
+
+
+_KEYED = re.compile(r"`(?P<key>[^`]+)`: (?P<reason>.*)", re.S)
 _AT = re.compile(r"^(?P<msg>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", re.S)
 _UNKNOWN = re.compile(r"Object contains unknown field `(?P<f>[^`]+)`")
 _MISSING = re.compile(r"Object missing required field `(?P<f>[^`]+)`")
@@ -167,6 +175,8 @@ def _explain(message: str) -> tuple[list[str | int], str]:
         return [*path, u.group("f")], "unknown key (not declared in the schema; a typo?)"
     if u := _MISSING.fullmatch(msg):
         return [*path, u.group("f")], "missing required key"
+    if u := _KEYED.fullmatch(msg):
+        return [*path, *_parts(u.group("key"))], u.group("reason")
     return path, msg.replace("Expected", "expected")
 
 

@@ -230,3 +230,30 @@ def test_non_finite_and_out_of_range_numbers_are_named(tmp_path: Path, config: s
         load(path, cls)
     assert info.value.key == key and info.value.line > 0, str(info.value)
     assert needle in str(info.value)
+
+
+@pytest.mark.parametrize(("config", "schema", "old", "new", "key", "line_of"), [
+    # keys of tables keyed by a type or an EPC: a typo there once loaded and was silently never used
+    ("vision.toml", "components.vision.settings:VisionConfig", "[box.types.chair]", "[box.types.chiar]",
+     "box.types.chiar", "[box.types.chiar]"),
+    ("vision.toml", "components.vision.settings:VisionConfig", "[limits.person]", "[limits.persn]",
+     "limits.persn", "[limits.persn]"),
+    ("vision.toml", "components.vision.settings:VisionConfig", "default_confidence = 1.0",
+     "default_confidence = 1.0\nconfidence = { persn = 0.9 }", "output.confidence.persn", "confidence = {"),
+    ("rfid_locator.toml", "components.rfid_locator.settings:RfidLocatorConfig",
+     '"E2801160600002084E6A4C11" = "Ale"', '"E2801160600002084E6A4C1O" = "Ale"',
+     "people.E2801160600002084E6A4C1O", '"E2801160600002084E6A4C1O"'),
+])
+def test_a_typo_in_a_keyed_table_is_named(tmp_path: Path, config: str, schema: str, old: str, new: str,
+                                          key: str, line_of: str) -> None:
+    import importlib
+
+    module, name = schema.split(":")
+    cls = getattr(importlib.import_module(module), name)
+    text = (ROOT / "etc" / config).read_text().replace(old, new, 1)
+    path = tmp_path / config
+    path.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load(path, cls)
+    line = next(i for i, t in enumerate(text.splitlines(), 1) if t.startswith(line_of))
+    assert (info.value.key, info.value.line) == (key, line), str(info.value)

@@ -16,7 +16,17 @@ import msgspec
 
 from components.rfid_locator.locator import GridConfig
 from components.rfid_locator.model import AntennaConfig, PathLossConfig, default_antennas
-from mmr.config import ComponentConfig
+from mmr.config import ComponentConfig, invalid_key
+
+
+def normalise_epc(epc: str) -> str:
+    """EPCs compare as upper-case hex without separators ("e200-3412 ab" -> "E2003412AB")."""
+    return "".join(epc.split()).replace("-", "").replace(":", "").upper()
+
+
+def is_hex_epc(epc: str) -> bool:
+    """A normalised EPC that a read can carry: hexadecimal digits, at least one."""
+    return bool(epc) and all(c in "0123456789ABCDEF" for c in epc)
 
 
 class ReaderConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
@@ -68,3 +78,8 @@ class RfidLocatorConfig(ComponentConfig):
     output: OutputConfig = msgspec.field(default_factory=OutputConfig)
     people: dict[str, str] = msgspec.field(default_factory=dict)
     """EPC (hex, any case) -> person id; an unknown EPC is counted and reported, never guessed."""
+
+    def __post_init__(self) -> None:
+        for epc in self.people:
+            if not is_hex_epc(normalise_epc(epc)):
+                raise invalid_key(f"people.{epc}", f"EPC {epc!r} is not hexadecimal: no read could match it")

@@ -23,17 +23,12 @@ from dataclasses import dataclass, field
 
 from components.rfid_locator.locator import GridLocator, summarise
 from components.rfid_locator.model import ReaderModel
-from components.rfid_locator.settings import RfidLocatorConfig
+from components.rfid_locator.settings import RfidLocatorConfig, is_hex_epc, normalise_epc
 from mmr.messages import DetectedObjects, Header, ObjectMsg, Odometry, RfidRead, RfidReads
 from mmr.odometry import OdometryError, PoseHistory
 
 MAX_UNKNOWN_EPCS = 10_000  # distinct unknown EPCs remembered for the report (a warehouse has many)
 MAX_WAITING_WINDOWS = 1000  # closed windows waiting for odometry; beyond, they are rejected at once
-
-
-def normalise_epc(epc: str) -> str:
-    """EPCs compare as upper-case hex without separators ("e200-3412 ab" -> "E2003412AB")."""
-    return "".join(epc.split()).replace("-", "").replace(":", "").upper()
 
 
 @dataclass
@@ -178,7 +173,7 @@ class RfidWorker:
         """The read's normalised EPC, or None after counting why it is rejected."""
         w = self.config.window
         epc = normalise_epc(read.epc)
-        if not epc or any(c not in "0123456789ABCDEF" for c in epc):
+        if not is_hex_epc(epc):
             self._reject("bad_epc", f"EPC {read.epc!r} is not hexadecimal")
             return None
         if read.antenna not in self._antennas:

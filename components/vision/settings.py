@@ -21,7 +21,7 @@ from typing import Annotated, Literal
 
 import msgspec
 
-from mmr.config import ComponentConfig, Finite, Fraction, NonNegative, Positive
+from mmr.config import ComponentConfig, Finite, Fraction, NonNegative, Positive, invalid_key
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 
@@ -182,9 +182,18 @@ class VisionConfig(ComponentConfig):
     camera: CameraSection = msgspec.field(default_factory=CameraSection)
     output: OutputSection = msgspec.field(default_factory=OutputSection)
 
+    def __post_init__(self) -> None:
+        # the per-type tables are keyed by output type: a key that [types] never reports is a typo
+        reported = set(self.types.values())
+        for table, keys in (("box.types", self.box.types), ("limits", self.limits),
+                            ("output.confidence", self.output.confidence)):
+            for name in keys:
+                if name not in reported:
+                    raise invalid_key(f"{table}.{name}", f"{name!r} is no type that [types] reports "
+                                      f"({', '.join(sorted(reported))}); a typo?")
+
 
 # --- faces -------------------------------------------------------------------------------------------
-
 
 class FaceCameraSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """The face-ID device's stream and its camera's mounting."""
