@@ -43,3 +43,21 @@ def test_a_wrong_type_in_an_antenna_is_named(tmp_path: Path) -> None:
     bad.write_text(CONFIG.read_text().replace("id = 2", 'id = "two"'))
     with pytest.raises(ConfigError, match=r"reader\.antennas\.1\.id"):
         load(bad, RfidLocatorConfig)
+
+
+@pytest.mark.parametrize(("old", "new", "key"), [
+    # values that loaded and then overflowed the grid or the quadrature, naming no key
+    ("range_max_m = 5.0", "range_max_m = inf", "grid.range_max_m"),
+    ("range_max_m = 5.0", "range_max_m = 1e308", "grid.range_max_m"),
+    ("shadowing_db = 3.0", "shadowing_db = 1e308", "path_loss.shadowing_db"),
+    ("noise_db = 2.0", "noise_db = 1e308", "path_loss.noise_db"),
+    ("model_error_db = 0.5", "model_error_db = 1e308", "grid.model_error_db"),
+])
+def test_values_beyond_the_physics_are_named(tmp_path: Path, old: str, new: str, key: str) -> None:
+    text = CONFIG.read_text()
+    assert old in text
+    bad = tmp_path / "rfid.toml"
+    bad.write_text(text.replace(old, new, 1))
+    with pytest.raises(ConfigError) as err:
+        load(bad, RfidLocatorConfig)
+    assert err.value.key == key, str(err.value)

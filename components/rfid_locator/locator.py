@@ -24,28 +24,32 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Annotated
 
 import msgspec
 import numpy as np
 from numpy.polynomial.hermite import hermgauss
 from scipy.special import log_ndtr, logsumexp
 
-from components.rfid_locator.model import ModelError, ReaderModel, expected_rssi
+from components.rfid_locator.model import Decibels, ModelError, Reach, ReaderModel, expected_rssi
 from mmr.frames import to_fixed_frame
 
 
 class GridConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """The polar grid about the robot frame's origin, and how the posterior becomes error bars."""
 
-    range_min_m: float = 0.2  # metres, nearest cell centre
-    range_max_m: float = 5.0  # metres, farthest cell centre (beyond the reader's reach)
-    range_step_m: float = 0.05  # metres between range cells
-    bearing_step: float = 0.0174533  # radians between bearing cells (1 degree), over the full circle
-    coverage: float = 0.95  # posterior mass inside each axis' error bar (per axis)
-    model_error_db: float = 0.5  # dB, model error beyond the channel's shadowing (does not average out)
-    inventory_rate_hz: float = 4.0  # inventory attempts per antenna per second: the reader's read-cycle rate
+    range_min_m: Annotated[float, msgspec.Meta(ge=0.0, le=100.0)] = 0.2  # metres, nearest cell centre
+    range_max_m: Reach = 5.0  # metres, farthest cell centre (beyond the reader's reach)
+    range_step_m: Annotated[float, msgspec.Meta(ge=0.001, le=10.0)] = 0.05  # metres between range cells
+    # radians between bearing cells (1 degree), over the full circle
+    bearing_step: Annotated[float, msgspec.Meta(ge=1e-4, le=math.pi)] = 0.0174533
+    coverage: Annotated[float, msgspec.Meta(gt=0.0, lt=1.0)] = 0.95  # posterior mass inside each error bar
+    model_error_db: Decibels = 0.5  # dB, model error beyond the channel's shadowing (does not average out)
+    # inventory attempts per antenna per second: the reader's read-cycle rate
+    inventory_rate_hz: Annotated[float, msgspec.Meta(gt=0.0, le=10_000.0)] = 4.0
     point: str = "max"  # "max": the most probable cell; "mean": the posterior mean
-    quadrature_nodes: int = 7  # Gauss-Hermite nodes averaging the misses over the channel offset
+    # Gauss-Hermite nodes averaging the misses over the channel offset
+    quadrature_nodes: Annotated[int, msgspec.Meta(ge=1, le=64)] = 7
 
 
 @dataclass(frozen=True)

@@ -24,10 +24,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import Annotated
 
 import msgspec
 import numpy as np
 
+from mmr.config import Fraction
 from mmr.frames import to_fixed_frame
 from mmr.messages import RfidRead
 
@@ -47,19 +49,28 @@ class AntennaConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     beam_width: float = math.pi / 2  # radians, horizontal half-power (-3 dB) beam width; 90 degrees
 
 
+# Bounds of the physics, so that a typo of a few orders of magnitude is an error naming its key, not an
+# overflow in the grid or the quadrature
+Dbm = Annotated[float, msgspec.Meta(ge=-200.0, le=100.0)]  # a power level, dBm
+Decibels = Annotated[float, msgspec.Meta(ge=0.0, le=60.0)]  # a spread of power levels
+Reach = Annotated[float, msgspec.Meta(gt=0.0, le=100.0)]  # metres; UHF RFID reads within tens of metres
+
+
 class PathLossConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """Log-distance path loss, noise and read probability (fit them with `mmr rfid calibrate`)."""
 
-    p0_dbm: float = -50.0  # dBm, RSSI of a tag on boresight at the reference distance d0_m
-    d0_m: float = 1.0  # metres, the reference distance
-    exponent: float = 2.2  # path-loss exponent (2 in free space, 1.6-3.5 indoors, body-worn tags)
-    noise_db: float = 2.0  # dB, standard deviation of one read's RSSI about the model (per attempt)
-    shadowing_db: float = 3.0  # dB, std of a per-antenna offset that holds over a window (multipath,
+    p0_dbm: Dbm = -50.0  # dBm, RSSI of a tag on boresight at the reference distance d0_m
+    d0_m: Reach = 1.0  # metres, the reference distance
+    # path-loss exponent (2 in free space, 1.6-3.5 indoors, body-worn tags)
+    exponent: Annotated[float, msgspec.Meta(gt=0.0, le=10.0)] = 2.2
+    noise_db: Decibels = 2.0  # dB, standard deviation of one read's RSSI about the model (per attempt)
+    shadowing_db: Decibels = 3.0  # dB, std of a per-antenna offset that holds over a window (multipath,
     #                            the wearer's body): averaging reads does not remove it
-    sensitivity_dbm: float = -66.0  # dBm, weakest RSSI the reader reports (tag/reader link budget)
-    read_probability: float = 0.9  # probability that an attempt above sensitivity is reported
-    back_lobe_db: float = -25.0  # dB, the pattern's floor behind the antenna (front-to-back ratio)
-    min_range_m: float = 0.1  # metres, distances below this are clamped (near field)
+    sensitivity_dbm: Dbm = -66.0  # dBm, weakest RSSI the reader reports (tag/reader link budget)
+    read_probability: Fraction = 0.9  # probability that an attempt above sensitivity is reported
+    # dB, the pattern's floor behind the antenna (front-to-back ratio)
+    back_lobe_db: Annotated[float, msgspec.Meta(ge=-200.0, le=0.0)] = -25.0
+    min_range_m: Reach = 0.1  # metres, distances below this are clamped (near field)
 
 
 class ReaderModel:
