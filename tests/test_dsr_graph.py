@@ -79,6 +79,21 @@ def test_bad_deltas_are_rejected_with_a_reason() -> None:
         a.update_node_attrs(root, {"parent": "root"})
 
 
+def test_wire_legal_extremes_cannot_stop_this_agent_publishing() -> None:
+    # a remote stamp of 2**64 - 1 once set the clock so that the next local stamp no longer encoded
+    g = Graph(1)
+    (r,) = g.apply([NodeOp(5, 2**64 - 1, 2, True, "", "person", 2)], now=0.0)
+    assert r.reason.startswith("bad stamp")
+    (r,) = g.apply([NodeOp(-1, 5, 2, True, "", "person", 2)], now=0.0)
+    assert "not a uint64" in r.reason
+    # a remote node id shaped like ours at the last tick once made the next id overflow 64 bits
+    last = ((2**40 - 1) << 24) | (0xFFF << 12) | 1
+    assert g.apply([NodeOp(last, 5, 2, True, "", "person", 2)], now=0.0) == []
+    mine = g.insert_node("person")
+    assert mine < 2**64 and split_id(mine)[2] == 1
+    assert decode(encode(DeltaBatch(graph="dsr", sender=1, ops=g.take_outbox()))).ops
+
+
 def test_a_bad_attribute_older_than_its_register_is_still_rejected() -> None:
     a, b, root = _two()
     a.update_node_attrs(root, {"x": 1.0})

@@ -35,7 +35,7 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
-from mmr.dsr.ids import Clock, IdGenerator, check_agent_id
+from mmr.dsr.ids import MAX_STAMP, Clock, IdGenerator, check_agent_id
 from mmr.dsr.ops import EdgeAttrOp, EdgeOp, NodeAttrOp, NodeOp, Op
 from mmr.dsr.types import _CHECKS, _WHAT, KNOWN_ATTRS, AttrTypeError, check_attr, infer
 
@@ -329,7 +329,7 @@ class Graph:
 
     def _apply(self, op: Op, now: float) -> str | None:
         t, a = op.t, op.a
-        if type(t) is not int or type(a) is not int or t < 0 or not 0 <= a <= 4095:
+        if type(t) is not int or type(a) is not int or not 0 <= t < MAX_STAMP or not 0 <= a <= 4095:
             return f"bad stamp: ({t!r}, {a!r})"
         if t > self.clock._last:
             self.clock.observe(t)
@@ -354,6 +354,8 @@ class Graph:
 
     def _apply_node(self, op: NodeOp) -> str | None:
         nid = op.id
+        if type(nid) is not int or not 0 <= nid < 1 << 64:
+            return f"bad node: id {nid!r} is not a uint64"
         dead = self._dead.get(nid)
         if dead is None and nid in self._compacted_ids:
             # deleted here and its tombstone compacted: a late copy, not an error
