@@ -7,6 +7,7 @@ from __future__ import annotations
 import itertools
 from pathlib import Path
 
+import msgspec
 import numpy as np
 import pytest
 
@@ -115,3 +116,13 @@ def test_no_depth_object_where_depth_is_missing(pipe: ObjectPipeline) -> None:
         "no_depth_object": mapped,
         **({"unmapped_class": len(dets) - mapped} if len(dets) > mapped else {}),
     }
+
+
+def test_a_types_key_the_model_does_not_know_is_an_error_without_upstream_detections() -> None:
+    cfg = load(ROOT / "etc" / "vision.toml", VisionConfig)
+    frames_only = msgspec.structs.replace(cfg.camera, detections=False)
+    typo = msgspec.structs.replace(cfg, camera=frames_only, types={**cfg.types, "Persn": "person"})
+    with pytest.raises(ValueError, match=r"\[types\] \['Persn'\]: not among the model's labels"):
+        ObjectPipeline(typo)
+    # with upstream detections too, their labels may be others: accepted
+    ObjectPipeline(msgspec.structs.replace(cfg, types={**cfg.types, "Persn": "person"}), up=(0.0, 0.0, 1.0))

@@ -223,6 +223,13 @@ class ObjectPipeline:
     ) -> None:
         self.config = config
         self.detector = _vision.SsdDetector(detector_config(config.detector)) if with_detector else None
+        if with_detector and not config.camera.detections:
+            # only the model names classes here, so a [types] key it does not know is a typo; with
+            # upstream detections, their detector's labels may be others
+            unknown = sorted(set(config.types) - set(load_labels(config.detector.labels)))
+            if unknown:
+                raise ValueError(f"[types] {unknown}: not among the model's labels "
+                                 f"({config.detector.labels}); a typo?")
         if up is None:
             up = camera_up(config.camera.mount.pitch, config.camera.mount.roll)
         self.up = tuple(float(v) for v in up)
