@@ -70,8 +70,9 @@ def test_boxes_beyond_any_pixel_index_are_counted_not_fatal(vision: VisionWorker
 
 def test_inverted_face_boxes_place_nobody(faces: FaceWorker) -> None:
     # located from their size (no depth), inverted boxes once put a face tens of kilometres away
+    before = faces.counts["dropped_bad_box"]
     out = faces.on_faces(_faces(1.0, (0.0, 1e9, 300.0, 0.0), (400.0, 300.0, 300.0, 200.0),
-                                (300.0, 200.0, 340.0, 250.0)))
+                                (1e5, 1e5, 1e5 + 40.0, 1e5 + 50.0), (300.0, 200.0, 340.0, 250.0)))
     assert out is not None and len(out.objects) == 1
     assert math.hypot(*out.objects[0].pose[:2]) < 10.0
-    assert faces.counts["dropped_bad_box"] >= 2
+    assert faces.counts["dropped_bad_box"] == before + 3  # inverted twice, and far outside the image

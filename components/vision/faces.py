@@ -101,6 +101,12 @@ class FaceLocator:
                 continue
             found = None if d is None else _vision.extract_box(d, float(depth_scale), k, b, self.params)
             if found is None and by_size:
+                # no image size comes with a face-ID result, but the principal point lies near the
+                # image's middle: a box centred beyond twice it is no face the camera saw
+                u, v = 0.5 * (b[0] + b[2]), 0.5 * (b[1] + b[3])
+                if not (0.0 <= u <= 2.0 * k[2] + 1.0 and 0.0 <= v <= 2.0 * k[3] + 1.0):
+                    dropped["bad_box"] = dropped.get("bad_box", 0) + 1
+                    continue
                 found = self.from_size(b, k)
                 self.located_by_size += 1
             if found is None:
