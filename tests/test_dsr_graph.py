@@ -86,6 +86,10 @@ def test_wire_legal_extremes_cannot_stop_this_agent_publishing() -> None:
     assert r.reason.startswith("bad stamp")
     (r,) = g.apply([NodeOp(-1, 5, 2, True, "", "person", 2)], now=0.0)
     assert "not a uint64" in r.reason
+    # ... and so an attribute stamp on a known node (the fast path for fresh attributes)
+    known = g.insert_node("person")
+    (r,) = g.apply([NodeAttrOp(known, "n", 2**64 - 1, 2, AttrType.INT, 5)], now=0.0)
+    assert r.reason.startswith("bad stamp")
     # a remote node id shaped like ours at the last tick once made the next id overflow 64 bits
     last = ((2**40 - 1) << 24) | (0xFFF << 12) | 1
     assert g.apply([NodeOp(last, 5, 2, True, "", "person", 2)], now=0.0) == []

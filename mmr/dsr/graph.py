@@ -282,7 +282,8 @@ class Graph:
                 nid, name, code, t, a = op.id, op.name, op.code, op.t, op.a
                 check = checks.get(code) if type(code) is int else None
                 if (check is None or nid not in nodes or type(name) is not str or not name
-                        or type(t) is not int or type(a) is not int or t < 0 or not 0 <= a <= 4095):
+                        or type(t) is not int or type(a) is not int or not 0 <= t < MAX_STAMP
+                        or not 0 <= a <= 4095):
                     yield op
                     continue
                 allowed = known.get(name)

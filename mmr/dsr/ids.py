@@ -19,7 +19,7 @@ MAX_AGENT_ID = 4095
 MAX_STAMP = 1 << 63
 """Stamps (ns) at or beyond this (the year 2262) are refused: the clock's next stamp must still fit in the
 uint64 of the wire, or one remote stamp of 2**64 - 1 would stop this agent from publishing."""
-FUTURE_TICKS = 360_000  # an hour of ticks: a node id of ours minted later than that is not ours
+LAST_TICKS = 360_000  # the last hour of the 40-bit tick (the year 2368): ids there leave no room to mint
 EPOCH_S = 1577836800.0  # 2020-01-01T00:00:00Z
 TICK_S = 0.01
 
@@ -35,10 +35,6 @@ def split_id(node_id: int) -> tuple[int, int, int]:
     return node_id >> 24, (node_id >> 12) & 0xFFF, node_id & 0xFFF
 
 
-def _now_tick() -> int:
-    return int((time.time() - EPOCH_S) / TICK_S) & ((1 << 40) - 1)
-
-
 class IdGenerator:
     def __init__(self, agent_id: int) -> None:
         self.agent_id = check_agent_id(agent_id)
@@ -47,20 +43,18 @@ class IdGenerator:
         self._lock = threading.Lock()
 
     def observe(self, node_id: int) -> None:
-        """Makes later ids greater than `node_id` if it is one of ours (after a restore). An id of ours
-        from beyond the next hour cannot have been minted here (a duplicate agent id, or garbage):
-        following it could run the 40-bit tick out of range, so it is not followed."""
+        """Makes later ids greater than `node_id` if it is one of ours (after a restore). An id in the
+        tick's last hour (garbage, or a duplicate agent id) is not followed: after it the 40-bit tick
+        would run out and the next id would not fit in 64 bits."""
         tick, counter, agent = split_id(node_id)
-        if tick > _now_tick() + FUTURE_TICKS:
-            return
-        if agent == self.agent_id:
+        if agent == self.agent_id and tick < (1 << 40) - LAST_TICKS:
             with self._lock:
                 if (tick, counter) >= (self._tick, self._counter):
                     self._tick, self._counter = tick, counter + 1
 
     def new_id(self) -> int:
         with self._lock:
-            now = _now_tick()
+            now = int((time.time() - EPOCH_S) / TICK_S) & ((1 << 40) - 1)
             if now > self._tick:
                 self._tick, self._counter = now, 0
             if self._counter > 0xFFF:
