@@ -64,6 +64,10 @@ class MpiSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     sensors stamping wall-clock time), "inputs" nothing beyond the inputs' own times."""
     clock_key: str = "odom"
     """The Odometry stream whose stamps are the clock (clock = "odom"), relative to `<robot>/`."""
+    clock_timeout: Annotated[float, msgspec.Meta(gt=0.0)] = 2.0
+    """Wall seconds without a `clock_key` message after which the MPI has no clock until the next one:
+    `[fusion] max_future` is not checked meanwhile, so an odometry driver that stops does not stop
+    fusion of the sensors that go on."""
     tick_period: Annotated[float, msgspec.Meta(gt=0.0, le=60.0)] = 0.1
     """Seconds between the component's periodic steps (wall-clock ticks, republishing)."""
     republish_period: Annotated[float, msgspec.Meta(ge=0.0)] = 1.0
@@ -115,6 +119,7 @@ class Mpi(Component[MpiConfig]):
         self._inputs = 0  # objects processed (valid or not)
         self._since_publish = 0
         self._stamp = -math.inf  # newest perception time seen
+        self._clock_seen: float | None = None  # monotonic time of the latest clock message
         self._last_publish = 0.0
 
     def setup(self) -> None:
@@ -159,11 +164,15 @@ class Mpi(Component[MpiConfig]):
         now = msg.header.stamp
         if not math.isfinite(now):
             raise Rejected("invalid clock", f"{key}: stamp {now} is not finite")
+        self._clock_seen = time.monotonic()
         self._tick(now)
 
     def _tick(self, now: float) -> None:
-        self.integrator.tick(now)
+        integrator = self.integrator
+        integrator.tick(now)
         self.count("ticks")
+        if self._stamp > now + integrator.max_future:  # the input that set it was from a future
+            self._stamp = max((o.t for o in integrator.objects), default=now)
         if self.integrator.events:
             self._take_events(self.integrator.events)
             self._publish()
@@ -224,6 +233,11 @@ class Mpi(Component[MpiConfig]):
         cfg = self.config.mpi
         if cfg.clock == "wall":
             self._tick(time.time())
+        elif self._clock_seen is not None and time.monotonic() - self._clock_seen > cfg.clock_timeout:
+            self.integrator.clear_clock()
+            self._clock_seen = None
+            self.log.warning("no %s for %.1f s: fusing without a clock until it is back", cfg.clock_key,
+                             cfg.clock_timeout)
         if cfg.republish_period > 0 and time.monotonic() - self._last_publish >= cfg.republish_period:
             self._publish(events=False)
 

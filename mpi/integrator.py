@@ -215,6 +215,11 @@ class Integrator:
             self.iteration += 1
         return self._fused_set()
 
+    def clear_clock(self) -> None:
+        """The clock has stopped (its source fell silent): no input is too far ahead of it until the
+        next `tick`, as before the first one."""
+        self._latest_allowed = math.inf
+
     def _forget_future(self, latest: float, events: list[Event]) -> None:
         """max_future: removes the objects stamped after `latest`, which no clock reading explains."""
         index = self._index

@@ -203,3 +203,36 @@ def test_a_fault_of_the_core_on_one_object_loses_none_of_the_others() -> None:
     mpi.on_idle()
     assert sorted(o.pose[0] for o in mpi.out_set.messages[-1].objects) == [0.0, 10.0]
     assert mpi.status().rejected == {"error ZeroDivisionError": 1}
+
+
+def test_a_stalled_clock_does_not_stop_fusion_and_a_future_stamp_leaves_the_header() -> None:
+    import time
+
+    from mmr.messages import DetectedObjects, ObjectMsg, Odometry
+    from mpi.component import Mpi, MpiConfig
+
+    cfg = load(ROOT / "etc" / "mpi.toml", MpiConfig)
+    assert cfg.fusion.max_future == 5.0
+    cfg = msgspec.structs.replace(cfg, fusion=msgspec.structs.replace(cfg.fusion, confirm_below=0.0))
+    mpi = Mpi(cfg)
+    mpi.out_set, mpi.out_events = _Capture(), _Capture()
+
+    def feed(x: float, t: float) -> None:
+        o = ObjectMsg(id="unknown", c_id=0.0, type="person", c_type=0.5, pose=(x, 0.0, 0.0, 0.0, 0.0, 0.0),
+                      pose_err=(0.2, 0.2, -1.0, -1.0, -1.0, -1.0), t=t, source="s")
+        mpi.on_objects(DetectedObjects(header=Header(stamp=t, frame_id="world"), objects=[o]), "k")
+
+    def clock(t: float) -> None:
+        mpi.on_clock(Odometry(header=Header(stamp=t, frame_id="world"), x=0.0, y=0.0, yaw=0.0), "odom")
+
+    feed(0.0, 1e12)  # before any clock: accepted, and it set the fused set's stamp
+    clock(10.0)  # forgets it, and the header's stamp comes back to the clock
+    mpi.on_idle()
+    assert mpi.out_set.messages[-1].objects == [] and mpi.out_set.messages[-1].header.stamp == 10.0
+    feed(0.0, 20.0)  # 10 s after the clock: invalid while odometry flows
+    assert mpi.status().rejected == {"invalid t": 1}
+    mpi._clock_seen = time.monotonic() - 10.0  # odometry silent for longer than clock_timeout
+    mpi.step()
+    feed(0.0, 20.0)  # now fused: a stopped odometry driver does not stop the sensors
+    mpi.on_idle()
+    assert [o.t for o in mpi.out_set.messages[-1].objects] == [20.0]
