@@ -52,6 +52,9 @@ def test_a_wrong_type_in_an_antenna_is_named(tmp_path: Path) -> None:
     ("shadowing_db = 3.0", "shadowing_db = 1e308", "path_loss.shadowing_db"),
     ("noise_db = 2.0", "noise_db = 1e308", "path_loss.noise_db"),
     ("model_error_db = 0.5", "model_error_db = 1e308", "grid.model_error_db"),
+    ("range_step_m = 0.05", "range_step_m = 0.0001", "grid.range_step_m"),  # 17 million cells
+    ("range_min_m = 0.2", "range_min_m = 0.0", "grid.range_min_m"),
+    ("bearing_step = 0.0174533", "bearing_step = 1.0", "grid.bearing_step"),
 ])
 def test_values_beyond_the_physics_are_named(tmp_path: Path, old: str, new: str, key: str) -> None:
     text = CONFIG.read_text()

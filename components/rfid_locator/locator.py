@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Annotated
+from typing import Annotated, Literal
 
 import msgspec
 import numpy as np
@@ -32,24 +32,36 @@ from numpy.polynomial.hermite import hermgauss
 from scipy.special import log_ndtr, logsumexp
 
 from components.rfid_locator.model import Decibels, ModelError, Reach, ReaderModel, expected_rssi
+from mmr.config import invalid_key
 from mmr.frames import to_fixed_frame
+
+MAX_CELLS = 1e7  # range x bearing cells: the shipped grid has 35,000
 
 
 class GridConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """The polar grid about the robot frame's origin, and how the posterior becomes error bars."""
 
-    range_min_m: Annotated[float, msgspec.Meta(ge=0.0, le=100.0)] = 0.2  # metres, nearest cell centre
+    range_min_m: Reach = 0.2  # metres, nearest cell centre
     range_max_m: Reach = 5.0  # metres, farthest cell centre (beyond the reader's reach)
     range_step_m: Annotated[float, msgspec.Meta(ge=0.001, le=10.0)] = 0.05  # metres between range cells
     # radians between bearing cells (1 degree), over the full circle
-    bearing_step: Annotated[float, msgspec.Meta(ge=1e-4, le=math.pi)] = 0.0174533
-    coverage: Annotated[float, msgspec.Meta(gt=0.0, lt=1.0)] = 0.95  # posterior mass inside each error bar
+    bearing_step: Annotated[float, msgspec.Meta(ge=1e-4, lt=0.5)] = 0.0174533
+    coverage: Annotated[float, msgspec.Meta(ge=0.5, lt=1.0)] = 0.95  # posterior mass inside each error bar
     model_error_db: Decibels = 0.5  # dB, model error beyond the channel's shadowing (does not average out)
     # inventory attempts per antenna per second: the reader's read-cycle rate
     inventory_rate_hz: Annotated[float, msgspec.Meta(gt=0.0, le=10_000.0)] = 4.0
-    point: str = "max"  # "max": the most probable cell; "mean": the posterior mean
+    point: Literal["max", "mean"] = "max"  # "max": the most probable cell; "mean": the posterior mean
     # Gauss-Hermite nodes averaging the misses over the channel offset
-    quadrature_nodes: Annotated[int, msgspec.Meta(ge=1, le=64)] = 7
+    quadrature_nodes: Annotated[int, msgspec.Meta(ge=1, le=40)] = 7
+
+    def __post_init__(self) -> None:
+        if not (self.range_step_m > 0 and self.bearing_step > 0):
+            return  # GridLocator names these (a struct built in code is not validated by the schema)
+        n_ranges = (self.range_max_m - self.range_min_m) / self.range_step_m + 1
+        cells = n_ranges * 2 * math.pi / self.bearing_step
+        if cells > MAX_CELLS:
+            raise invalid_key("range_step_m", f"the grid would have {cells:.3g} cells (at most "
+                              f"{MAX_CELLS:g}); widen range_step_m or bearing_step")
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ import msgspec
 
 from components.rfid_locator.locator import GridConfig
 from components.rfid_locator.model import AntennaConfig, PathLossConfig, default_antennas
-from mmr.config import ComponentConfig, invalid_key
+from mmr.config import ComponentConfig, NonNegative, invalid_key
 
 
 def normalise_epc(epc: str) -> str:
@@ -50,7 +50,7 @@ class WindowConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     # seconds: a reads message stamped this long before the newest one means that the clock restarted (a
     # replay, a reader restart) or that the newest stamp was wrong: the open windows are dropped and
     # reading starts again ("clock_resets"); nearer, it is out of order ("time_backwards")
-    clock_reset_s: float = 10.0
+    clock_reset_s: NonNegative = 10.0
 
 
 class OutputConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
