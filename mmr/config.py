@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
@@ -59,6 +60,7 @@ __all__ = [
     "invalid_key",
     "load",
     "load_data",
+    "merged",
 ]
 
 
@@ -87,11 +89,11 @@ class ComponentSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True)
 
     def __post_init__(self) -> None:
         if not _NAME.fullmatch(self.name):
-            raise ValueError(f"name {self.name!r} must be letters, digits, '_' or '-' (it is a key segment)")
+            raise invalid_key("name", f"{self.name!r} must be letters, digits, '_' or '-' (a key segment)")
         if not _NAME.fullmatch(self.robot):
-            raise ValueError(f"robot {self.robot!r} must be letters, digits, '_' or '-' (a key segment)")
+            raise invalid_key("robot", f"{self.robot!r} must be letters, digits, '_' or '-' (a key segment)")
         if self.log_level.upper() not in ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL"):
-            raise ValueError(f"log_level {self.log_level!r} is not DEBUG, INFO, WARNING, ERROR or CRITICAL")
+            raise invalid_key("log_level", f"{self.log_level!r} is not DEBUG, INFO, WARNING, ERROR, CRITICAL")
 
 
 _NAME = re.compile(r"[A-Za-z0-9_\-]+")
@@ -107,8 +109,11 @@ class ComponentConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
 # --- loading --------------------------------------------------------------------------------------
 
 
-def load(path: str | Path, schema: type[T]) -> T:
-    """Reads the TOML file at `path` and validates it against `schema`.
+def load(path: str | Path, schema: type[T], overrides: Mapping[str, Any] | None = None,
+         why: str = "") -> T:
+    """Reads the TOML file at `path` and validates it against `schema`; `overrides` (nested tables, e.g.
+    {"detector": {"jitter": 0.2}}) are laid over the file first, key by key, and validated with it (with
+    `why`, the file's name in errors says "with <why>").
 
     Raises:
         ConfigError: the file is missing or unreadable, is not valid TOML, or does not fit the schema
@@ -125,7 +130,20 @@ def load(path: str | Path, schema: type[T]) -> T:
     except tomllib.TOMLDecodeError as err:
         m = re.search(r"line (\d+)", str(err))
         raise ConfigError(str(path), "", int(m.group(1)) if m else 0, f"invalid TOML: {err}") from err
-    return load_data(data, schema, file=str(path), text=text)
+    if overrides:
+        data = merged(data, overrides)
+    return load_data(data, schema, file=f"{path} (with {why})" if why else str(path), text=text)
+
+
+def merged(table: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """`table` with `overrides` laid over it, nested tables merged key by key."""
+    out = dict(table)
+    for k, v in overrides.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
+            out[k] = merged(out[k], v)
+        else:
+            out[k] = v
+    return out
 
 
 def load_data(data: dict[str, Any], schema: type[T], *, file: str = "<config>", text: str = "") -> T:

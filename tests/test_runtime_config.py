@@ -85,7 +85,7 @@ def line_of(text: str, needle: str) -> int:
         ("port = 17111", "port = 0", "transport.port", "port = 0", ">= 1"),
         ("port = 17111", "port = 17111\ntsl = 1", "transport.tsl", "tsl = 1", "unknown key"),
         ("[legs]", "[legz]", "legz", "[legz]", "unknown key"),
-        ('robot = "shelly"', 'robot = "a/b"', "component", "[component]", "key segment"),
+        ('robot = "shelly"', 'robot = "a/b"', "component.robot", 'robot = "a/b"', "key segment"),
     ],
 )
 def test_bad_config_names_file_key_and_line(tmp_path: Path, old: str, new: str, key: str, needle: str,

@@ -222,11 +222,14 @@ class ObjectPipeline:
         self, config: VisionConfig, *, with_detector: bool = True, up: Sequence[float] | None = None
     ) -> None:
         self.config = config
-        self.detector = _vision.SsdDetector(detector_config(config.detector)) if with_detector else None
+        self.detector = None
+        if with_detector:
+            model = detector_config(config.detector)
+            self.detector = _vision.SsdDetector(model)
         if with_detector and not config.camera.detections:
             # only the model names classes here, so a [types] key it does not know is a typo; with
             # upstream detections, their detector's labels may be others
-            unknown = sorted(set(config.types) - set(load_labels(config.detector.labels)))
+            unknown = sorted(set(config.types) - set(model.class_names))
             if unknown:
                 raise ValueError(f"[types] {unknown}: not among the model's labels "
                                  f"({config.detector.labels}); a typo?")

@@ -22,11 +22,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
 import msgspec
-import tomllib
 
 from mmr import messages as m
 from mmr.component import Rejected
-from mmr.config import load, load_data
+from mmr.config import load, merged
 from mmr.experiment.offline import load_mpi_config, refuse
 from mmr.experiment.recording import Record
 from mmr.experiment.runner import (
@@ -67,7 +66,7 @@ def _sensor(name: str, config: Path, robot: str, overrides: Mapping[str, Any] | 
         from components.lidar_legs_cpp.settings import LidarLegsConfig
         from components.lidar_legs_cpp.worker import LidarWorker
 
-        lidar = LidarWorker(load_with_overrides(config, LidarLegsConfig, overrides, name))
+        lidar = LidarWorker(load(config, LidarLegsConfig, overrides, f"--set {name}.* overrides"))
         c = lidar.config
         s = _Sensor(name, f"{robot}/objects/{c.output.generator}")
         s.handlers[c.input.odom_key] = lidar.on_odometry
@@ -78,7 +77,7 @@ def _sensor(name: str, config: Path, robot: str, overrides: Mapping[str, Any] | 
         from components.vision.objects import VisionWorker
         from components.vision.settings import VisionConfig
 
-        c = load_with_overrides(config, VisionConfig, overrides, name)
+        c = load(config, VisionConfig, overrides, f"--set {name}.* overrides")
         # the simulator sends no colour frames, so the SSD network is neither loaded nor needed
         no_frames = msgspec.structs.replace(c.camera, frames=False)
         vision = VisionWorker(msgspec.structs.replace(c, camera=no_frames))
@@ -92,7 +91,7 @@ def _sensor(name: str, config: Path, robot: str, overrides: Mapping[str, Any] | 
         from components.vision.faces import FaceWorker
         from components.vision.settings import FacesConfig
 
-        faces = FaceWorker(load_with_overrides(config, FacesConfig, overrides, name))
+        faces = FaceWorker(load(config, FacesConfig, overrides, f"--set {name}.* overrides"))
         c = faces.config
         s = _Sensor(name, f"{robot}/objects/{c.output.generator}")
         s.handlers[f"sensors/faceid/{c.camera.name}"] = faces.on_faces
@@ -103,7 +102,7 @@ def _sensor(name: str, config: Path, robot: str, overrides: Mapping[str, Any] | 
         from components.rfid_locator.settings import RfidLocatorConfig
         from components.rfid_locator.worker import RfidWorker
 
-        c = load_with_overrides(config, RfidLocatorConfig, overrides, name)
+        c = load(config, RfidLocatorConfig, overrides, f"--set {name}.* overrides")
         s = _Sensor(name, f"{robot}/objects/{c.output.generator}")
         rfid = RfidWorker(c, on_reject=s.reject)  # it reports rejections rather than raising them
         s.handlers[f"sensors/rfid/{c.reader.name}"] = rfid.on_reads
@@ -122,28 +121,6 @@ def _outputs(result: Any) -> Iterable[m.DetectedObjects]:
     return result
 
 
-def merged(table: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """`table` with `overrides` laid over it, nested tables merged key by key."""
-    out = dict(table)
-    for k, v in overrides.items():
-        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
-            out[k] = merged(out[k], v)
-        else:
-            out[k] = v
-    return out
-
-
-def load_with_overrides(path: Path, schema: type[T], overrides: Mapping[str, Any] | None,
-                        entry: str) -> T:
-    """A component's config file with `overrides` (nested tables) laid over it, validated as the
-    component validates its file: an unknown key is an error naming the file, `entry` and the key."""
-    if not overrides:
-        return load(path, schema)
-    text = path.read_text()
-    return load_data(merged(tomllib.loads(text), overrides), schema,
-                     file=f"{path} (with --set {entry}.* overrides)", text=text)
-
-
 def load_sim_config(path: Path, scenario: str, duration: float,
                     overrides: Mapping[str, Any] | None = None) -> SimConfig:
     """The simulator's config file with `overrides` (nested tables, e.g. {"detector": {"jitter": 0.2}})
@@ -158,11 +135,8 @@ def load_sim_config(path: Path, scenario: str, duration: float,
         raise ValueError(f"--sim sim.{sorted(given)[0]}: the run's scenario and duration come from "
                          "--scenario and --duration, and an in-process run has no speed (it runs as fast "
                          "as it can)")
-    text = path.read_text()
-    data = merged(tomllib.loads(text), overrides or {})
-    data["sim"] = {**data.get("sim", {}), "scenario": scenario, "duration": duration, "speed": 0.0}
-    return load_data(data, SimConfig, file=f"{path} (with --sim overrides)" if overrides else str(path),
-                     text=text)
+    run = {"sim": {"scenario": scenario, "duration": duration, "speed": 0.0}}
+    return load(path, SimConfig, merged(overrides or {}, run), why="--sim overrides" if overrides else "")
 
 
 def run_in_process(opts: ExperimentOptions, *, sim: Mapping[str, Any] | None = None,
