@@ -237,3 +237,20 @@ def test_kill_9_loses_no_acknowledged_change(tmp_path: Path) -> None:
             if agent.poll() is None:
                 agent.send_signal(signal.SIGTERM)
                 assert agent.wait(15) == 0
+
+
+def test_a_position_that_overflows_in_millimetres_is_refused_before_anything_is_written() -> None:
+    from agents.dsr_bridge.mapping import InvalidObject, check, rt_of
+    from mmr.messages import FusedObjectMsg
+
+    def fused(x: float) -> FusedObjectMsg:
+        return FusedObjectMsg(id="p1", c_id=0.9, type="person", c_type=0.8, pose=(x, 2.0, 0.0, 0.0, 0.0, 0.0),
+                              pose_err=(0.1,) * 6, t=1.0, uid=5, source="lidar")
+
+    # finite in metres, inf in millimetres: the node was written, its RT edge then failed and the rest of
+    # the message was lost
+    with pytest.raises(InvalidObject) as err:
+        check(fused(1e306))
+    assert err.value.reason == "invalid pose"
+    check(fused(1e7))  # a UTM northing is fine
+    assert all(math.isfinite(v) for v in rt_of(fused(1e7))[0])

@@ -8,7 +8,7 @@ import pytest
 
 from mmr import messages as m
 from mmr.experiment.evaluate import RunData, evaluate
-from mmr.experiment.recording import Record, read_mcap, select, stamp_of, write_mcap
+from mmr.experiment.recording import Record, RecordingError, read_mcap, select, stamp_of, write_mcap
 
 
 def _gt(t: float) -> m.GroundTruth:
@@ -106,3 +106,20 @@ def test_mcap_round_trip_keeps_order_keys_payloads_and_stamps(tmp_path: Path) ->
     with pytest.raises(ValueError, match="expected one of"):
         select(back, "everything")
     assert stamp_of(b"\x00garbage") is None
+
+
+def test_a_damaged_recording_is_an_error_naming_the_file_not_different_data(tmp_path: Path) -> None:
+    records = [Record(1_000 + i, "robot/sim/ground_truth", m.encode(_gt(0.05 * i))) for i in range(200)]
+    path = tmp_path / "r.mcap"
+    write_mcap(path, records)
+    data = bytearray(path.read_bytes())
+    for i in range(len(data) // 3, len(data) // 3 + 5):  # a few bits flipped inside the chunk
+        data[i] ^= 0x10
+    flipped = tmp_path / "flipped.mcap"
+    flipped.write_bytes(bytes(data))
+    for bad in (flipped, tmp_path / "missing.mcap"):
+        with pytest.raises(RecordingError, match=str(bad)):
+            read_mcap(bad)
+    (tmp_path / "empty.mcap").write_bytes(b"")
+    with pytest.raises(RecordingError, match="damaged MCAP"):
+        read_mcap(tmp_path / "empty.mcap")

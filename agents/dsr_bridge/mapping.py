@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 
+from mmr.config import LARGEST
 from mmr.dsr.graph import Typed
 from mmr.dsr.types import AttrType
 from mmr.messages import FusedObjectMsg
@@ -34,6 +35,10 @@ def check(obj: FusedObjectMsg) -> None:
         if not all(math.isfinite(v) for v in getattr(obj, name)):
             raise InvalidObject(f"invalid {name}", f"object uid {obj.uid}: {name} {getattr(obj, name)} "
                                 "is not finite")
+    # checked before anything is written: the RT edge holds the position in mm, where 1e306 m is inf
+    if max(abs(v) for v in obj.pose[:3]) > LARGEST:
+        raise InvalidObject("invalid pose", f"object uid {obj.uid}: position {obj.pose[:3]} lies beyond "
+                            f"+-{LARGEST:g} m")
     if not math.isfinite(obj.t):
         raise InvalidObject("invalid t", f"object uid {obj.uid}: t {obj.t} is not finite")
     if obj.uid < 0 or obj.uid >= 2**64:

@@ -184,7 +184,7 @@ def _in_process(args: argparse.Namespace, err: Console) -> ExperimentResult | No
 
 def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
     """The recording's objects fused again offline with the MPI config's (replaced) settings, scored."""
-    from mcap.exceptions import McapError
+    from collections import Counter
 
     from mmr.config import ConfigError
     from mmr.experiment.offline import fusion_overrides, leave_out, load_mpi_config, refuse
@@ -203,7 +203,7 @@ def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
     try:
         cfg = load_mpi_config(mpi_config, fusion_overrides(args.fusion))
         records = list(read_mcap(args.from_recording))
-    except (ValueError, OSError, McapError, ConfigError, InvalidSettings) as exc:
+    except (ValueError, OSError, ConfigError, InvalidSettings) as exc:  # RecordingError is a ValueError
         err.print(f"mmr experiment: {exc}", markup=False)
         return None
     duration = args.duration or recorded_duration(records)
@@ -213,8 +213,16 @@ def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
     left_out: list[str] = []
     if args.sensors:  # an ablation of the recorded run: the left-out generators' objects never reach the MPI
         records, left_out = leave_out(records, args.sensors.split(","))
-    records = refuse(records, cfg)
-    ev = evaluate_records(records, args.scenario, duration, gate=args.gate, left_out=left_out)
+    skipped: Counter[str] = Counter()
+    records = refuse(records, cfg, skipped)
+    for key, n in sorted(skipped.items()):
+        err.print(f"mmr experiment: skipped {n} message(s) on {key} that the MPI would reject "
+                  "(undecodable, another frame or a non-finite clock)", markup=False)
+    try:
+        ev = evaluate_records(records, args.scenario, duration, gate=args.gate, left_out=left_out)
+    except ValueError as exc:  # e.g. no decodable ground truth
+        err.print(f"mmr experiment: {args.from_recording}: {exc}", markup=False)
+        return None
     replaced = ", ".join(args.fusion) or "none"
     err.print(f"re-fused {args.from_recording} with {mpi_config} (replaced: {replaced})")
     return ExperimentResult(evaluation=ev, records=records, launched=[], missing=[], deaths=[], events=[],

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import signal
+import sys
 import threading
 from pathlib import Path
 
@@ -30,8 +31,8 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         records = select(read_mcap(args.file), args.streams)
-    except (OSError, ValueError) as err:
-        print(f"error: cannot read {args.file}: {err}")
+    except ValueError as err:  # RecordingError names the file and what is wrong
+        print(f"mmr replay: {err}", file=sys.stderr)
         return 2
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())

@@ -6,6 +6,8 @@ inputs reach it in the same order (`mmr replay --streams objects`), which the te
 
 from __future__ import annotations
 
+import math
+from collections import Counter
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -96,10 +98,12 @@ def leave_out(records: Iterable[Record], sensors: list[str]) -> tuple[list[Recor
     return kept, sorted(left)
 
 
-def refuse(records: Iterable[Record], cfg: MpiConfig) -> list[Record]:
+def refuse(records: Iterable[Record], cfg: MpiConfig, skipped: Counter[str] | None = None) -> list[Record]:
     """The records with the MPI's output (its events and fused sets) replaced by the fusion core's, fed
     the recorded objects in recorded order and ticked on the recorded odometry, with `cfg`'s settings.
-    A fused set and the events follow each objects message, as the component publishes them."""
+    A fused set and the events follow each objects message, as the component publishes them.
+    `skipped` counts, per key, the messages the MPI would have rejected (undecodable, another frame)."""
+    skipped = Counter() if skipped is None else skipped
     from mpi import Integrator, InvalidObject
     from mpi.component import event_to_msg, fused_to_msg
 
@@ -130,8 +134,10 @@ def refuse(records: Iterable[Record], cfg: MpiConfig) -> list[Record]:
             try:
                 msg = m.decode(r.payload, m.DetectedObjects)
             except m.MessageError:
+                skipped[r.key] += 1
                 continue
             if msg.header.frame_id != frame:
+                skipped[r.key] += 1
                 continue
             events = []
             for o in msg.objects:
@@ -147,6 +153,10 @@ def refuse(records: Iterable[Record], cfg: MpiConfig) -> list[Record]:
             try:
                 now = m.decode(r.payload, m.Odometry).header.stamp
             except m.MessageError:
+                skipped[r.key] += 1
+                continue
+            if not math.isfinite(now):
+                skipped[r.key] += 1
                 continue
             integrator.tick(now)
             if integrator.events:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -95,14 +95,31 @@ def write_mcap(path: str | Path, records: Iterable[Record]) -> int:
     return n
 
 
-def read_mcap(path: str | Path) -> Iterator[Record]:
-    """The records of an MCAP file written by `write_mcap`, in recorded (arrival) order."""
+class RecordingError(ValueError):
+    """An MCAP file that cannot be read: missing, truncated, or damaged (its checksums disagree)."""
+
+
+def read_mcap(path: str | Path) -> list[Record]:
+    """The records of an MCAP file written by `write_mcap`, in recorded (arrival) order. Its chunks'
+    checksums are checked, so a damaged recording is an error rather than silently different data.
+
+    Raises:
+        RecordingError: naming the file and what is wrong with it.
+    """
     from mcap.reader import make_reader
 
-    with Path(path).open("rb") as f:
-        reader = make_reader(f)
-        for _schema, channel, message in reader.iter_messages(log_time_order=True):
-            yield Record(message.log_time, channel.topic, bytes(message.data))
+    try:
+        with Path(path).open("rb") as f:
+            reader = make_reader(f, validate_crcs=True)
+            return [Record(message.log_time, channel.topic, bytes(message.data))
+                    for _schema, channel, message in reader.iter_messages(log_time_order=True)]
+    except OSError as err:
+        if isinstance(err, FileNotFoundError | IsADirectoryError | PermissionError):
+            raise RecordingError(f"{path}: cannot read: {err.strerror or err}") from err
+        raise RecordingError(f"{path}: not a readable MCAP file (truncated? {err})") from err
+    except Exception as err:  # the mcap reader's and its decompressors' errors: the file is damaged
+        detail = f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
+        raise RecordingError(f"{path}: a damaged MCAP file ({detail})") from err
 
 
 def recorded_duration(records: Iterable[Record]) -> float | None:
