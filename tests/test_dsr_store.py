@@ -79,6 +79,23 @@ def test_a_corrupt_store_is_a_clear_error(tmp_path: Path) -> None:
     bad.write_bytes(b"this is not a database" * 100)
     with pytest.raises(StoreError, match=r"bad\.sqlite"):
         Store(bad).restore(Graph(1, "w"))
+    # another application's database is left untouched (a typo in [dsr] store once took it over)
+    import sqlite3
+
+    other = tmp_path / "other.sqlite"
+    with sqlite3.connect(other) as db:
+        db.execute("CREATE TABLE customers (name TEXT)")
+    before = other.read_bytes()
+    with pytest.raises(StoreError, match="another application's database"):
+        Store(other)
+    assert other.read_bytes() == before
+    # a row that is no BLOB is the store's error, not a TypeError
+    ours = tmp_path / "ours.sqlite"
+    Store(ours)
+    with sqlite3.connect(ours) as db:
+        db.execute("INSERT INTO regs VALUES ('k', 'text, not an op')")
+    with pytest.raises(StoreError, match="cannot restore"):
+        Store(ours).restore(Graph(1, "w"))
 
 
 def test_compacted_tombstones_leave_the_store(tmp_path: Path) -> None:

@@ -39,6 +39,11 @@ class Store:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._db = sqlite3.connect(str(self.path), isolation_level=None, check_same_thread=False)
+            tables = {r[0] for r in self._db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+            if tables and not {"regs", "meta"} <= tables:  # a typo in [dsr] store must not take over a file
+                self._db.close()
+                raise StoreError(f"store {self.path}: another application's database (tables "
+                                 f"{sorted(tables)}), not a graph store; give another path")
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute(f"PRAGMA synchronous={synchronous.upper()}")
             self._db.executescript(_SCHEMA)
@@ -55,7 +60,7 @@ class Store:
         try:
             rows = self._db.execute("SELECT op FROM regs").fetchall()
             ops: list[Op] = [decode_op(r[0]) for r in rows]
-        except (sqlite3.Error, msgspec.DecodeError) as err:
+        except (sqlite3.Error, msgspec.DecodeError, TypeError) as err:  # TypeError: a row that is no BLOB
             raise StoreError(f"store {self.path}: cannot restore: {err}") from None
         for r in graph.apply(ops):
             raise StoreError(f"store {self.path}: a stored register is invalid: {r.reason}")
