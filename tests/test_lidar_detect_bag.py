@@ -87,6 +87,31 @@ def test_missing_topic_bag_and_bad_model_are_clear_errors(tmp_path: Path) -> Non
     assert p.returncode == 1 and "corrupt" in p.stderr and str(corrupt) in p.stderr
 
 
+def test_a_failed_run_keeps_the_previous_output_and_bad_options_are_named(tmp_path: Path) -> None:
+    bag = tmp_path / "one"
+    write_ros2_bag(bag, [(1.0, np.full(768, 3.0), 4.71238898 / 768)])
+    out = tmp_path / "legs.jsonl"
+    assert run(str(bag), "--topic", "/scan", "--out", str(out)).returncode == 0
+    before = out.read_text()
+    p = run(str(bag), "--topic", "/front_scan", "--out", str(out))  # fails: the old output stays
+    assert p.returncode == 1 and out.read_text() == before and not Path(f"{out}.partial").exists()
+    p = run(str(bag), "--topic", "/scan", "--threshold", "inf")
+    assert p.returncode == 1 and "finite" in p.stderr and "Traceback" not in p.stderr
+    p = run(str(bag), "--topic", "/scan", "--out", str(tmp_path / "no" / "such" / "dir.jsonl"))
+    assert p.returncode == 1 and "cannot write" in p.stderr and "Traceback" not in p.stderr
+
+
+@pytest.mark.skipif(not (BAGS / "positive_2_extracted.bag").is_file(), reason=f"no real bags at {BAGS}")
+def test_a_bag_damaged_in_the_middle_is_an_error_naming_it(tmp_path: Path) -> None:
+    data = bytearray((BAGS / "positive_2_extracted.bag").read_bytes())
+    data[len(data) // 2:len(data) // 2 + 5000] = bytes(5000)  # a zeroed block inside a chunk
+    bad = tmp_path / "damaged.bag"
+    bad.write_bytes(bytes(data))
+    p = run(str(bad), "--topic", "/training_scan", "--out", str(tmp_path / "legs.jsonl"))
+    assert p.returncode == 1 and f"bag {bad}" in p.stderr and "damaged" in p.stderr
+    assert "Traceback" not in p.stderr
+
+
 def test_real_ros1_bag_finds_the_labelled_legs() -> None:
     bag = BAGS / "positive_6_extracted.bag"
     if not bag.exists():

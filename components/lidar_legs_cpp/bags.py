@@ -95,8 +95,16 @@ def iter_scans_and_labels(
         conns = [by_topic[topic]]
         if label_topic is not None and label_topic in by_topic:
             conns.append(by_topic[label_topic])
-        for conn, t_ns, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
+        messages = reader.messages(connections=conns)
+        while True:
+            try:
+                item = next(messages, None)
+                if item is None:
+                    break
+                conn, t_ns, raw = item
+                msg = reader.deserialize(raw, conn.msgtype)
+            except Exception as err:  # a damaged chunk or message in the middle: name the bag, stop there
+                raise BagError(f"bag {path}: damaged after the messages read so far ({err})") from err
             if conn.topic == topic:
                 yield "scan", scan_from_ros(msg, t_ns)
             else:

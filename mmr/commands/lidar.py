@@ -146,10 +146,16 @@ def _detect_bag(args: argparse.Namespace) -> int:
 
     try:
         det = LegDetector(args.model or DEFAULT_MODEL, margin_threshold=args.threshold)
-    except ModelError as err:
+    except (ModelError, ValueError) as err:  # ValueError: a threshold that is no finite number
         print(f"mmr lidar detect-bag: {err}", file=sys.stderr)
         return 1
-    out = open(args.out, "w") if args.out else sys.stdout
+    # written beside the output and moved over it at the end, so that a failed run leaves the old one
+    partial = Path(f"{args.out}.partial") if args.out else None
+    try:
+        out = partial.open("w") if partial else sys.stdout
+    except OSError as err:
+        print(f"mmr lidar detect-bag: cannot write {args.out}: {err.strerror or err}", file=sys.stderr)
+        return 1
     n = bad = 0
     try:
         for scan in iter_scans(args.bag, args.topic):
@@ -166,9 +172,12 @@ def _detect_bag(args: argparse.Namespace) -> int:
             n += 1
     except BagError as err:
         print(f"mmr lidar detect-bag: {err}", file=sys.stderr)
-        return 1
-    finally:
-        if args.out:
+        if partial:
             out.close()
+            partial.unlink(missing_ok=True)
+        return 1
+    if partial:
+        out.close()
+        partial.replace(args.out)
     print(f"{n} scans ({bad} unusable) from {args.bag} {args.topic}", file=sys.stderr)
     return 0
