@@ -81,4 +81,4 @@ def test_record_then_replay_the_simulated_robot(tmp_path: Path) -> None:
 def test_replay_of_a_missing_file_says_so(tmp_path: Path) -> None:
     cmd = [sys.executable, "-m", "mmr", "replay", str(tmp_path / "none.mcap"), "--port", "17633"]
     rep = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=60)
-    assert rep.returncode == 2 and "cannot read" in rep.stdout
+    assert rep.returncode == 2 and "cannot read" in rep.stderr and "none.mcap" in rep.stderr
