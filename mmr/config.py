@@ -125,6 +125,9 @@ def load(path: str | Path, schema: type[T], overrides: Mapping[str, Any] | None 
         text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise ConfigError(str(path), "", 0, f"cannot read: {err.strerror or err}") from err
+    except UnicodeDecodeError as err:
+        raise ConfigError(str(path), "", 0, f"not a text (UTF-8) file: {err.reason} at byte {err.start}"
+                          ) from err
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:

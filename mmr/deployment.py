@@ -38,15 +38,15 @@ class DeploymentSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True
     """Folder of the per-component log files `<log_dir>/<component>.log` (relative: current directory)."""
     restart: bool = True
     """Restart a component that dies (each entry may turn it off)."""
-    backoff_initial: Annotated[float, msgspec.Meta(gt=0.0)] = 0.5
+    backoff_initial: Annotated[float, msgspec.Meta(gt=0.0, le=3600.0)] = 0.5
     """Seconds before the first restart; doubles on each quick death up to `backoff_max`."""
-    backoff_max: Annotated[float, msgspec.Meta(gt=0.0)] = 30.0
+    backoff_max: Annotated[float, msgspec.Meta(gt=0.0, le=3600.0)] = 30.0
     """The longest wait between restarts, seconds."""
-    backoff_reset: Annotated[float, msgspec.Meta(gt=0.0)] = 30.0
+    backoff_reset: Annotated[float, msgspec.Meta(gt=0.0, le=3600.0)] = 30.0
     """Seconds of running after which a death counts as the first again (backoff back to initial)."""
-    stop_timeout: Annotated[float, msgspec.Meta(gt=0.0)] = 10.0
+    stop_timeout: Annotated[float, msgspec.Meta(gt=0.0, le=3600.0)] = 10.0
     """Seconds a component has to stop after SIGTERM before it is killed (SIGKILL)."""
-    heartbeat_timeout: Annotated[float, msgspec.Meta(gt=0.0)] = 5.0
+    heartbeat_timeout: Annotated[float, msgspec.Meta(gt=0.0, le=3600.0)] = 5.0
     """Seconds without a heartbeat after which a live process is shown as `stale`."""
 
 
@@ -89,6 +89,8 @@ def load_deployment(path: str | Path) -> tuple[Deployment, dict[str, tuple[Path,
     path = Path(path)
     dep = load(path, Deployment)
     text = path.read_text(encoding="utf-8")
+    if not dep.component:
+        raise ConfigError(str(path), "component", 0, "no [[component]] entries: nothing to run")
     where: dict[str, tuple[Path, ComponentSection]] = {}
     keys: dict[str, str] = {}
     for i, entry in enumerate(dep.component):
@@ -104,7 +106,7 @@ def load_deployment(path: str | Path) -> tuple[Deployment, dict[str, tuple[Path,
         try:
             raw = tomllib.loads(config.read_text(encoding="utf-8"))
             section = msgspec.convert(raw, _ComponentOnly).component
-        except (tomllib.TOMLDecodeError, msgspec.ValidationError):
+        except (tomllib.TOMLDecodeError, msgspec.ValidationError, UnicodeDecodeError):
             load(config, _ComponentOnly)  # raises the precise ConfigError of that file
             raise
         key = f"{section.robot}/status/{section.name}"

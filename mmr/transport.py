@@ -56,6 +56,10 @@ class TlsConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """Check that the listener's certificate names the host connected to."""
 
 
+Endpoint = Annotated[str, msgspec.Meta(pattern=r"^(tcp|udp|tls|quic|ws|unixsock-stream|serial)/\S+$")]
+"""A Zenoh locator, `<protocol>/<address>`, e.g. `tcp/127.0.0.1:7447`; a typo here is a config error."""
+
+
 class TransportConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """`[transport]`: where this process's Zenoh session listens and connects."""
 
@@ -63,9 +67,9 @@ class TransportConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """The deployment's hub port on `host` (automatic mode: `listen` and `connect` empty)."""
     host: str = "127.0.0.1"
     """The address of the automatic endpoints. Keep the loopback unless you mean to expose the robot."""
-    listen: list[str] = []
+    listen: list[Endpoint] = []
     """Explicit listen endpoints, e.g. `tcp/127.0.0.1:7447`; with `connect`, replaces the automatic mode."""
-    connect: list[str] = []
+    connect: list[Endpoint] = []
     """Explicit connect endpoints."""
     multicast_scouting: bool = False
     """Zenoh multicast scouting (off: peers are found only through the endpoints)."""

@@ -131,6 +131,20 @@ def test_deployment_errors_name_key_and_line(tmp_path: Path, runtime_port: int) 
     dep.write_text(text.replace("relay_b.toml", "relay_a.toml"))
     with pytest.raises(ConfigError, match="both report on lt/status/relay_a"):
         load_deployment(dep)
+    # a deployment without components, a stop timeout that never ends, an endpoint that is no locator
+    dep.write_text(text[:text.index("[[component]]")])
+    with pytest.raises(ConfigError, match="no \\[\\[component\\]\\] entries"):
+        load_deployment(dep)
+    dep.write_text(text.replace("heartbeat_timeout = 2.0", "heartbeat_timeout = 2.0\nstop_timeout = inf"))
+    with pytest.raises(ConfigError, match="deployment.stop_timeout"):
+        load_deployment(dep)
+    dep.write_text(text.replace(f"port = {runtime_port}", 'connect = ["tcp/not an endpoint"]'))
+    with pytest.raises(ConfigError, match="transport.connect"):
+        load_deployment(dep)
+    # not UTF-8: named, not a UnicodeDecodeError
+    dep.write_bytes(b"\xff\xfe" + text.encode())
+    with pytest.raises(ConfigError, match="not a text"):
+        load_deployment(dep)
 
 
 def test_mmr_launch_and_status_commands(tmp_path: Path, runtime_port: int) -> None:

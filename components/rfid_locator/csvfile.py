@@ -15,6 +15,8 @@ def csv_rows(path: Path, required: Sequence[str], error: type[Exception], expect
         text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise error(f"{path}: cannot read: {err.strerror or err}") from err
+    except UnicodeDecodeError as err:
+        raise error(f"{path}: not a text (UTF-8) CSV file: {err.reason} at byte {err.start}") from err
     rows = csv.DictReader(text.splitlines())
     missing = [c for c in required if c not in (rows.fieldnames or [])]
     if missing:

@@ -39,6 +39,7 @@ def run(args: argparse.Namespace) -> int:
 
     from rich.console import Console
     from rich.live import Live
+    from rich.markup import escape
 
     from mmr.config import ConfigError
     from mmr.deployment import load_deployment
@@ -52,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         loaded = load_deployment(args.deployment)
     except ConfigError as err:
-        console.print(f"[bold red]error:[/] {err}", highlight=False)
+        console.print(f"[bold red]error:[/] {escape(str(err))}", highlight=False)
         return 2
     dep = loaded[0]
     if args.check:
@@ -73,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             launcher.start()
         except PortInUse as err:
-            console.print(f"[bold red]error:[/] {err}", highlight=False)
+            console.print(f"[bold red]error:[/] {escape(str(err))}", highlight=False)
             return 1
         if table:
             with Live(render_table(launcher.status(), title), console=console, refresh_per_second=4) as live:

@@ -30,6 +30,7 @@ def run(args: argparse.Namespace) -> int:
     import msgspec
     from rich.console import Console
     from rich.live import Live
+    from rich.markup import escape
 
     from mmr import messages
     from mmr.config import ConfigError
@@ -48,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             dep, where = load_deployment(args.deployment)
         except ConfigError as err:
-            console.print(f"[bold red]error:[/] {err}", highlight=False)
+            console.print(f"[bold red]error:[/] {escape(str(err))}", highlight=False)
             return 2
         transport = dep.transport
         timeout = dep.deployment.heartbeat_timeout

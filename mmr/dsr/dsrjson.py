@@ -123,11 +123,15 @@ def read(path: str | Path, agent_id: int = 0) -> Graph:
     """A graph holding the contents of a DSR JSON file."""
     p = Path(path)
     try:
-        data = json.loads(p.read_text())
+        data = json.loads(p.read_text(encoding="utf-8"))
     except OSError as err:
         raise DsrJsonError(f"{p}: {err.strerror}") from None
     except json.JSONDecodeError as err:
         raise DsrJsonError(f"{p}: not JSON: {err}") from None
+    except UnicodeDecodeError as err:
+        raise DsrJsonError(f"{p}: not a text (UTF-8) file: {err.reason} at byte {err.start}") from None
+    except RecursionError:
+        raise DsrJsonError(f"{p}: nested too deeply to be a DSR graph") from None
     graph = Graph(agent_id)
     load_into(graph, data, str(p))
     graph.take_outbox()
