@@ -72,6 +72,7 @@ def test_the_example_csv_is_what_example_csv_writes(tmp_path: Path) -> None:
     ("x_m,y_m,antenna,rssi_dbm\n1,0,1,-50\n1,0,5,-50\n", r":3: antenna '5'"),
     ("x_m,y_m,antenna,rssi_dbm\n1,nan,1,-50\n", "not finite"),
     ("x_m,y_m,antenna,rssi_dbm\n", "no reads"),
+    ("x_m,y_m,antenna,rssi_dbm\n1,0,1,-50\n1,0,2,500\n", r":3: column 'rssi_dbm': '500' dBm is outside"),
 ])
 def test_bad_csvs_are_named(tmp_path: Path, text: str, match: str) -> None:
     path = tmp_path / "bad.csv"

@@ -55,6 +55,18 @@ def test_rows_of_one_time_form_one_read_cycle(tmp_path: Path) -> None:
     assert pump(CsvReadSource(path), lambda m: seen.append(m.header.stamp)) == 3 and seen == [0.0, 0.25, 0.5]
 
 
+
+def test_a_gap_or_a_time_typo_is_not_waited_out(tmp_path: Path) -> None:
+    import time
+
+    # t = 1e300 once overflowed time.sleep, 1e6 slept eleven days: gaps above MAX_PAUSE_S are skipped
+    path = tmp_path / "r.csv"
+    path.write_text("t,epc,antenna,rssi_dbm\n0.0,AA,1,-50\n0.1,AA,1,-50\n1e300,AA,1,-50\n1e6,AA,1,-50\n")
+    start = time.monotonic()
+    assert pump(CsvReadSource(path), lambda m: None, speed=1.0) == 4
+    assert time.monotonic() - start < 2.0
+
+
 @pytest.mark.parametrize(("text", "match"), [
     ("t,epc,rssi_dbm\n0,AA,-50\n", "missing column"),
     ("t,epc,antenna,rssi_dbm\n0,AA,one,-50\n", r"r\.csv:2"),

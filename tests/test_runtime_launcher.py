@@ -136,10 +136,10 @@ def test_deployment_errors_name_key_and_line(tmp_path: Path, runtime_port: int) 
     with pytest.raises(ConfigError, match="no \\[\\[component\\]\\] entries"):
         load_deployment(dep)
     dep.write_text(text.replace("heartbeat_timeout = 2.0", "heartbeat_timeout = 2.0\nstop_timeout = inf"))
-    with pytest.raises(ConfigError, match="deployment.stop_timeout"):
+    with pytest.raises(ConfigError, match=r"deployment\.stop_timeout"):
         load_deployment(dep)
     dep.write_text(text.replace(f"port = {runtime_port}", 'connect = ["tcp/not an endpoint"]'))
-    with pytest.raises(ConfigError, match="transport.connect"):
+    with pytest.raises(ConfigError, match=r"transport\.connect"):
         load_deployment(dep)
     # not UTF-8: named, not a UnicodeDecodeError
     dep.write_bytes(b"\xff\xfe" + text.encode())

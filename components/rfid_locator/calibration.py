@@ -40,8 +40,10 @@ from components.rfid_locator.model import (
     shadowing_offsets,
     simulate_reads,
 )
+from components.rfid_locator.settings import WindowConfig
 
 COLUMNS = ("x_m", "y_m", "antenna", "rssi_dbm")
+_RSSI = WindowConfig()  # the bounds of a plausible read, as the locator's [window] defaults
 
 
 class CalibrationError(ValueError):
@@ -113,6 +115,9 @@ def read_csv(path: str | Path, antenna_ids: Sequence[int]) -> CalibrationData:
         if a != int(a) or int(a) not in known:
             raise CalibrationError(f"{path}:{line}: antenna {row['antenna']!r} is not a configured antenna "
                                    f"{sorted(known)}")
+        if not _RSSI.rssi_min_dbm <= values["rssi_dbm"] <= _RSSI.rssi_max_dbm:  # the locator rejects it
+            raise CalibrationError(f"{path}:{line}: column 'rssi_dbm': {row['rssi_dbm']!r} dBm is outside "
+                                   f"[{_RSSI.rssi_min_dbm:g}, {_RSSI.rssi_max_dbm:g}]")
         xy.append((values["x_m"], values["y_m"]))
         ant.append(int(a))
         rssi.append(values["rssi_dbm"])

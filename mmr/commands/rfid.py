@@ -103,7 +103,17 @@ def calibrate(args: argparse.Namespace) -> int:
                 "read_probability", "back_lobe_db", "min_range_m"):
         print(f"{key} = {getattr(pl, key)}")
     if args.json:
-        Path(args.json).write_text(json.dumps(report.to_dict(), indent=2) + "\n", encoding="utf-8")
+        return _write(args.json, json.dumps(report.to_dict(), indent=2) + "\n")
+    return 0
+
+
+def _write(path: str, text: str) -> int:
+    """Writes a command's output file; 0, or 2 after saying why it could not."""
+    try:
+        Path(path).write_text(text, encoding="utf-8")
+    except OSError as err:
+        print(f"error: cannot write {path}: {err.strerror or err}", file=sys.stderr)
+        return 2
     return 0
 
 
@@ -120,7 +130,11 @@ def example_csv(args: argparse.Namespace) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     rows = synthesise(model, np.random.default_rng(args.seed))
-    write_csv(rows, args.out)
+    try:
+        write_csv(rows, args.out)
+    except OSError as err:
+        print(f"error: cannot write {args.out}: {err.strerror or err}", file=sys.stderr)
+        return 2
     print(f"wrote {len(rows)} reads to {args.out}")
     return 0
 
@@ -158,7 +172,7 @@ def locate(args: argparse.Namespace) -> int:
     if worker.unknown_epcs:
         print("unknown EPCs (not in [people]): " + ", ".join(sorted(worker.unknown_epcs)))
     if args.json:
-        Path(args.json).write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+        return _write(args.json, json.dumps(report, indent=2) + "\n")
     return 0
 
 
