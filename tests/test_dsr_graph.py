@@ -229,6 +229,24 @@ def test_json_errors_name_the_place(tmp_path) -> None:
         dsrjson.parse(bad)
     with pytest.raises(dsrjson.DsrJsonError, match="not a DSR file"):
         dsrjson.parse({"nodes": []})
+    # RT edges that are no tree: a cycle back to the world, or a second parent (inspect's tree recursed)
+    zero = {"type": 3, "value": [0, 0, 0]}
+    rt = {"rt_translation": zero, "rt_rotation_euler_xyz": zero}
+    cycle = json.loads(json.dumps(REAL_STYLE))
+    back = {"src": 101, "dst": 100, "label": "RT", "linkAttribute": rt}
+    cycle["DSRModel"]["symbols"]["101"]["links"] = [back]
+    with pytest.raises(dsrjson.DsrJsonError, match="cycle through node"):
+        dsrjson.load_into(Graph(1), cycle)
+    two = json.loads(json.dumps(REAL_STYLE))
+    second = {"src": 102, "dst": 101, "label": "RT", "linkAttribute": rt}
+    two["DSRModel"]["symbols"]["102"] = {"id": 102, "name": "x", "type": "object", "attribute": {},
+                                         "links": [second]}
+    with pytest.raises(dsrjson.DsrJsonError, match="two RT parents"):
+        dsrjson.load_into(Graph(1), two)
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000)
+    with pytest.raises(dsrjson.DsrJsonError, match=r"deep\.json"):
+        dsrjson.read(deep)
 
 
 def test_signals_fire_for_local_and_remote_changes() -> None:

@@ -136,8 +136,12 @@ def _tree(graph: Any, as_json: bool) -> int:
     for e in graph.edges(type=RT):
         children.setdefault(e.src, []).append(e.dst)
     rows: list[dict[str, Any]] = []
+    shown: set[int] = set()  # replicas that raced may leave an RT cycle: each node is shown once
 
     def walk(nid: int, depth: int) -> None:
+        if nid in shown:
+            return
+        shown.add(nid)
         n = graph.get_node(nid)
         try:
             (x, y, z), (rx, ry, rz) = rt.pose(root.id, nid)

@@ -16,7 +16,7 @@ import json
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from mmr.dsr.graph import Graph, Typed
+from mmr.dsr.graph import RT, Graph, Typed
 from mmr.dsr.types import AttrTypeError, coerce_json_value, to_json_value
 
 
@@ -104,9 +104,29 @@ class Loaded(NamedTuple):
     ids: frozenset[int]
 
 
+def _check_rt_tree(edges: list[dict[str, Any]], source: str) -> None:
+    """The file's RT edges must form a tree: one RT parent per node, and no cycle."""
+    parent: dict[int, int] = {}
+    for e in edges:
+        if e["type"] != RT:
+            continue
+        if e["dst"] in parent:
+            raise DsrJsonError(f"{source}: node {e['dst']} has two RT parents ({parent[e['dst']]} and "
+                               f"{e['src']}); the RT edges must form a tree")
+        parent[e["dst"]] = e["src"]
+    for start in parent:
+        seen, cur = {start}, parent[start]
+        while cur in parent:
+            if cur in seen:
+                raise DsrJsonError(f"{source}: the RT edges form a cycle through node {cur}")
+            seen.add(cur)
+            cur = parent[cur]
+
+
 def load_into(graph: Graph, data: Any, source: str = "<json>") -> Loaded:
     """Inserts a DSR JSON document's nodes and edges (with their ids) into `graph`."""
     nodes, edges = parse(data, source)
+    _check_rt_tree(edges, source)
     for n in nodes:
         if graph.id_of(n["id"]) is not None:
             graph.update_node_attrs(n["id"], n["attrs"])
