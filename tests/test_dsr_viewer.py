@@ -93,3 +93,32 @@ def test_viewer_shows_a_running_graph_and_follows_a_move() -> None:
         holder.close()
         s2.close()
         s1.close()
+
+
+def test_a_refused_request_closes_and_head_sends_no_stream() -> None:
+    import socket
+
+    from mmr.dsr.graph import Graph
+
+    g = Graph(1)
+    g.insert_node("root", "world")
+    server = ViewerServer(g, "127.0.0.1", 0, refresh_period=0.1).start()
+    try:
+        # a POST whose body is itself a request: answered 405 once, the body never taken for a GET
+        smuggled = b"GET /index.html HTTP/1.1\r\nHost: x\r\n\r\n"
+        with socket.create_connection((server.host, server.port), timeout=5) as s:
+            s.sendall(b"POST /api/graph HTTP/1.1\r\nHost: x\r\nContent-Length: %d\r\n\r\n" % len(smuggled)
+                      + smuggled)
+            got = b""
+            while chunk := s.recv(4096):
+                got += chunk
+        assert got.startswith(b"HTTP/1.1 405") and got.count(b"HTTP/1.1 ") == 1
+        # HEAD of the event stream: its headers, and no never-ending body
+        with socket.create_connection((server.host, server.port), timeout=5) as s:
+            s.sendall(b"HEAD /api/events HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+            got = b""
+            while chunk := s.recv(4096):
+                got += chunk
+        assert got.startswith(b"HTTP/1.1 200") and b"text/event-stream" in got and got.endswith(b"\r\n\r\n")
+    finally:
+        server.stop()

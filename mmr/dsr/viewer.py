@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import logging
+import sys
 import threading
 import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -53,14 +54,25 @@ class ViewerServer:
                 server._get(self, head=True)
 
             def _refuse(self) -> None:
+                # the request's body is not read, so the connection is closed after the answer: its
+                # bytes must not be taken for the next request
                 self.send_response(405, "read-only viewer")
                 self.send_header("Allow", "GET, HEAD")
                 self.send_header("Content-Length", "0")
+                self.send_header("Connection", "close")
                 self.end_headers()
+                self.close_connection = True
 
             do_POST = do_PUT = do_DELETE = do_PATCH = _refuse
 
-        self.httpd = ThreadingHTTPServer((host, port), Handler)
+        class Server(ThreadingHTTPServer):
+            def handle_error(self, request: Any, client_address: Any) -> None:
+                if isinstance(sys.exc_info()[1], ConnectionError):  # a client that went away
+                    log.debug("viewer: client %s went away", client_address)
+                    return
+                super().handle_error(request, client_address)
+
+        self.httpd = Server((host, port), Handler)
         self.httpd.daemon_threads = True
         self.host, self.port = self.httpd.server_address[0], self.httpd.server_address[1]
         self._thread = threading.Thread(target=self.httpd.serve_forever, name="dsr-viewer", daemon=True)
@@ -88,6 +100,12 @@ class ViewerServer:
     def _get(self, h: BaseHTTPRequestHandler, head: bool = False) -> None:
         path = h.path.split("?", 1)[0]
         if path == "/api/events":
+            if head:  # the headers of the stream, without the stream
+                h.send_response(200)
+                h.send_header("Content-Type", "text/event-stream")
+                h.send_header("Content-Length", "0")
+                h.end_headers()
+                return
             self._events(h)
             return
         if path == "/api/graph":
