@@ -14,6 +14,7 @@ mmr vision faces PHOTO [--gallery ...] [--threshold 0.6] [--json]
 from __future__ import annotations
 
 import argparse
+import math
 import json
 import sys
 from pathlib import Path
@@ -97,6 +98,8 @@ def _detect(args: argparse.Namespace) -> int:
     try:
         intrinsics = _parse_intrinsics(args.intrinsics)
         cfg = _load_config(VisionConfig, DEFAULT_CONFIG, "vision", args.config)
+        if args.pitch is not None and not -math.pi / 2 <= args.pitch <= math.pi / 2:  # also NaN, inf
+            raise ValueError(f"--pitch {args.pitch}: a camera's pitch lies in [-pi/2, pi/2] rad")
         up = camera_up(args.pitch, 0.0) if args.pitch is not None else (0.0, 0.0, 1.0)
         pipe = ObjectPipeline(cfg, up=up)
         rgb = _vision.read_image(str(args.color))
