@@ -14,8 +14,8 @@ mmr vision faces PHOTO [--gallery ...] [--threshold 0.6] [--json]
 from __future__ import annotations
 
 import argparse
-import math
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
