@@ -565,6 +565,9 @@ def load_config(path: str | Path, schema: type[C], *, environ: dict[str, str] | 
         changes["listen"] = list(listen)
     if connect:
         changes["connect"] = list(connect)
-    if changes:
-        transport = msgspec.structs.replace(transport, **changes)
+    if changes:  # validated as the file's [transport] is (an endpoint without its protocol, say)
+        try:
+            transport = msgspec.convert({**msgspec.to_builtins(transport), **changes}, type(transport))
+        except msgspec.ValidationError as err:
+            raise ValueError(f"--port/--listen/--connect: {err}") from None
     return msgspec.structs.replace(config, transport=transport)

@@ -18,12 +18,11 @@ Relative `config` paths are taken from the current directory, or else from the d
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
 
 import msgspec
 import tomllib
 
-from mmr.config import ComponentSection, ConfigError, find_line, load
+from mmr.config import ComponentSection, ConfigError, Positive, find_line, load
 from mmr.transport import TransportConfig
 
 __all__ = ["ComponentEntry", "Deployment", "DeploymentSection", "load_deployment"]
@@ -38,15 +37,15 @@ class DeploymentSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True
     """Folder of the per-component log files `<log_dir>/<component>.log` (relative: current directory)."""
     restart: bool = True
     """Restart a component that dies (each entry may turn it off)."""
-    backoff_initial: Annotated[float, msgspec.Meta(gt=0.0, le=3600.0)] = 0.5
+    backoff_initial: Positive = 0.5
     """Seconds before the first restart; doubles on each quick death up to `backoff_max`."""
-    backoff_max: Annotated[float, msgspec.Meta(gt=0.0, le=3600.0)] = 30.0
+    backoff_max: Positive = 30.0
     """The longest wait between restarts, seconds."""
-    backoff_reset: Annotated[float, msgspec.Meta(gt=0.0, le=3600.0)] = 30.0
+    backoff_reset: Positive = 30.0
     """Seconds of running after which a death counts as the first again (backoff back to initial)."""
-    stop_timeout: Annotated[float, msgspec.Meta(gt=0.0, le=3600.0)] = 10.0
+    stop_timeout: Positive = 10.0
     """Seconds a component has to stop after SIGTERM before it is killed (SIGKILL)."""
-    heartbeat_timeout: Annotated[float, msgspec.Meta(gt=0.0, le=3600.0)] = 5.0
+    heartbeat_timeout: Positive = 5.0
     """Seconds without a heartbeat after which a live process is shown as `stale`."""
 
 
@@ -106,7 +105,7 @@ def load_deployment(path: str | Path) -> tuple[Deployment, dict[str, tuple[Path,
         try:
             raw = tomllib.loads(config.read_text(encoding="utf-8"))
             section = msgspec.convert(raw, _ComponentOnly).component
-        except (tomllib.TOMLDecodeError, msgspec.ValidationError, UnicodeDecodeError):
+        except (tomllib.TOMLDecodeError, msgspec.ValidationError, UnicodeDecodeError, OSError):
             load(config, _ComponentOnly)  # raises the precise ConfigError of that file
             raise
         key = f"{section.robot}/status/{section.name}"

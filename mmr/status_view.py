@@ -98,6 +98,7 @@ _STATE_STYLE = {"running": "green", "starting": "yellow", "stopping": "yellow", 
 def render_table(rows: list[ComponentView], title: str = "") -> object:
     """A `rich.table.Table` of the rows (rich is imported here: the CLI stays fast to start)."""
     from rich.table import Table
+    from rich.text import Text
 
     table = Table(title=title or None, expand=False)
     for col, justify in [("component", "left"), ("state", "left"), ("pid", "right"), ("beat", "right"),
@@ -113,7 +114,7 @@ def render_table(rows: list[ComponentView], title: str = "") -> object:
         table.add_row(
             r.name, f"[{style}]{r.state}[/]", str(r.pid or r.status_pid or "-"),
             "-" if r.age is None else f"{r.age:.1f}s", f"{r.rate_in:.0f}", f"{r.rate_out:.0f}",
-            str(r.received), str(r.published), f"[red]{r.dropped}[/]" if r.dropped else "0", rejected,
-            str(r.restarts), r.last_exit,
+            str(r.received), str(r.published), f"[red]{r.dropped}[/]" if r.dropped else "0", Text(rejected),
+            str(r.restarts), Text(r.last_exit),  # reasons and exits are the components' words, not markup
         )
     return table

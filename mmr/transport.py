@@ -56,8 +56,9 @@ class TlsConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """Check that the listener's certificate names the host connected to."""
 
 
-Endpoint = Annotated[str, msgspec.Meta(pattern=r"^(tcp|udp|tls|quic|ws|unixsock-stream|serial)/\S+$")]
-"""A Zenoh locator, `<protocol>/<address>`, e.g. `tcp/127.0.0.1:7447`; a typo here is a config error."""
+Endpoint = Annotated[str, msgspec.Meta(pattern=r"^[a-z][a-z0-9_-]*/\S+$")]
+"""A Zenoh locator's shape, `<protocol>/<address>` (e.g. `tcp/127.0.0.1:7447`, `tcp/[::1]:7447`): a
+missing protocol is a config error here; whether this Zenoh build speaks the protocol, Zenoh says."""
 
 
 class TransportConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):

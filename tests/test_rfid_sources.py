@@ -59,12 +59,12 @@ def test_rows_of_one_time_form_one_read_cycle(tmp_path: Path) -> None:
 def test_a_gap_or_a_time_typo_is_not_waited_out(tmp_path: Path) -> None:
     import time
 
-    # t = 1e300 once overflowed time.sleep, 1e6 slept eleven days: gaps above MAX_PAUSE_S are skipped
+    # t = 1e300 once overflowed time.sleep, 1e6 slept eleven days: waits above MAX_PAUSE_S are skipped, said
     path = tmp_path / "r.csv"
     path.write_text("t,epc,antenna,rssi_dbm\n0.0,AA,1,-50\n0.1,AA,1,-50\n1e300,AA,1,-50\n1e6,AA,1,-50\n")
-    start = time.monotonic()
-    assert pump(CsvReadSource(path), lambda m: None, speed=1.0) == 4
-    assert time.monotonic() - start < 2.0
+    start, gaps = time.monotonic(), []
+    assert pump(CsvReadSource(path), lambda m: None, speed=1.0, on_gap=lambda t, s: gaps.append(t)) == 4
+    assert time.monotonic() - start < 2.0 and gaps == [1e300]  # 1e6 after 1e300 is backwards: no wait
 
 
 @pytest.mark.parametrize(("text", "match"), [

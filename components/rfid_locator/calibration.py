@@ -43,7 +43,6 @@ from components.rfid_locator.model import (
 from components.rfid_locator.settings import WindowConfig
 
 COLUMNS = ("x_m", "y_m", "antenna", "rssi_dbm")
-_RSSI = WindowConfig()  # the bounds of a plausible read, as the locator's [window] defaults
 
 
 class CalibrationError(ValueError):
@@ -90,8 +89,10 @@ class CalibrationReport:
         return out
 
 
-def read_csv(path: str | Path, antenna_ids: Sequence[int]) -> CalibrationData:
-    """Reads and validates a calibration CSV.
+def read_csv(path: str | Path, antenna_ids: Sequence[int],
+             window: WindowConfig | None = None) -> CalibrationData:
+    """Reads and validates a calibration CSV; an RSSI outside `window`'s bounds (the locator's
+    `[window]`, default its defaults) is an error, as the locator would reject the read.
 
     Raises:
         CalibrationError: a missing file or column, a value that is not a finite number, an unknown
@@ -101,6 +102,7 @@ def read_csv(path: str | Path, antenna_ids: Sequence[int]) -> CalibrationData:
     rows = csv_rows(path, COLUMNS, CalibrationError, f"{', '.join(COLUMNS)}[, epc][, t]")
     xy, ant, rssi = [], [], []
     known = set(antenna_ids)
+    bounds = window or WindowConfig()
     for line, row in enumerate(rows, start=2):
         values = {}
         for c in COLUMNS:
@@ -115,9 +117,9 @@ def read_csv(path: str | Path, antenna_ids: Sequence[int]) -> CalibrationData:
         if a != int(a) or int(a) not in known:
             raise CalibrationError(f"{path}:{line}: antenna {row['antenna']!r} is not a configured antenna "
                                    f"{sorted(known)}")
-        if not _RSSI.rssi_min_dbm <= values["rssi_dbm"] <= _RSSI.rssi_max_dbm:  # the locator rejects it
+        if not bounds.rssi_min_dbm <= values["rssi_dbm"] <= bounds.rssi_max_dbm:
             raise CalibrationError(f"{path}:{line}: column 'rssi_dbm': {row['rssi_dbm']!r} dBm is outside "
-                                   f"[{_RSSI.rssi_min_dbm:g}, {_RSSI.rssi_max_dbm:g}]")
+                                   f"[{bounds.rssi_min_dbm:g}, {bounds.rssi_max_dbm:g}] ([window])")
         xy.append((values["x_m"], values["y_m"]))
         ant.append(int(a))
         rssi.append(values["rssi_dbm"])

@@ -12,7 +12,7 @@ def csv_rows(path: Path, required: Sequence[str], error: type[Exception], expect
     `required`. Raises `error` naming the file when it cannot be read or lacks a column (`expected`
     describes the header the caller wants, optional columns included)."""
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # -sig: a spreadsheet's byte-order mark is no header
     except OSError as err:
         raise error(f"{path}: cannot read: {err.strerror or err}") from err
     except UnicodeDecodeError as err:

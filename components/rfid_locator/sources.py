@@ -83,14 +83,16 @@ def _stamp(cycle: list[RfidRead]) -> float:
     return t if math.isfinite(t) else 0.0
 
 
-MAX_PAUSE_S = 5.0  # wall seconds: a longer gap between two recorded messages is not waited out
+MAX_PAUSE_S = 60.0  # wall seconds: a longer wait between two recorded messages is not waited out
 
 
 def pump(source: ReadSource, put: Callable[[RfidReads], None], *, speed: float = 0.0,
-         stop: threading.Event | None = None) -> int:
+         stop: threading.Event | None = None, on_gap: Callable[[float, float], None] | None = None) -> int:
     """Passes a source's messages to `put` (a publisher's), paced at `speed` x their own clock
-    (0: as fast as possible; a gap of more than MAX_PAUSE_S is skipped); returns how many were passed.
-    Stops early when `stop` is set."""
+    (0: as fast as possible); returns how many were passed. Stops early when `stop` is set. A wait of
+    more than MAX_PAUSE_S (a long idle stretch, or a time typo such as 1e300) is skipped and reported to
+    `on_gap(stamp, skipped wall seconds)`: the messages after it keep their stamps, only the pacing
+    resumes from there."""
     n = 0
     t0_wall = t0_data = None
     try:
@@ -101,7 +103,9 @@ def pump(source: ReadSource, put: Callable[[RfidReads], None], *, speed: float =
                 if t0_wall is None:
                     t0_wall, t0_data = time.monotonic(), msg.header.stamp
                 delay = (msg.header.stamp - t0_data) / speed - (time.monotonic() - t0_wall)
-                if delay > MAX_PAUSE_S:  # a gap in the recording (or a time typo): resume from here
+                if delay > MAX_PAUSE_S:
+                    if on_gap is not None:
+                        on_gap(msg.header.stamp, delay)
                     t0_wall, t0_data, delay = time.monotonic(), msg.header.stamp, 0.0
                 if delay > 0:
                     time.sleep(delay)

@@ -292,8 +292,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"wrote {len(g)} nodes to {args.path}")
             return 0
         if args.action == "import":
-            data = json.loads(open(args.path).read())
-            loaded = dsrjson.load_into(g, data, args.path)
+            loaded = dsrjson.load_into(g, dsrjson.read_json(args.path), args.path)
             if source.file:
                 dsrjson.write(g, source.file)
             else:

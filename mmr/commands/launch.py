@@ -40,6 +40,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.live import Live
     from rich.markup import escape
+    from rich.text import Text
 
     from mmr.config import ConfigError
     from mmr.deployment import load_deployment
@@ -81,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
                 while not stop.wait(0.5) and time.monotonic() < deadline:
                     from rich.console import Group
 
-                    events = "\n".join(list(launcher.events)[-8:])
+                    events = Text("\n".join(list(launcher.events)[-8:]))  # log lines, never markup
                     live.update(Group(render_table(launcher.status(), title), events))
         else:
             while not stop.wait(0.5) and time.monotonic() < deadline:
@@ -90,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
         codes = launcher.stop()
     if table:
         console.print(render_table(launcher.status(), title))
-        console.print("\n".join(list(launcher.events)[-5:]), highlight=False)
+        console.print(Text("\n".join(list(launcher.events)[-5:])), highlight=False)
     bad = {n: c for n, c in codes.items() if c not in (0, None, -signal.SIGTERM)}
     if bad:
         print(f"components that did not stop cleanly: {bad}", file=sys.stderr)

@@ -157,6 +157,7 @@ def _detect_bag(args: argparse.Namespace) -> int:
         print(f"mmr lidar detect-bag: cannot write {args.out}: {err.strerror or err}", file=sys.stderr)
         return 1
     n = bad = 0
+    done = False
     try:
         for scan in iter_scans(args.bag, args.topic):
             try:
@@ -170,14 +171,20 @@ def _detect_bag(args: argparse.Namespace) -> int:
                 line = {"t": scan.t, "legs": [], "persons": [], "error": str(err)}
             out.write(json.dumps(line) + "\n")
             n += 1
+        done = True
     except BagError as err:
         print(f"mmr lidar detect-bag: {err}", file=sys.stderr)
+        return 1
+    except OSError as err:  # the output: a full disk, a vanished folder
+        print(f"mmr lidar detect-bag: cannot write {args.out or 'stdout'}: {err.strerror or err}",
+              file=sys.stderr)
+        return 1
+    finally:
         if partial:
             out.close()
-            partial.unlink(missing_ok=True)
-        return 1
-    if partial:
-        out.close()
-        partial.replace(args.out)
+            if done:
+                partial.replace(args.out)
+            else:
+                partial.unlink(missing_ok=True)
     print(f"{n} scans ({bad} unusable) from {args.bag} {args.topic}", file=sys.stderr)
     return 0

@@ -72,12 +72,14 @@ def _model(config: Path):
 
 def calibrate(args: argparse.Namespace) -> int:
     from components.rfid_locator.calibration import CalibrationError, fit, read_csv
-    from components.rfid_locator.model import ModelError
+    from components.rfid_locator.model import ModelError, ReaderModel
     from mmr.config import ConfigError
 
     try:
-        model = _model(args.config)
-        report = fit(read_csv(args.csv, model.antenna_ids), model, fit_beam_width=args.fit_beam_width)
+        cfg = _config(args.config)
+        model = ReaderModel(cfg.reader.antennas, cfg.path_loss)
+        report = fit(read_csv(args.csv, model.antenna_ids, cfg.window), model,
+                     fit_beam_width=args.fit_beam_width)
     except (CalibrationError, ConfigError, ModelError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -201,7 +203,9 @@ def publish(args: argparse.Namespace) -> int:
             time.sleep(0.05)
         if not pub.matching_status.matching:
             print(f"warning: nobody subscribes to {key} yet; publishing anyway", file=sys.stderr)
-        n = pump(source, lambda m: pub.put(messages.encode(m)), speed=args.speed)
+        n = pump(source, lambda m: pub.put(messages.encode(m)), speed=args.speed,
+                 on_gap=lambda t, s: print(f"skipped a wait of {s:.3g} s before the reads at t={t:g}",
+                                           file=sys.stderr))
         tr.close(linger=0.2)  # the last samples leave
     print(f"published {n} read cycles on {key}")
     return 0

@@ -114,13 +114,16 @@ def _check_rt_tree(edges: list[dict[str, Any]], source: str) -> None:
             raise DsrJsonError(f"{source}: node {e['dst']} has two RT parents ({parent[e['dst']]} and "
                                f"{e['src']}); the RT edges must form a tree")
         parent[e["dst"]] = e["src"]
+    rooted: set[int] = set()  # nodes known to reach a node without an RT parent: each is walked once
     for start in parent:
-        seen, cur = {start}, parent[start]
-        while cur in parent:
-            if cur in seen:
+        walked: set[int] = set()
+        cur = start
+        while cur in parent and cur not in rooted:
+            if cur in walked:
                 raise DsrJsonError(f"{source}: the RT edges form a cycle through node {cur}")
-            seen.add(cur)
+            walked.add(cur)
             cur = parent[cur]
+        rooted |= walked
 
 
 def load_into(graph: Graph, data: Any, source: str = "<json>") -> Loaded:
@@ -139,11 +142,11 @@ def load_into(graph: Graph, data: Any, source: str = "<json>") -> Loaded:
     return Loaded(len(nodes), len(edges), frozenset(n["id"] for n in nodes))
 
 
-def read(path: str | Path, agent_id: int = 0) -> Graph:
-    """A graph holding the contents of a DSR JSON file."""
+def read_json(path: str | Path) -> Any:
+    """The parsed JSON of a file; DsrJsonError naming it when it cannot be read or is no JSON."""
     p = Path(path)
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
+        return json.loads(p.read_text(encoding="utf-8"))
     except OSError as err:
         raise DsrJsonError(f"{p}: {err.strerror}") from None
     except json.JSONDecodeError as err:
@@ -152,8 +155,13 @@ def read(path: str | Path, agent_id: int = 0) -> Graph:
         raise DsrJsonError(f"{p}: not a text (UTF-8) file: {err.reason} at byte {err.start}") from None
     except RecursionError:
         raise DsrJsonError(f"{p}: nested too deeply to be a DSR graph") from None
+
+
+def read(path: str | Path, agent_id: int = 0) -> Graph:
+    """A graph holding the contents of a DSR JSON file."""
+    data = read_json(path)
     graph = Graph(agent_id)
-    load_into(graph, data, str(p))
+    load_into(graph, data, str(path))
     graph.take_outbox()
     return graph
 

@@ -39,8 +39,9 @@ class Store:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._db = sqlite3.connect(str(self.path), isolation_level=None, check_same_thread=False)
-            tables = {r[0] for r in self._db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-            if tables and not {"regs", "meta"} <= tables:  # a typo in [dsr] store must not take over a file
+            tables = {r[0] for r in self._db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
+                      if not r[0].startswith("sqlite_")}
+            if tables - {"regs", "meta"}:  # a typo in [dsr] store must not take over another file
                 self._db.close()
                 raise StoreError(f"store {self.path}: another application's database (tables "
                                  f"{sorted(tables)}), not a graph store; give another path")
