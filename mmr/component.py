@@ -258,6 +258,13 @@ class Component(Generic[C]):
         with self._cond:
             self._cond.notify_all()
 
+    def fail(self, err: BaseException, what: str) -> None:
+        """Stops the component as failed (state `failed`, `run()` returns 1): for work of its own that
+        cannot go on (call it from an except block; the traceback goes to the log)."""
+        self._worker_error = err
+        self.log.critical("%s failed:\n%s", what, traceback.format_exc())
+        self.stop()
+
     # --- status ------------------------------------------------------------------------------
 
     def status(self) -> ComponentStatus:
@@ -372,9 +379,7 @@ class Component(Generic[C]):
                 self._counts["dropped"] += len(self._items)
                 self._items.clear()
         except BaseException as err:  # a bug in the base itself: make it visible and stop
-            self._worker_error = err
-            self.log.critical("worker thread died:\n%s", traceback.format_exc())
-            self.stop()
+            self.fail(err, "the worker thread")
 
     def _call(self, fn: Callable[[], Any]) -> None:
         try:

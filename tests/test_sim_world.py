@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import msgspec
 import numpy as np
@@ -146,3 +147,22 @@ def test_scenario_typo_names_the_key() -> None:
                        'waypoints = [{t = 1, x = 0, y = 0}, {t = 1, x = 1, y = 0}]')
     with pytest.raises(ScenarioError, match="known"):
         load_scenario("no_such_scenario")
+
+
+@pytest.mark.parametrize(("old", "new", "needle"), [
+    # each of these loaded, then failed mid-run (or ran forever) with a traceback naming no key
+    ("duration = 5.0", "duration = nan", ":3: key 'duration': nan"),
+    ("duration = 5.0", "duration = inf", "key 'duration'"),
+    ("size = [0.5, 1.0, 2.0]", "size = [nan, 1.0, 2.0]", "key 'furniture.0.size.0'"),
+    ("size = [0.5, 1.0, 2.0]", "size = [0.5, -1.0, 2.0]", "key 'furniture.0.size.1'"),
+    ("pose = [2.0, 0.0, 0.0]", "pose = [-50.0, 0.0, 0.0]", "not inside the room"),
+    ("size = [0.5, 1.0, 2.0]", 'size = [0.5, 1.0, 2.0]\n[[people]]\nname = "p"\nid = "P"\nbody_radius = -1\n'
+     "waypoints = [{t = 0, x = 1, y = 0}]", "key 'people.0.body_radius'"),
+    ("size = [0.5, 1.0, 2.0]", '[robot]\nwaypoints = [{t = 0, x = 0, y = 0, yaw = nan}]\n[[furniture]]\n'
+     'name = "c2"\nkind = "box"\npose = [3.0, 0.0, 0.0]\nsize = [0.5, 1.0, 2.0]',
+     "key 'robot.waypoints.0.yaw'"),
+])
+def test_nonsense_in_a_scenario_is_named_at_load(old: str, new: str, needle: str) -> None:
+    assert old in SMALL
+    with pytest.raises(ScenarioError, match=re.escape(needle)):
+        parse_scenario(SMALL.replace(old, new, 1), "s.toml")

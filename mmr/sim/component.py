@@ -85,9 +85,9 @@ class SimComponent(Component[SimConfig]):
                       [s.key for s in self.sim.sensors])
         try:
             self.sim.run(self._publish, stop=self._halt)
-        except Exception:
-            self.log.exception("simulation failed")
+        except Exception as err:  # no more data will come: say so, stop, exit 1
             self.count("sim_failed")
+            self.fail(err, "the simulation")
             return
         if not self._halt.is_set():
             self.count("sim_finished")

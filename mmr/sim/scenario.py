@@ -18,6 +18,8 @@ from typing import Literal
 import msgspec
 import tomllib
 
+from mmr.config import ConfigError, Finite, NonNegative, Positive, load_data
+
 
 class ScenarioError(ValueError):
     """A scenario file that cannot be used: unreadable, malformed, or inconsistent."""
@@ -30,12 +32,12 @@ class _S(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
 class Room(_S):
     """A rectangular room: four walls around [x_min, x_max] x [y_min, y_max]."""
 
-    x_min: float = -2.0
-    x_max: float = 6.0
-    y_min: float = -3.0
-    y_max: float = 3.0
-    wall_height: float = 2.5  # metres
-    wall_thickness: float = 0.1  # metres
+    x_min: Finite = -2.0
+    x_max: Finite = 6.0
+    y_min: Finite = -3.0
+    y_max: Finite = 3.0
+    wall_height: Positive = 2.5  # metres
+    wall_thickness: Positive = 0.1  # metres
 
 
 class Furniture(_S):
@@ -50,11 +52,11 @@ class Furniture(_S):
 
     name: str
     kind: Literal["chair", "table", "box"]
-    pose: tuple[float, float, float]  # x, y, yaw
-    size: tuple[float, float, float] = (0.45, 0.45, 0.9)
+    pose: tuple[Finite, Finite, Finite]  # x, y, yaw
+    size: tuple[Positive, Positive, Positive] = (0.45, 0.45, 0.9)
     id: str = "unknown"  # the object's identity, if it has one
-    leg_radius: float = 0.02  # metres (chairs, tables)
-    seat_height: float = 0.45  # metres (chairs)
+    leg_radius: Positive = 0.02  # metres (chairs, tables)
+    seat_height: Positive = 0.45  # metres (chairs)
     track: bool = False  # evaluated by the experiment (the paper's "chair on the left")
 
 
@@ -63,10 +65,10 @@ class Waypoint(_S):
     speed; `yaw` (the way the person faces) is used while standing still; while moving the person faces
     the direction of motion. Omitted, it keeps the previous one."""
 
-    t: float
-    x: float
-    y: float
-    yaw: float | None = None
+    t: NonNegative
+    x: Finite
+    y: Finite
+    yaw: Finite | None = None
 
 
 class Person(_S):
@@ -77,18 +79,19 @@ class Person(_S):
     id: str  # the person's identity (what face-ID and the RFID tag's owner give)
     waypoints: list[Waypoint]
     rfid_epc: str | None = None  # the EPC of the tag the person carries, if any
-    tag_height: float = 1.0  # metres above the floor
+    tag_height: NonNegative = 1.0  # metres above the floor
     face_enrolled: bool = True  # whether the face-ID device knows this face
-    leg_radius: float = 0.06  # metres
-    leg_length: float = 0.85  # metres, the height of the hips
-    leg_spread: float = 0.2  # metres between the legs' centres, side to side
-    stride: float = 0.45  # metres between the legs, fore and aft, at full swing (at laser height)
-    body_radius: float = 0.15  # metres (an upright cylinder, hips to shoulders: a 30 cm deep torso)
-    height: float = 1.75  # metres
-    head_radius: float = 0.1  # metres
-    sway: float = 0.02  # metres: amplitude of the slow swaying of a standing person
-    leg_jitter: float = 0.0  # metres: amplitude of each leg's own slow wandering about its place (weight
-    #                          shifting, knees, clothes), at 0.2-0.7 Hz; the body's centre stays put
+    leg_radius: Positive = 0.06  # metres
+    leg_length: Positive = 0.85  # metres, the height of the hips
+    leg_spread: NonNegative = 0.2  # metres between the legs' centres, side to side
+    stride: NonNegative = 0.45  # metres between the legs, fore and aft, at full swing (at laser height)
+    body_radius: Positive = 0.15  # metres (an upright cylinder, hips to shoulders: a 30 cm deep torso)
+    height: Positive = 1.75  # metres
+    head_radius: Positive = 0.1  # metres
+    sway: NonNegative = 0.02  # metres: amplitude of the slow swaying of a standing person
+    # metres: amplitude of each leg's own slow wandering about its place (weight shifting, knees, clothes),
+    # at 0.2-0.7 Hz; the body's centre stays put
+    leg_jitter: NonNegative = 0.0
     track: bool = True  # evaluated by the experiment
 
 
@@ -103,7 +106,7 @@ class RobotPath(_S):
 class Scenario(_S):
     name: str
     description: str = ""
-    duration: float = 60.0  # seconds
+    duration: Positive = 60.0  # seconds
     seed: int = 0  # every random draw of the simulation derives from it
     room: Room = msgspec.field(default_factory=Room)
     robot: RobotPath = msgspec.field(default_factory=RobotPath)
@@ -125,12 +128,22 @@ def _check(s: Scenario, where: str) -> None:
         ts = [w.t for w in wps]
         if any(b <= a for a, b in itertools.pairwise(ts)):
             raise ScenarioError(f"{where}: {owner}: waypoint times must increase strictly (got {ts})")
-    for f in s.furniture:
-        if min(f.size) <= 0 or f.leg_radius <= 0:
-            raise ScenarioError(f"{where}: furniture '{f.name}': size and leg_radius must be > 0")
     r = s.room
     if r.x_max <= r.x_min or r.y_max <= r.y_min:
         raise ScenarioError(f"{where}: room: x_max/y_max must exceed x_min/y_min")
+
+    def inside(x: float, y: float) -> bool:
+        return r.x_min < x < r.x_max and r.y_min < y < r.y_max
+
+    for owner, wps in tracks:
+        for w in wps:
+            if not inside(w.x, w.y):
+                raise ScenarioError(f"{where}: {owner}: waypoint at t={w.t} ({w.x}, {w.y}) is not inside the "
+                                    "room's walls")
+    for f in s.furniture:
+        if not inside(f.pose[0], f.pose[1]):
+            raise ScenarioError(f"{where}: furniture '{f.name}': pose ({f.pose[0]}, {f.pose[1]}) is not "
+                                "inside the room's walls")
 
 
 def parse_scenario(text: str, where: str = "<scenario>") -> Scenario:
@@ -139,10 +152,10 @@ def parse_scenario(text: str, where: str = "<scenario>") -> Scenario:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{where}: not valid TOML: {err}") from err
-    try:
-        scenario = msgspec.convert(raw, Scenario)
-    except msgspec.ValidationError as err:
-        raise ScenarioError(f"{where}: {err}") from err
+    try:  # as configs are: nan refused, and the error names the key and its line
+        scenario = load_data(raw, Scenario, file=where, text=text)
+    except ConfigError as err:
+        raise ScenarioError(str(err)) from err
     _check(scenario, where)
     return scenario
 
