@@ -188,3 +188,23 @@ def test_a_component_whose_launcher_is_gone_stops_and_children_do_not_inherit_th
 if __name__ == "__main__":
     raise SystemExit(pytest.main([__file__, "-q"]))
 
+
+
+def test_work_that_cannot_go_on_fails_the_component(runtime_port: int) -> None:
+    from mmr.component import Component
+    from mmr.config import ComponentConfig, ComponentSection
+
+    class Broken(Component):  # as the simulator's own thread: it fails, so no more data will come
+        def setup(self) -> None:
+            self.period = 0.05
+
+        def step(self) -> None:
+            try:
+                raise RuntimeError("the scenario broke")
+            except RuntimeError as err:
+                self.fail(err, "the simulation")
+
+    cfg = ComponentConfig(component=ComponentSection(name="broken", robot="q"),
+                          transport=TransportConfig(port=runtime_port))
+    comp = Broken(cfg).start()
+    assert comp.join(20.0) == 1 and comp.status().state == "failed"

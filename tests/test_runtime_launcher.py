@@ -252,3 +252,17 @@ def test_status_book_rates_staleness_and_restarts() -> None:
     console.print(render_table([book.view("r/status/mpi", name="mpi")]))
     text = console.export_text()
     assert "mpi" in text and "stale" in text and "malformed 2" in text
+
+
+def test_the_status_table_shows_components_words_as_they_are() -> None:
+    from rich.console import Console
+
+    from mmr.status_view import ComponentView, render_table
+
+    # a rejection reason or an exit line with brackets was taken for markup: "[/]" raised MarkupError
+    row = ComponentView(name="lidar", state="running", rejected=1, rejected_by={"invalid [component]": 1},
+                        last_exit="exit 1: [/] [bold]not markup")
+    console = Console(width=200, record=True)
+    console.print(render_table([row], "t"))
+    text = console.export_text()
+    assert "invalid [component]" in text and "[/] [bold]not markup" in text
