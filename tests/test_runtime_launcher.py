@@ -190,6 +190,14 @@ def test_mmr_launch_check_runs_every_components_check(tmp_path: Path, runtime_po
     dep_level = subprocess.run(mmr, cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert dep_level.returncode == 2
     assert "relay_a.toml:4: key 'component.heartbeat_period'" in dep_level.stdout
+    # a module that is no component (here the standard library's `this`) exits 0 without answering
+    cfg.write_text(cfg.read_text().replace("heartbeat_period = -1", "heartbeat_period = 0.2"))
+    cfg.write_text(cfg.read_text().replace("input = 5", 'input = "objects/*"'))
+    b_entry = 'module = "mmr.relay"\nconfig = "relay_b'
+    dep.write_text(dep.read_text().replace(b_entry, b_entry.replace("mmr.relay", "this")))
+    foreign = subprocess.run(mmr, cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert foreign.returncode == 1, foreign.stdout
+    assert "FAIL  b (its module did not answer --check" in foreign.stdout
 
 
 def test_components_stop_when_the_launcher_is_killed(tmp_path: Path, runtime_port: int) -> None:

@@ -128,8 +128,11 @@ def check(loaded: tuple, transport: TransportConfig) -> int:
         if timed_out:
             bad += 1
             print(f"FAIL  {name} (no answer within {CHECK_TIMEOUT:g} s, killed): {last}")
-        elif proc.returncode == 0:
+        elif proc.returncode == 0 and ": ok (" in last:  # the component base's answer to --check
             print(f"ok    {name}: {last}")
+        elif proc.returncode == 0:  # a module that is no component runs its own code and exits 0
+            bad += 1
+            print(f"FAIL  {name} (its module did not answer --check as a component does): {last[:80]}")
         else:
             bad += 1
             print(f"FAIL  {name} (exit code {proc.returncode}): {last}")
