@@ -122,3 +122,25 @@ def test_a_refused_request_closes_and_head_sends_no_stream() -> None:
         assert got.startswith(b"HTTP/1.1 200") and b"text/event-stream" in got and got.endswith(b"\r\n\r\n")
     finally:
         server.stop()
+
+
+def test_a_client_that_goes_away_leaves_no_traceback(capsys: pytest.CaptureFixture[str]) -> None:
+    import socket
+    import struct
+
+    from mmr.dsr.graph import Graph
+
+    g = Graph(1)
+    g.insert_node("root", "world")
+    server = ViewerServer(g, "127.0.0.1", 0, refresh_period=0.05).start()
+    try:
+        for _ in range(3):  # a request cut off by a reset (SO_LINGER 0) while the server reads it
+            s = socket.create_connection((server.host, server.port), timeout=5)
+            s.sendall(b"GET /api/graph HTTP/1.1\r\nHost: x\r\n")
+            time.sleep(0.1)
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+            s.close()
+            time.sleep(0.2)
+    finally:
+        server.stop()
+    assert "Traceback" not in capsys.readouterr().err
