@@ -541,6 +541,32 @@ class Component(Generic[C]):
             return 1
 
 
+def outputs(result: Any) -> Sequence[messages.DetectedObjects]:
+    """A worker's answer (None, one DetectedObjects or a list of them) as a sequence."""
+    if result is None:
+        return ()
+    if isinstance(result, messages.DetectedObjects):
+        return (result,)
+    return result
+
+
+class WorkerComponent(Component[C]):
+    """A component whose work is a worker's (the object `mmr experiment paper --in-process` also runs):
+    handlers pass what the worker returns to `publish`, which puts it on `out`, and the worker's `counts`
+    join the heartbeat's counters. `setup` builds `worker` and `out`."""
+
+    worker: Any
+    out: Publisher
+
+    def publish(self, result: Any) -> None:
+        for msg in outputs(result):
+            self.out.put(msg)
+
+    def extra_counters(self) -> dict[str, int]:
+        worker = getattr(self, "worker", None)  # None until setup has built it
+        return dict(worker.counts) if worker is not None else {}
+
+
 def add_transport_options(parser: argparse.ArgumentParser) -> None:
     """Adds `--port`, `--listen`, `--connect` (overriding `[transport]`) to a command's parser."""
     parser.add_argument("--port", type=int, help="hub port of the automatic loopback endpoints")

@@ -12,11 +12,11 @@ from __future__ import annotations
 
 from components.lidar_legs_cpp.settings import LidarLegsConfig
 from components.lidar_legs_cpp.worker import LidarWorker, ros2_scan_to_message
-from mmr.component import Component, Rejected
+from mmr.component import Rejected, WorkerComponent
 from mmr.messages import LaserScan, MessageError, Odometry
 
 
-class LidarLegs(Component[LidarLegsConfig]):
+class LidarLegs(WorkerComponent[LidarLegsConfig]):
     """LIDAR leg and person detector: LaserScan -> persons (type=person, id unknown) in the fused frame."""
 
     config_type = LidarLegsConfig
@@ -42,12 +42,7 @@ class LidarLegs(Component[LidarLegsConfig]):
         self.on_scan(scan, key)
 
     def on_scan(self, msg: LaserScan, key: str) -> None:
-        objects = self.worker.on_scan(msg)
-        if objects is not None:
-            self.out.put(objects)
+        self.publish(self.worker.on_scan(msg))
 
     def on_odometry(self, msg: Odometry, key: str) -> None:
         self.worker.on_odometry(msg)
-
-    def extra_counters(self) -> dict[str, int]:
-        return dict(self.worker.counts) if hasattr(self, "worker") else {}

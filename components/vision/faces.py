@@ -39,7 +39,7 @@ from components.vision.pipeline import (
     check_intrinsics,
 )
 from components.vision.settings import FacesConfig, Mount, resolve
-from mmr.component import Component, Rejected, checked_stamp
+from mmr.component import Rejected, WorkerComponent, checked_stamp
 from mmr.messages import CameraIntrinsics, DetectedObjects, FaceIdResult, Header, Odometry, RGBDFrame
 from mmr.odometry import PoseHistory
 
@@ -213,7 +213,7 @@ class FaceWorker:
         )
 
 
-class FaceComponent(Component[FacesConfig]):
+class FaceComponent(WorkerComponent[FacesConfig]):
     """Faces: face-ID results (or dlib on colour frames) + depth -> identified persons in the fixed frame.
     The work is `FaceWorker`'s; this class connects it to the runtime."""
 
@@ -234,17 +234,10 @@ class FaceComponent(Component[FacesConfig]):
         self.worker.on_odometry(msg)
 
     def on_faces(self, msg: FaceIdResult, key: str) -> None:
-        self._publish(self.worker.on_faces(msg))
+        self.publish(self.worker.on_faces(msg))
 
     def on_frame(self, msg: RGBDFrame, key: str) -> None:
-        self._publish(self.worker.on_frame(msg))
-
-    def _publish(self, objects: DetectedObjects | None) -> None:
-        if objects is not None:
-            self.out.put(objects)
-
-    def extra_counters(self) -> dict[str, int]:
-        return dict(self.worker.counts) if hasattr(self, "worker") else {}
+        self.publish(self.worker.on_frame(msg))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

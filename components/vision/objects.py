@@ -24,7 +24,7 @@ import numpy as np
 from components.vision import _vision
 from components.vision.pipeline import Located, Object3D, ObjectPipeline, VisionInputError
 from components.vision.settings import Mount, VisionConfig
-from mmr.component import Component, Rejected, checked_stamp
+from mmr.component import Rejected, WorkerComponent, checked_stamp
 from mmr.messages import (
     CameraIntrinsics,
     DetectedObjects,
@@ -163,7 +163,7 @@ class VisionWorker:
         )
 
 
-class VisionObjects(Component[VisionConfig]):
+class VisionObjects(WorkerComponent[VisionConfig]):
     """Vision: SSD detections (or upstream ones) + depth -> 3D boxes -> typed objects in the fixed frame.
     The work is `VisionWorker`'s; this class connects it to the runtime."""
 
@@ -190,17 +190,10 @@ class VisionObjects(Component[VisionConfig]):
         self.worker.on_odometry(msg)
 
     def on_frame(self, msg: RGBDFrame, key: str) -> None:
-        self._publish(self.worker.on_frame(msg))
+        self.publish(self.worker.on_frame(msg))
 
     def on_detections(self, msg: Detections2D, key: str) -> None:
-        self._publish(self.worker.on_detections(msg))
-
-    def _publish(self, objects: DetectedObjects | None) -> None:
-        if objects is not None:
-            self.out.put(objects)
-
-    def extra_counters(self) -> dict[str, int]:
-        return dict(self.worker.counts) if hasattr(self, "worker") else {}
+        self.publish(self.worker.on_detections(msg))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

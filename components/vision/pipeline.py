@@ -226,11 +226,10 @@ class ObjectPipeline:
         if with_detector:
             model = detector_config(config.detector)
             self.detector = _vision.SsdDetector(model)
-        if with_detector and not config.camera.detections:
             # only the model names classes here, so a [types] key it does not know is a typo; with
             # upstream detections, their detector's labels may be others
             unknown = sorted(set(config.types) - set(model.class_names))
-            if unknown:
+            if unknown and not config.camera.detections:
                 raise ValueError(f"[types] {unknown}: not among the model's labels "
                                  f"({config.detector.labels}); a typo?")
         if up is None:

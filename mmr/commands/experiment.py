@@ -166,10 +166,6 @@ def _in_process(args: argparse.Namespace, err: Console) -> ExperimentResult | No
     try:
         sim = key_values(args.sim, "--sim", "detector.jitter=0.2")
         components = key_values(args.settings, "--set", "rfid.window.window_s=0.25")
-        not_tables = [k for k, v in components.items() if not isinstance(v, dict)]
-        if not_tables:
-            raise ValueError(f"--set {not_tables[0]}=...: give ENTRY.TABLE.KEY=VALUE, e.g. "
-                             "rfid.window.window_s=0.25")
         fusion = fusion_overrides(args.fusion)
         with progress_bar(err, f"in process {args.scenario}", "loading the models") as (on_progress, _):
             result = run_in_process(opts, sim=sim, components=components, fusion=fusion,
@@ -202,7 +198,7 @@ def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
         mpi_config = where["mpi"][0]
     try:
         cfg = load_mpi_config(mpi_config, fusion_overrides(args.fusion))
-        records = list(read_mcap(args.from_recording))
+        records = read_mcap(args.from_recording)
     except (ValueError, OSError, ConfigError, InvalidSettings) as exc:  # RecordingError is a ValueError
         err.print(f"mmr experiment: {exc}", markup=False)
         return None

@@ -16,15 +16,15 @@ closed its windows twice as often" (`components`) in seconds, and is tested to a
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any
 
 import msgspec
 
 from mmr import messages as m
-from mmr.component import Rejected
+from mmr.component import Rejected, outputs
 from mmr.config import load, merged
 from mmr.experiment.offline import load_mpi_config, refuse
 from mmr.experiment.recording import Record
@@ -39,8 +39,6 @@ from mmr.experiment.runner import (
 
 if TYPE_CHECKING:
     from mmr.sim.config import SimConfig
-
-T = TypeVar("T")
 
 
 @dataclass
@@ -112,15 +110,6 @@ def _sensor(name: str, config: Path, robot: str, overrides: Mapping[str, Any] | 
     raise ValueError(f"no in-process worker for deployment entry {name!r}")
 
 
-def _outputs(result: Any) -> Iterable[m.DetectedObjects]:
-    """A worker's answer (None, one DetectedObjects or a list of them) as a sequence."""
-    if result is None:
-        return ()
-    if isinstance(result, m.DetectedObjects):
-        return (result,)
-    return result
-
-
 def load_sim_config(path: Path, scenario: str, duration: float,
                     overrides: Mapping[str, Any] | None = None) -> SimConfig:
     """The simulator's config file with `overrides` (nested tables, e.g. {"detector": {"jitter": 0.2}})
@@ -155,13 +144,19 @@ def run_in_process(opts: ExperimentOptions, *, sim: Mapping[str, Any] | None = N
     robot = where["sim"][1].robot
     entries = [e.name for e in dep.component
                if e.name in SENSOR_ENTRIES and e.name in where and wanted(e.name, opts.sensors)]
-    unused = sorted(set(components or {}) - set(entries))
+    components = components or {}
+    not_tables = [k for k, v in components.items() if not isinstance(v, Mapping)]
+    if not_tables:
+        raise ValueError(f"--set {not_tables[0]}=...: give ENTRY.TABLE.KEY=VALUE, e.g. "
+                         "rfid.window.window_s=0.25")
+    unused = sorted(set(components) - set(entries))
     if unused:
         raise ValueError(f"--set {unused[0]}.*: no sensor entry {unused[0]!r} runs here (running: "
                          f"{', '.join(entries) or 'none'}; the simulator's settings are --sim, the MPI's "
                          "--fusion)")
-    sensors = [_sensor(name, where[name][0], robot, (components or {}).get(name)) for name in entries]
+    # the simulator's config first: a typo there is named before any model loads
     simulator = Simulator(load_sim_config(where["sim"][0], opts.scenario, duration, sim))
+    sensors = [_sensor(name, where[name][0], robot, components.get(name)) for name in entries]
     routes: dict[str, list[tuple[_Sensor, Callable[[Any], Any]]]] = {}
     for s in sensors:
         for key, handler in s.handlers.items():
@@ -186,7 +181,7 @@ def run_in_process(opts: ExperimentOptions, *, sim: Mapping[str, Any] | None = N
             except Exception as err:  # as the component's dispatch: counted, and the run goes on
                 s.reject(f"error {type(err).__name__}")
                 continue
-            for objects in _outputs(out):
+            for objects in outputs(out):
                 record(s.key, objects, t)
         if progress is not None and t - last_progress >= 1.0:
             progress(t, duration)
@@ -195,7 +190,7 @@ def run_in_process(opts: ExperimentOptions, *, sim: Mapping[str, Any] | None = N
         progress(duration, duration)
     for s in sensors:
         if s.flush is not None:
-            for objects in _outputs(s.flush()):
+            for objects in outputs(s.flush()):
                 record(s.key, objects, duration)
     cfg = load_mpi_config(mpi_config or where["mpi"][0], fusion)
     records = refuse(records, cfg)
