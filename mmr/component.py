@@ -532,13 +532,18 @@ class Component(Generic[C]):
             return 1
         if args.check:
             c = config.component
-            print(f"{args.config}: ok ({cls.__name__}, status on {c.robot}/status/{c.name})")
+            print(f"{args.config}{CHECK_OK}{cls.__name__}, status on {c.robot}/status/{c.name})")
             return 0
         try:
             return component.run()
         except zenoh.ZError as err:
             component.log.critical("zenoh: %s", err)
             return 1
+
+
+CHECK_OK = ": ok ("
+"""What `--check` prints after the config's path when the config is fine (`mmr launch --check` looks
+for it)."""
 
 
 def outputs(result: Any) -> Sequence[messages.DetectedObjects]:

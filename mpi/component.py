@@ -173,8 +173,8 @@ class Mpi(Component[MpiConfig]):
         self.count("ticks")
         if self._stamp > now + integrator.max_future:  # the input that set it was from a future
             self._stamp = max((o.t for o in integrator.objects), default=now)
-        if self.integrator.events:
-            self._take_events(self.integrator.events)
+        if integrator.events:
+            self._take_events(integrator.events)
             self._publish()
 
     def _take_events(self, events: list[Event]) -> None:

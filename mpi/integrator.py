@@ -223,13 +223,18 @@ class Integrator:
     def _forget_future(self, latest: float, events: list[Event]) -> None:
         """max_future: removes the objects stamped after `latest`, which no clock reading explains."""
         index = self._index
-        future = [o for o in index.by_uid.values() if o.t > latest]
-        for o in future:
+        self._drop_forgotten([o for o in index.by_uid.values() if o.t > latest], events)
+        self._max_t = max((o.t for o in index.by_uid.values()), default=-math.inf)
+
+    def _drop_forgotten(self, gone: list[FusedObject], events: list[Event]) -> None:
+        """Takes `gone` out of the set, each with its "removed" ("forgotten") event."""
+        index = self._index
+        for o in gone:
             index.remove(o)
             self._removed(o, events, "forgotten")
-        self.counters["forgotten"] += len(future)
-        index.refresh_bound()
-        self._max_t = max((o.t for o in index.by_uid.values()), default=-math.inf)
+        self.counters["forgotten"] += len(gone)
+        if gone:
+            index.refresh_bound()
 
     # --- helpers ---------------------------------------------------------------------------------
 
@@ -267,12 +272,7 @@ class Integrator:
         theta = self.theta
         index = self._index
         stale = [o for o in index.by_uid.values() if o.t < t and measure(o.type, t - o.t) > theta]
-        for o in stale:
-            index.remove(o)
-            self._removed(o, events, "forgotten")
-        self.counters["forgotten"] += len(stale)
-        if stale:
-            index.refresh_bound()
+        self._drop_forgotten(stale, events)
         lb = math.inf
         for o in index.by_uid.values():
             h = self._horizons.get(o.type)

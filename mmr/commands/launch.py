@@ -104,6 +104,7 @@ def check(loaded: tuple, transport: TransportConfig) -> int:
     import subprocess
     import time
 
+    from mmr.component import CHECK_OK
     from mmr.launcher import component_command, component_env
 
     dep, where = loaded
@@ -128,7 +129,7 @@ def check(loaded: tuple, transport: TransportConfig) -> int:
         if timed_out:
             bad += 1
             print(f"FAIL  {name} (no answer within {CHECK_TIMEOUT:g} s, killed): {last}")
-        elif proc.returncode == 0 and ": ok (" in last:  # the component base's answer to --check
+        elif proc.returncode == 0 and CHECK_OK in last:  # the component base's answer to --check
             print(f"ok    {name}: {last}")
         elif proc.returncode == 0:  # a module that is no component runs its own code and exits 0
             bad += 1

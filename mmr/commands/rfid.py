@@ -63,10 +63,8 @@ def _config(config: Path):
 
 def _model(config: Path):
     from components.rfid_locator.model import ReaderModel
-    from components.rfid_locator.settings import RfidLocatorConfig
-    from mmr.config import load
 
-    cfg = load(config, RfidLocatorConfig)
+    cfg = _config(config)
     return ReaderModel(cfg.reader.antennas, cfg.path_loss)
 
 
