@@ -115,3 +115,11 @@ def test_the_command_runs_and_refuses_what_it_cannot_use(tmp_path: Path,
     assert "ENTRY.TABLE.KEY" in capsys.readouterr().err
     assert main(["experiment", "paper", "--in-process", "--port", "7999"]) == 2
     assert "--port and --out are for a live run" in capsys.readouterr().err
+    # a deployment that cannot be read is an error naming it, with a recording as without
+    assert main(["experiment", "paper", "--from-recording", str(tmp_path / "r.mcap"), "--deployment",
+                 str(tmp_path / "nowhere.toml")]) == 2
+    assert "nowhere.toml" in capsys.readouterr().err
+    # what a worker rejects is said: a --set value that makes it reject every input leaves no silent hole
+    assert main(["experiment", "paper", "--duration", "2", "--in-process",
+                 "--set", "lidar.laser.frame_id='elsewhere'"]) == 0
+    assert "lidar rejected" in capsys.readouterr().err

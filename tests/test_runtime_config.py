@@ -206,6 +206,9 @@ ROOT = Path(__file__).resolve().parent.parent
      "mount = [0.0, 0.0, 0.3, 0.0]", "mount = [0.0, nan, 0.3, 0.0]", "laser.mount.1", "nan"),
     ("vision.toml", "components.vision.settings:VisionConfig",
      "shrink = 0.05", "shrink = nan", "box.shrink", "nan"),
+    # a per-type override has [box]'s bounds: it once loaded and then failed on every detection
+    ("vision.toml", "components.vision.settings:VisionConfig", "merge_distance = 0.15\ndepth = 0.5",
+     "merge_distance = 0.15\ndepth = 0.5\nshrink = 0.7", "box.types.chair.shrink", "< 0.5"),
     # an infinite mount angle once failed later in a math domain error that named no key
     ("faces.toml", "components.vision.settings:FacesConfig", "pitch = -0.35, roll = 0.0",
      "pitch = -0.35, roll = inf", "camera.mount.roll", "<= 1000000000.0"),

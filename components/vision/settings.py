@@ -81,15 +81,20 @@ class DetectorSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     coder: CoderSection = msgspec.field(default_factory=CoderSection)
 
 
+Shrink = Annotated[float, msgspec.Meta(ge=0.0, lt=0.5)]
+ClusterPoints = Annotated[int, msgspec.Meta(ge=1)]
+
+
 class BoxOverride(msgspec.Struct, kw_only=True, forbid_unknown_fields=True, omit_defaults=True):
     """Per-type changes to `[box]` (unset keys keep the `[box]` value)."""
 
-    shrink: float | None = None
-    merge_distance: float | None = None
-    cluster_tolerance: float | None = None
-    min_cluster_points: int | None = None
-    centre_weight: float | None = None
-    floor_min_fraction: float | None = None
+    # the same bounds as in `[box]`: a bad override is named at load, not an error on every detection
+    shrink: Shrink | None = None
+    merge_distance: NonNegative | None = None
+    cluster_tolerance: Positive | None = None
+    min_cluster_points: ClusterPoints | None = None
+    centre_weight: Fraction | None = None
+    floor_min_fraction: Fraction | None = None
     # Metres: the type's typical extent along the viewing ray (a person's torso 0.3, a chair 0.5, a table
     # 0.8). A depth camera sees the near surface only; when the visible extent along the ray is smaller,
     # the centre moves back along the ray by half the missing depth and the box is completed to this depth
@@ -106,7 +111,7 @@ class BoxSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
 
     min_depth: NonNegative = 0.3  # metres; nearer depth is invalid
     max_depth: Positive = 8.0  # metres; farther depth is invalid
-    shrink: Annotated[float, msgspec.Meta(ge=0.0, lt=0.5)] = 0.05  # fraction of the 2D box cut off each side
+    shrink: Shrink = 0.05  # fraction of the 2D box cut off each side
     max_samples: Annotated[int, msgspec.Meta(ge=0)] = 4000  # depth pixels read per box at most (0: all)
     floor_min_fraction: Fraction = 0.05  # floor removal: share of the points on the floor plane (0: off)
     floor_max_tilt: NonNegative = 0.5  # radians between the floor's normal and `up`
@@ -120,7 +125,7 @@ class BoxSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     cluster_tolerance: Positive = 0.06  # metres between points of one surface ...
     noise_factor: NonNegative = 0.0  # ... widened by this many times the depth noise at their range
     clustering: Literal["organized", "kdtree"] = "organized"
-    min_cluster_points: Annotated[int, msgspec.Meta(ge=1)] = 10  # smaller clusters are noise
+    min_cluster_points: ClusterPoints = 10  # smaller clusters are noise
     centre_weight: Fraction = 0.5  # preference for the cluster in the box's centre columns
     merge_distance: NonNegative = 0.0  # metres: clusters this close to the object join it (0: off)
     depth_noise_a: NonNegative = 0.005  # depth noise (1 sigma) at range z: a + b z^2 metres (Kinect v1)

@@ -173,6 +173,10 @@ def _in_process(args: argparse.Namespace, err: Console) -> ExperimentResult | No
     except (ValueError, OSError, ConfigError, ScenarioError, InvalidSettings, RuntimeError) as exc:
         err.print(f"mmr experiment: {exc}", markup=False)
         return None
+    for name, reasons in result.evaluation.extra["rejected_inputs"].items():
+        if reasons:  # e.g. a --set value that makes a worker fail on every input: its column stays empty
+            err.print(f"mmr experiment: {name} rejected " + ", ".join(f"{n} ({r})" for r, n in
+                                                                      sorted(reasons.items())), markup=False)
     replaced = ", ".join([*args.sim, *args.settings, *args.fusion]) or "none"
     err.print(f"ran {args.scenario} in process (replaced: {replaced})")
     return result
@@ -189,14 +193,14 @@ def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
     from mpi import InvalidSettings
 
     mpi_config = args.mpi_config
-    if mpi_config is None:  # the deployment's MPI, as --in-process and a live run use it
-        _, where, missing = available_entries(_options(args).deployment)
-        if "mpi" not in where:
-            err.print(f"mmr experiment: no runnable 'mpi' entry in the deployment ({missing}); "
-                      "give --mpi-config")
-            return None
-        mpi_config = where["mpi"][0]
     try:
+        if mpi_config is None:  # the deployment's MPI, as --in-process and a live run use it
+            _, where, missing = available_entries(_options(args).deployment)
+            if "mpi" not in where:
+                err.print(f"mmr experiment: no runnable 'mpi' entry in the deployment ({missing}); "
+                          "give --mpi-config")
+                return None
+            mpi_config = where["mpi"][0]
         cfg = load_mpi_config(mpi_config, fusion_overrides(args.fusion))
         records = read_mcap(args.from_recording)
     except (ValueError, OSError, ConfigError, InvalidSettings) as exc:  # RecordingError is a ValueError

@@ -171,6 +171,8 @@ def _detect_bag(args: argparse.Namespace) -> int:
                 line = {"t": scan.t, "legs": [], "persons": [], "error": str(err)}
             out.write(json.dumps(line) + "\n")
             n += 1
+        if partial:
+            out.close()  # flushes the last lines: a full disk shows here, inside the try
         done = True
     except BagError as err:
         print(f"mmr lidar detect-bag: {err}", file=sys.stderr)
