@@ -80,7 +80,7 @@ import zenoh
 from mmr import messages
 from mmr.config import ComponentConfig, ConfigError, flatten, load
 from mmr.messages import ComponentStatus, Header, MessageError
-from mmr.transport import Transport, transport_from_env
+from mmr.transport import Transport, transport_from_env, with_overrides
 
 M = TypeVar("M")
 C = TypeVar("C", bound=ComponentConfig)
@@ -591,19 +591,7 @@ def load_config(path: str | Path, schema: type[C], *, environ: dict[str, str] | 
         ValueError: `MMR_TRANSPORT` is not a valid transport table.
     """
     config = load(path, schema)
-    transport = transport_from_env(environ) or config.transport
-    changes: dict[str, Any] = {}
-    if port is not None:
-        if not 1 <= port <= 65535:
-            raise ValueError(f"--port {port} is not in 1..65535")
-        changes["port"] = port
-    if listen:
-        changes["listen"] = list(listen)
-    if connect:
-        changes["connect"] = list(connect)
-    if changes:  # validated as the file's [transport] is (an endpoint without its protocol, say)
-        try:
-            transport = msgspec.convert({**msgspec.to_builtins(transport), **changes}, type(transport))
-        except msgspec.ValidationError as err:
-            raise ValueError(f"--port/--listen/--connect: {err}") from None
+    transport = with_overrides(transport_from_env(environ) or config.transport, port=port,
+                               listen=list(listen) if listen else None,
+                               connect=list(connect) if connect else None)
     return msgspec.structs.replace(config, transport=transport)

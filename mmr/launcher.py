@@ -27,15 +27,13 @@ from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 
-import msgspec
-
 from mmr import messages
 from mmr.component import LAUNCHER_ENV
 from mmr.config import ComponentSection
 from mmr.deployment import ComponentEntry, Deployment, load_deployment
 from mmr.messages import ComponentStatus, MessageError
 from mmr.status_view import ComponentView, StatusBook
-from mmr.transport import ENV_VAR, Transport, TransportConfig, transport_to_env
+from mmr.transport import ENV_VAR, Transport, TransportConfig, transport_to_env, with_overrides
 
 log = logging.getLogger("mmr.launcher")
 
@@ -293,6 +291,9 @@ def component_env(entry: ComponentEntry, transport: TransportConfig,
 
 
 def transport_for(deployment: Deployment, port: int | None = None) -> TransportConfig:
-    """The deployment's transport, with the hub port replaced when `port` is given."""
-    t = deployment.transport
-    return msgspec.structs.replace(t, port=port) if port is not None else t
+    """The deployment's transport, with the hub port replaced when `port` is given.
+
+    Raises:
+        ValueError: `port` is not in 1..65535.
+    """
+    return with_overrides(deployment.transport, port=port)

@@ -99,6 +99,27 @@ def transport_from_env(environ: dict[str, str] | None = None) -> TransportConfig
         raise ValueError(f"{ENV_VAR}: not a valid [transport] table: {err}") from err
 
 
+def with_overrides(config: TransportConfig, *, port: int | None = None, listen: list[str] | None = None,
+                   connect: list[str] | None = None) -> TransportConfig:
+    """`config` with the command-line transport options applied (None keeps a field, a list replaces
+    it), checked as the file's `[transport]` is: a port beyond 1..65535 or an endpoint without its
+    protocol is refused here, before any session or child process sees it.
+
+    Raises:
+        ValueError: an option's value is not valid; names the option.
+    """
+    changes = {k: v for k, v in (("port", port), ("listen", listen), ("connect", connect)) if v is not None}
+    if not changes:
+        return config
+    try:
+        return msgspec.convert({**msgspec.to_builtins(config), **changes}, TransportConfig)
+    except msgspec.ValidationError as err:
+        what, _, where = str(err).partition(" - at `$.")
+        option = where.split("`")[0].split("[")[0]
+        value = changes.get(option, "")
+        raise ValueError(f"--{option} {value}: {what}" if option else str(err)) from None
+
+
 def transport_to_env(config: TransportConfig) -> str:
     """The JSON value of `MMR_TRANSPORT` that makes a child process use `config`."""
     return msgspec.json.encode(config).decode()

@@ -64,7 +64,18 @@ def test_a_gap_or_a_time_typo_is_not_waited_out(tmp_path: Path) -> None:
     path.write_text("t,epc,antenna,rssi_dbm\n0.0,AA,1,-50\n0.1,AA,1,-50\n1e300,AA,1,-50\n1e6,AA,1,-50\n")
     start, gaps = time.monotonic(), []
     assert pump(CsvReadSource(path), lambda m: None, speed=1.0, on_gap=lambda t, s: gaps.append(t)) == 4
-    assert time.monotonic() - start < 2.0 and gaps == [1e300]  # 1e6 after 1e300 is backwards: no wait
+    assert time.monotonic() - start < 2.0 and gaps == [1e300, 1e6]  # 1e6 after 1e300: back, re-anchored
+
+
+def test_a_clock_that_goes_back_restarts_the_pacing(tmp_path: Path) -> None:
+    import time
+
+    # a second recording appended: without re-anchoring, everything after the jump went out unpaced
+    path = tmp_path / "r.csv"
+    path.write_text("t,epc,antenna,rssi_dbm\n1000.0,AA,1,-50\n0.0,AA,1,-50\n0.3,AA,1,-50\n0.6,AA,1,-50\n")
+    start, gaps = time.monotonic(), []
+    assert pump(CsvReadSource(path), lambda m: None, speed=1.0, on_gap=lambda t, s: gaps.append((t, s))) == 4
+    assert time.monotonic() - start >= 0.55 and [t for t, _ in gaps] == [0.0] and gaps[0][1] < -60
 
 
 @pytest.mark.parametrize(("text", "match"), [

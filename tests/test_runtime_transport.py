@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from mmr.transport import PortInUse, TlsConfig, Transport, TransportConfig
+from mmr.transport import PortInUse, TlsConfig, Transport, TransportConfig, with_overrides
 
 
 class Inbox:
@@ -117,3 +117,22 @@ def test_tls_links_carry_messages(tmp_path: Path, runtime_port: int) -> None:
     with Transport(cfg) as a, Transport(plain, role="spoke") as intruder:
         inbox = Inbox(a, "t/tls")
         assert not keeps_arriving(intruder.publisher("t/tls"), inbox, b"intruder", timeout=1.5)
+
+
+@pytest.mark.parametrize(("options", "match"), [
+    ({"port": 0}, r"--port 0: .*>= 1"),
+    ({"port": 70000}, r"--port 70000: .*<= 65535"),
+    ({"connect": ["127.0.0.1:7447"]}, r"--connect .*regex"),  # the protocol is missing
+])
+def test_command_line_transport_options_are_checked_like_the_file(options: dict, match: str) -> None:
+    # they once went unchecked into the launcher's children, which each failed on their own
+    with pytest.raises(ValueError, match=match):
+        with_overrides(TransportConfig(), **options)
+
+
+def test_command_line_transport_options_replace_only_what_is_given() -> None:
+    base = TransportConfig(port=7000, connect=["tcp/10.0.0.2:7447"])
+    assert with_overrides(base) is base
+    moved = with_overrides(base, port=7001)
+    assert (moved.port, moved.connect) == (7001, ["tcp/10.0.0.2:7447"])
+    assert with_overrides(base, connect=[]).connect == []

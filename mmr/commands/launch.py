@@ -57,8 +57,13 @@ def run(args: argparse.Namespace) -> int:
         console.print(f"[bold red]error:[/] {escape(str(err))}", highlight=False)
         return 2
     dep = loaded[0]
+    try:
+        transport = transport_for(dep, args.port)
+    except ValueError as err:
+        console.print(f"[bold red]error:[/] {escape(str(err))}", highlight=False)
+        return 2
     if args.check:
-        return check(loaded, transport_for(dep, args.port))
+        return check(loaded, transport)
     stop = threading.Event()
 
     def on_signal(_signum: int, _frame: object) -> None:
@@ -67,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     table = not args.no_table and sys.stdout.isatty()
-    launcher = Launcher(loaded, transport=transport_for(dep, args.port), log_dir=args.log_dir,
+    launcher = Launcher(loaded, transport=transport, log_dir=args.log_dir,
                         on_event=None if table else lambda m: print(m, flush=True))
     title = f"{dep.deployment.name} (port {launcher.transport_config.port}, logs {launcher.log_dir})"
     deadline = time.monotonic() + args.duration if args.duration > 0 else float("inf")

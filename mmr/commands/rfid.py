@@ -176,15 +176,22 @@ def locate(args: argparse.Namespace) -> int:
     return 0
 
 
+
+def _report_gap(stamp: float, wait_s: float) -> None:
+    if wait_s > 0:
+        print(f"skipped a wait of {wait_s:.3g} s before the reads at t={stamp:g}", file=sys.stderr)
+    else:
+        print(f"the reads' clock went back by {-wait_s:.3g} s at t={stamp:g}: pacing restarts there",
+              file=sys.stderr)
+
+
 def publish(args: argparse.Namespace) -> int:
     import time
-
-    import msgspec
 
     from components.rfid_locator.sources import CsvReadSource, SourceError, pump
     from mmr import messages
     from mmr.config import ConfigError
-    from mmr.transport import Transport
+    from mmr.transport import Transport, with_overrides
 
     try:
         cfg = _config(args.config)
@@ -192,7 +199,11 @@ def publish(args: argparse.Namespace) -> int:
     except (ConfigError, SourceError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    transport = cfg.transport if args.port is None else msgspec.structs.replace(cfg.transport, port=args.port)
+    try:
+        transport = with_overrides(cfg.transport, port=args.port)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     key = f"{cfg.component.robot}/sensors/rfid/{cfg.reader.name}"
     with Transport(transport, role="spoke") as tr:
         pub = tr.publisher(key)
@@ -202,8 +213,7 @@ def publish(args: argparse.Namespace) -> int:
         if not pub.matching_status.matching:
             print(f"warning: nobody subscribes to {key} yet; publishing anyway", file=sys.stderr)
         n = pump(source, lambda m: pub.put(messages.encode(m)), speed=args.speed,
-                 on_gap=lambda t, s: print(f"skipped a wait of {s:.3g} s before the reads at t={t:g}",
-                                           file=sys.stderr))
+                 on_gap=_report_gap)
         tr.close(linger=0.2)  # the last samples leave
     print(f"published {n} read cycles on {key}")
     return 0

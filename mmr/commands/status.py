@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
     from mmr.deployment import load_deployment
     from mmr.messages import ComponentStatus, MessageError
     from mmr.status_view import StatusBook, render_table
-    from mmr.transport import Transport, TransportConfig
+    from mmr.transport import Transport, TransportConfig, with_overrides
 
     console = Console()
     if not console.is_terminal:
@@ -54,12 +54,11 @@ def run(args: argparse.Namespace) -> int:
         transport = dep.transport
         timeout = dep.deployment.heartbeat_timeout
         expected = {f"{s.robot}/status/{s.name}": n for n, (_, s) in where.items()}
-    changes: dict[str, object] = {}
-    if args.port is not None:
-        changes["port"] = args.port
-    if args.connect:
-        changes["connect"] = args.connect
-    transport = msgspec.structs.replace(transport, **changes)
+    try:
+        transport = with_overrides(transport, port=args.port, connect=args.connect or None)
+    except ValueError as err:
+        console.print(f"[bold red]error:[/] {escape(str(err))}", highlight=False)
+        return 2
     book = StatusBook(heartbeat_timeout=timeout)
 
     def feed(sample: object) -> None:

@@ -138,7 +138,7 @@ def run_experiment(opts: ExperimentOptions, *, progress: Callable[[float, float]
     """Runs one experiment; `progress(sim_time, duration)` while it runs, `on_event` with the launcher's
     events, `before_stop(port)` once the scenario is over, while everything still runs."""
     from mmr.launcher import Launcher
-    from mmr.transport import TransportConfig
+    from mmr.transport import TransportConfig, with_overrides
 
     duration, dep, where, missing, left_out = plan(opts)
     if "mpi" not in where:
@@ -155,8 +155,9 @@ def run_experiment(opts: ExperimentOptions, *, progress: Callable[[float, float]
         entries.append(msgspec.structs.replace(e, restart=e.restart))
     dep = msgspec.structs.replace(dep, component=entries)
     robot = where["sim"][1].robot
-    transport = dep.transport if opts.port is None else msgspec.structs.replace(dep.transport, port=opts.port)
-    transport = msgspec.structs.replace(transport, listen=[], connect=[]) if opts.port else transport
+    # a test's own port also drops explicit endpoints, which would still point at the deployment's
+    transport = dep.transport if opts.port is None else with_overrides(dep.transport, port=opts.port,
+                                                                        listen=[], connect=[])
     assert isinstance(transport, TransportConfig)
     logs = opts.out_dir / "logs"
     recorder = Recorder()
