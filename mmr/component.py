@@ -78,6 +78,7 @@ import msgspec
 import zenoh
 
 from mmr import messages
+from mmr.commands import port_number
 from mmr.config import ComponentConfig, ConfigError, flatten, load
 from mmr.messages import ComponentStatus, Header, MessageError
 from mmr.transport import Transport, transport_from_env, with_overrides
@@ -574,7 +575,7 @@ class WorkerComponent(Component[C]):
 
 def add_transport_options(parser: argparse.ArgumentParser) -> None:
     """Adds `--port`, `--listen`, `--connect` (overriding `[transport]`) to a command's parser."""
-    parser.add_argument("--port", type=int, help="hub port of the automatic loopback endpoints")
+    parser.add_argument("--port", type=port_number, help="hub port of the automatic loopback endpoints")
     parser.add_argument("--listen", action="append", metavar="ENDPOINT", help="explicit listen endpoint")
     parser.add_argument("--connect", action="append", metavar="ENDPOINT", help="explicit connect endpoint")
 

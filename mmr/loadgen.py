@@ -22,6 +22,7 @@ import time
 import msgspec
 
 from mmr import messages
+from mmr.commands import port_number
 from mmr.messages import DetectedObjects, Header, ObjectMsg
 from mmr.transport import Transport, TransportConfig
 
@@ -67,7 +68,7 @@ def _delivered(tr: Transport, status_key: str, count: int, timeout: float) -> bo
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m mmr.loadgen", description=__doc__.splitlines()[0])
-    p.add_argument("--port", type=int, default=7447)
+    p.add_argument("--port", type=port_number, default=7447)
     p.add_argument("--robot", default="robot")
     p.add_argument("--source", default="loadgen")
     p.add_argument("--count", type=int, default=1000, help="messages to send")

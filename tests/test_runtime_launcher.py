@@ -200,7 +200,8 @@ def test_mmr_launch_check_runs_every_components_check(tmp_path: Path, runtime_po
     assert "FAIL  b (its module did not answer --check" in foreign.stdout
     # the launcher's own --port is checked before any child is started with it
     bad_port = subprocess.run([*mmr, "--port", "70000"], cwd=ROOT, capture_output=True, text=True, timeout=60)
-    assert bad_port.returncode == 2 and "--port 70000" in bad_port.stdout and "FAIL" not in bad_port.stdout
+    assert bad_port.returncode == 2 and "--port: 70000 is not a port number" in bad_port.stderr
+    assert "FAIL" not in bad_port.stdout
 
 
 def test_components_stop_when_the_launcher_is_killed(tmp_path: Path, runtime_port: int) -> None:

@@ -136,3 +136,16 @@ def test_command_line_transport_options_replace_only_what_is_given() -> None:
     moved = with_overrides(base, port=7001)
     assert (moved.port, moved.connect) == (7001, ["tcp/10.0.0.2:7447"])
     assert with_overrides(base, connect=[]).connect == []
+
+
+@pytest.mark.parametrize("argv", [
+    ["replay", "x.mcap"], ["record"], ["launch", "etc/robot.toml"], ["status"], ["experiment", "paper"],
+    ["demo"], ["rfid", "publish", "x.csv"], ["inspect", "tree"], ["inspect", "serve", "--http-port"],
+])
+def test_every_port_option_refuses_an_impossible_port(argv: list[str], capsys: pytest.CaptureFixture) -> None:
+    from mmr.cli import main
+
+    bad = "70000" if argv[-1] == "--http-port" else "0"
+    with pytest.raises(SystemExit) as exit_:
+        main([*argv, *([] if argv[-1] == "--http-port" else ["--port"]), bad])
+    assert exit_.value.code == 2 and f"{bad} is not a port number" in capsys.readouterr().err

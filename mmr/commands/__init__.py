@@ -3,3 +3,28 @@
 `mmr.cli` discovers the modules of this package, so adding a subcommand is adding a module here; its
 heavy imports belong inside the handler so that `mmr --help` stays fast.
 """
+
+from __future__ import annotations
+
+import argparse
+
+
+def port_number(text: str) -> int:
+    """The argparse type of every `--port` option: a TCP port, 1..65535, refused before anything runs
+    (a Struct built from it directly, as `TransportConfig(port=...)`, is not checked)."""
+    return _port(text, lowest=1)
+
+
+def port_number_or_any(text: str) -> int:
+    """The argparse type of a port to bind, where 0 asks the system for any free one."""
+    return _port(text, lowest=0)
+
+
+def _port(text: str, *, lowest: int) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a port number") from None
+    if not lowest <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"{port} is not a port number ({lowest}..65535)")
+    return port

@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from mmr.commands import port_number
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -19,7 +21,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, default=None,
                    help="seconds of simulation (default: the scenario's)")
     p.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder (default out/demo)")
-    p.add_argument("--port", type=int, default=None, help="Zenoh hub port (default: etc/paper.toml's)")
+    p.add_argument("--port", type=port_number,
+                   default=None, help="Zenoh hub port (default: etc/paper.toml's)")
     p.add_argument("--speed", type=float, default=1.0, help="simulation seconds per wall second")
     p.set_defaults(handler=run)
 

@@ -7,6 +7,8 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from mmr.commands import port_number
+
 if TYPE_CHECKING:
     from rich.console import Console
 
@@ -35,7 +37,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--record", type=Path, default=None, help="write every stream to this MCAP file")
     p.add_argument("--speed", type=float, default=1.0,
                    help="simulation seconds per wall second (default 1; a live run)")
-    p.add_argument("--port", type=int, default=None, help="Zenoh hub port (default: etc/paper.toml's)")
+    p.add_argument("--port", type=port_number,
+                   default=None, help="Zenoh hub port (default: etc/paper.toml's)")
     p.add_argument("--deployment", type=Path, default=None, help="deployment file (default etc/paper.toml)")
     p.add_argument("--out", type=Path, default=None, help="folder for logs (default out/experiment)")
     p.add_argument("--gate", type=float, default=1.0, help="attribution gate in metres (default 1.0)")

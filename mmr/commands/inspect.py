@@ -22,6 +22,8 @@ import sys
 import time
 from typing import Any
 
+from mmr.commands import port_number, port_number_or_any
+
 
 def _add_source(p: argparse.ArgumentParser, sub: bool) -> None:
     """The source options, on `inspect` and again on each action (so they may come before or after it;
@@ -32,7 +34,8 @@ def _add_source(p: argparse.ArgumentParser, sub: bool) -> None:
     src.add_argument("--config", default=d(None),
                      help="a config with [transport] and [dsr] (e.g. etc/dsr_bridge.toml)")
     src.add_argument("--graph", default=d(None), help="graph name (default: the config's, else 'world')")
-    src.add_argument("--port", type=int, default=d(None), help="the deployment's loopback hub port (7447)")
+    src.add_argument("--port", type=port_number,
+                     default=d(None), help="the deployment's loopback hub port (7447)")
     src.add_argument("--connect", action="append", default=d(None), metavar="ENDPOINT",
                      help="explicit Zenoh endpoint to connect to")
     src.add_argument("--agent-id", type=int, default=d(None),
@@ -61,7 +64,8 @@ def register(subparsers: Any) -> None:
     action("import", "insert a DSR JSON file's nodes and edges into the graph").add_argument("path")
     s = action("serve", "the read-only web viewer")
     s.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    s.add_argument("--http-port", type=int, default=8770, help="TCP port of the viewer (0: any free one)")
+    s.add_argument("--http-port", type=port_number_or_any, default=8770,
+                   help="TCP port of the viewer (0: any free one)")
     s.add_argument("--refresh", type=float, default=0.2, help="seconds between live updates")
     s.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: Ctrl-C)")
     p.set_defaults(handler=run)

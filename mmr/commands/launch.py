@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from mmr.commands import port_number
+
 if TYPE_CHECKING:
     from mmr.transport import TransportConfig
 
@@ -19,7 +21,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "table, restarts components that die (with backoff), writes one log per component "
                     "and stops everything on Ctrl-C (exit code 0).")
     p.add_argument("deployment", type=Path, help="deployment TOML ([deployment], [transport], [[component]])")
-    p.add_argument("--port", type=int, help="hub port for the whole deployment (overrides [transport])")
+    p.add_argument("--port", type=port_number,
+                   help="hub port for the whole deployment (overrides [transport])")
     p.add_argument("--log-dir", type=Path, help="per-component log folder (overrides [deployment] log_dir)")
     p.add_argument("--no-table", action="store_true",
                    help="print events only, no live table (the default when stdout is not a terminal)")

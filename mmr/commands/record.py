@@ -8,6 +8,8 @@ import threading
 import time
 from pathlib import Path
 
+from mmr.commands import port_number
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("record", help="record every stream of a robot to an MCAP file",
@@ -18,7 +20,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--keys", default=None, help="key expression to record (default <robot>/**)")
     p.add_argument("--duration", type=float, default=0.0,
                    help="wall seconds to record (default: until Ctrl-C)")
-    p.add_argument("--port", type=int, default=7447, help="the deployment's Zenoh hub port (default 7447)")
+    p.add_argument("--port", type=port_number,
+                   default=7447, help="the deployment's Zenoh hub port (default 7447)")
     p.set_defaults(handler=run)
 
 

@@ -8,6 +8,8 @@ import sys
 import threading
 from pathlib import Path
 
+from mmr.commands import port_number
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -21,7 +23,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="an MCAP file from `mmr record`, `mmr experiment --record` or the demo")
     p.add_argument("--streams", choices=["raw", "objects", "all"], default="raw")
     p.add_argument("--speed", type=float, default=1.0, help="replay speed factor (0 = as fast as possible)")
-    p.add_argument("--port", type=int, default=7447, help="the deployment's Zenoh hub port (default 7447)")
+    p.add_argument("--port", type=port_number,
+                   default=7447, help="the deployment's Zenoh hub port (default 7447)")
     p.set_defaults(handler=run)
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from mmr.commands import port_number
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -14,7 +16,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "answers and is running, 1 otherwise.")
     p.add_argument("deployment", type=Path, nargs="?",
                    help="deployment TOML: its transport, and the components expected (default: any)")
-    p.add_argument("--port", type=int, help="hub port (default: the deployment's, or 7447)")
+    p.add_argument("--port", type=port_number,
+                   help="hub port (default: the deployment's, or 7447)")
     p.add_argument("--connect", action="append", metavar="ENDPOINT", help="explicit connect endpoint")
     p.add_argument("--robot", default="*", help="robot name to show (default: all)")
     p.add_argument("--listen-time", type=float, default=2.5,
