@@ -121,6 +121,8 @@ def test_tombstones_are_compacted_and_a_delayed_copy_does_not_bring_a_node_back(
     ra.flush()
     net.pump()
     old_copies = [op for op in a.all_ops() if isinstance(op, NodeOp) and op.id in people]
+    old_parts = [op for op in a.all_ops() if not isinstance(op, NodeOp)
+                 and (getattr(op, "id", None) in people[:15] or getattr(op, "dst", None) in people[:15])]
     for nid in people[:15]:
         a.delete_node(nid)
     ra.flush()
@@ -141,6 +143,12 @@ def test_tombstones_are_compacted_and_a_delayed_copy_does_not_bring_a_node_back(
     # a copy of the creation of a deleted node, delayed until after the compaction, is ignored
     assert not a.apply(old_copies)
     assert [n.name for n in a.nodes("person")] == [f"p{i}" for i in range(15, 20)]
+    # and so are late copies of their attributes and RT edges: they once waited in pending for a node
+    # that never comes back, and were rejected as orphans when it expired
+    assert {type(op).__name__ for op in old_parts} == {"NodeAttrOp", "EdgeOp", "EdgeAttrOp"}
+    stale = a.stale_ignored
+    assert not a.apply(old_parts)
+    assert a.pending == 0 and a.stale_ignored >= stale + len(old_parts)
     # what is new is still applied
     fresh = b.insert_node("person", "late")
     rb.flush()

@@ -455,11 +455,22 @@ class Graph:
             if s is not None:
                 s.discard(k)
 
+    def _gone(self, nid: int) -> bool:
+        """Whether node `nid` was deleted here: its tombstone supersedes every op of it and of its
+        edges. Once the tombstone is compacted only the id is left, and a late op of it would wait in
+        `pending` for a node that never comes back (ids are not reused), so it is dropped as stale."""
+        if nid in self._dead:
+            return True
+        if nid in self._compacted_ids:
+            self.stale_ignored += 1
+            return True
+        return False
+
     def _apply_nattr(self, op: NodeAttrOp, now: float) -> str | None:
         """A node attribute op that `_apply_fresh_attrs` passed on: a bad one, a deletion, an attribute
         of a node not held (yet), or one with a type code that is not a plain int."""
         nid = op.id
-        if nid in self._dead:
+        if self._gone(nid):
             return None
         name = op.name
         if op.present:
@@ -493,7 +504,7 @@ class Graph:
         return None
 
     def _apply_edge(self, op: EdgeOp, now: float) -> str | None:
-        if op.src in self._dead or op.dst in self._dead:
+        if self._gone(op.src) or self._gone(op.dst):
             return None  # superseded: the node's tombstone removed its edges
         if not isinstance(op.type, str) or not op.type:
             return f"bad edge: edge {op.src}->{op.dst} has no type"
@@ -525,7 +536,7 @@ class Graph:
         return None
 
     def _apply_eattr(self, op: EdgeAttrOp, now: float) -> str | None:
-        if op.src in self._dead or op.dst in self._dead:
+        if self._gone(op.src) or self._gone(op.dst):
             return None
         if op.present:
             try:
