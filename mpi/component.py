@@ -140,6 +140,7 @@ class Mpi(Component[MpiConfig]):
             self.reject("frame", f"{key}: frame {msg.header.frame_id!r}, the MPI fuses in "
                                  f"{self.config.mpi.frame!r} ({len(msg.objects)} objects)")
             self.count("objects", len(msg.objects))
+            self.count(_rejected_from(key), len(msg.objects))
             return
         integrator = self.integrator
         for obj in msg.objects:
@@ -148,9 +149,11 @@ class Mpi(Component[MpiConfig]):
                 integrator.process(obj)
             except InvalidObject as err:
                 self.reject(f"invalid {err.reason}", f"{key}: object from {obj.source!r}: {err}")
+                self.count(_rejected_from(key))
                 continue
             except Exception as err:  # a fault of the core on one object must not lose the others
                 self.reject_error(err, f"fusion of an object from {obj.source!r}", key)
+                self.count(_rejected_from(key))
                 continue
             if obj.t > self._stamp:
                 self._stamp = obj.t
@@ -273,3 +276,9 @@ class Mpi(Component[MpiConfig]):
     def teardown(self) -> None:
         if self._dirty or self._events:
             self._publish()
+
+
+def _rejected_from(key: str) -> str:
+    """The counter of objects rejected from one generator (the last segment of its key): the generator's
+    own status says only what it published, so this is where its author sees a wrong frame or clock."""
+    return f"rejected_from_{key.rsplit('/', 1)[-1]}"

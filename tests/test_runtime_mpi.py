@@ -231,6 +231,13 @@ def test_a_stalled_clock_does_not_stop_fusion_and_a_future_stamp_leaves_the_head
     assert mpi.out_set.messages[-1].objects == [] and mpi.out_set.messages[-1].header.stamp == 10.0
     feed(0.0, 20.0)  # 10 s after the clock: invalid while odometry flows
     assert mpi.status().rejected == {"invalid t": 1}
+    # and said under the generator's name (the last segment of its key), where its author looks
+    laser_frame = DetectedObjects(header=Header(stamp=10.0, frame_id="laser"), objects=[
+        ObjectMsg(id="unknown", c_id=0.0, type="person", c_type=0.5, pose=(0.0,) * 6,
+                  pose_err=(0.2, 0.2, -1.0, -1.0, -1.0, -1.0), t=10.0, source="mine")] * 2)
+    mpi.on_objects(laser_frame, "robot/objects/mine")
+    assert mpi.status().rejected == {"invalid t": 1, "frame": 1}
+    assert mpi.status().counters["rejected_from_k"] == 1 and mpi.status().counters["rejected_from_mine"] == 2
     mpi._clock_seen = time.monotonic() - 10.0  # odometry silent for longer than clock_timeout
     mpi.step()
     feed(0.0, 20.0)  # now fused: a stopped odometry driver does not stop the sensors
