@@ -191,8 +191,14 @@ class Component(Generic[C]):
         self._exit_code: int | None = None
         self._started = threading.Event()
         self._parameters = flatten(config)
+        self._prepared = False
 
     # --- for subclasses ------------------------------------------------------------------------
+
+    def prepare(self) -> None:
+        """Loads what the config names (models, galleries, scenarios) before any transport exists. It
+        runs once, before `setup`, and alone under `--check`, so a config naming a missing or broken
+        file fails the check, and a real start exits 2 (not restarted) as for an invalid file."""
 
     def setup(self) -> None:
         """Declares subscriptions and publishers; runs once, before any input is processed."""
@@ -420,6 +426,7 @@ class Component(Generic[C]):
         # component starts is not the launcher's child and would take the launcher for gone at once.
         launcher = int(os.environ.pop(LAUNCHER_ENV, "0") or 0)
         try:
+            self.prepare_once()
             self.setup()
         except Exception as err:
             self.state = "failed"
@@ -476,6 +483,12 @@ class Component(Generic[C]):
         signal.signal(signal.SIGINT, handler)
         signal.signal(signal.SIGTERM, handler)
 
+    def prepare_once(self) -> None:
+        """`prepare`, unless it has run already (`main` runs it before `run`)."""
+        if not self._prepared:
+            self.prepare()
+            self._prepared = True
+
     def start(self) -> Component[C]:
         """Runs the component on a background thread (tests, embedding); returns once it is running."""
         self._runner = threading.Thread(target=self.run, name=f"{self.name}-main", daemon=True)
@@ -510,8 +523,8 @@ class Component(Generic[C]):
         add_transport_options(parser)
         parser.add_argument("--log-level", help="overrides [component] log_level")
         parser.add_argument("--check", action="store_true",
-                            help="validate the config and build the component, then exit "
-                                 "(0: fine, 2: bad config)")
+                            help="validate the config, build the component and load what the config "
+                                 "names (models, scenarios), then exit (0: fine, 2: bad config)")
         args = parser.parse_args(argv)
         try:
             config = load_config(args.config, cls.config_type, port=args.port, listen=args.listen,
@@ -531,6 +544,13 @@ class Component(Generic[C]):
             logging.getLogger(f"mmr.{config.component.name}").critical(
                 "cannot create the component: %s\n%s", err, traceback.format_exc())
             return 1
+        try:
+            component.prepare_once()
+        except Exception as err:
+            print(f"error: {args.config}: the component cannot start with this config: {err}",
+                  file=sys.stderr)
+            logging.getLogger(f"mmr.{config.component.name}").debug("prepare failed", exc_info=True)
+            return 2
         if args.check:
             c = config.component
             print(f"{args.config}{CHECK_OK}{cls.__name__}, status on {c.robot}/status/{c.name})")
@@ -559,10 +579,17 @@ def outputs(result: Any) -> Sequence[messages.DetectedObjects]:
 class WorkerComponent(Component[C]):
     """A component whose work is a worker's (the object `mmr experiment paper --in-process` also runs):
     handlers pass what the worker returns to `publish`, which puts it on `out`, and the worker's `counts`
-    join the heartbeat's counters. `setup` builds `worker` and `out`."""
+    join the heartbeat's counters. `prepare` builds `worker` (`make_worker`), `setup` builds `out`."""
 
     worker: Any
     out: Publisher
+
+    def make_worker(self) -> Any:
+        """The worker for this config (its models loaded): what the handlers delegate to."""
+        raise NotImplementedError
+
+    def prepare(self) -> None:
+        self.worker = self.make_worker()
 
     def publish(self, result: Any) -> None:
         for msg in outputs(result):

@@ -95,8 +95,9 @@ def test_a_failed_run_keeps_the_previous_output_and_bad_options_are_named(tmp_pa
     before = out.read_text()
     p = run(str(bag), "--topic", "/front_scan", "--out", str(out))  # fails: the old output stays
     assert p.returncode == 1 and out.read_text() == before and not Path(f"{out}.partial").exists()
-    p = run(str(bag), "--topic", "/scan", "--threshold", "inf")
-    assert p.returncode == 1 and "finite" in p.stderr and "Traceback" not in p.stderr
+    for threshold in ("inf", "nan"):  # NaN once passed silently for the model's own threshold
+        p = run(str(bag), "--topic", "/scan", "--threshold", threshold)
+        assert p.returncode == 1 and "is not a finite number" in p.stderr and "Traceback" not in p.stderr
     p = run(str(bag), "--topic", "/scan", "--out", str(tmp_path / "no" / "such" / "dir.jsonl"))
     assert p.returncode == 1 and "cannot write" in p.stderr and "Traceback" not in p.stderr
 

@@ -106,6 +106,32 @@ def test_component_config_error_exits_2_naming_the_key(tmp_path: Path, runtime_p
     assert f"{path}:8: key 'relay.outptu': unknown key" in out, out
 
 
+@pytest.mark.parametrize(("module", "config", "line", "bad", "named"), [
+    ("mmr.sim", "sim.toml", 'scenario = "away"', 'scenario = "awya"', "scenario awya"),
+    ("components.lidar_legs_cpp", "lidar_legs.toml", 'model = ""', 'model = "nope.yml.gz"',
+     "leg model 'nope.yml.gz'"),
+])
+def test_a_config_naming_a_file_that_cannot_load_fails_the_check_and_the_start(
+        tmp_path: Path, runtime_port: int, spawn, module: str, config: str, line: str, bad: str,
+        named: str) -> None:
+    # --check once built the component only, and passed; the real start then failed in setup with exit 1,
+    # which the launcher restarts over and over
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    path = tmp_path / config
+    text = (root / "etc" / config).read_text()
+    assert line in text
+    path.write_text(text.replace(line, bad, 1))
+    check = subprocess.run([sys.executable, "-m", module, str(path), "--check"], cwd=root,
+                           capture_output=True, text=True, timeout=60)
+    assert check.returncode == 2 and named in check.stderr, check.stderr
+    proc = spawn(module, path, "--port", str(runtime_port))
+    assert proc.proc.wait(30) == 2
+    assert named in proc.output()
+
+
 def test_bounded_queue_counts_drops_and_block_loses_nothing(runtime_port: int) -> None:
     from mmr.component import Component
     from mmr.config import ComponentConfig, ComponentSection

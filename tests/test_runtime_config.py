@@ -218,6 +218,9 @@ ROOT = Path(__file__).resolve().parent.parent
     ("sim.toml", "mmr.sim.config:SimConfig", "range_noise = 0.015", "range_noise = -1", "laser.range_noise",
      ">= 0"),
     ("sim.toml", "mmr.sim.config:SimConfig", "jitter = 0.04", "jitter = inf", "detector.jitter", "<="),
+    # an infinite threshold passed the config check, and the component then failed at its start
+    ("lidar_legs.toml", "components.lidar_legs_cpp.settings:LidarLegsConfig", 'model = ""',
+     'model = ""\nmargin_threshold = inf', "detector.margin_threshold", "<="),
 ])
 def test_non_finite_and_out_of_range_numbers_are_named(tmp_path: Path, config: str, schema: str, old: str,
                                                       new: str, key: str, needle: str) -> None:

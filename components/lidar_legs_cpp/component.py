@@ -21,9 +21,11 @@ class LidarLegs(WorkerComponent[LidarLegsConfig]):
 
     config_type = LidarLegsConfig
 
+    def make_worker(self) -> LidarWorker:
+        return LidarWorker(self.config)  # loads the model: a bad one fails with its reason
+
     def setup(self) -> None:
         cfg = self.config
-        self.worker = LidarWorker(cfg)  # loads the model: a bad one fails setup with its reason
         self.out = self.publisher(self.key("objects", cfg.output.generator), block=True)
         self.subscribe(self.key(cfg.input.odom_key), Odometry, self.on_odometry, queue_size=1000)
         if cfg.input.laser_key:

@@ -66,6 +66,9 @@ class LegDetector:
         lone_leg_error: float = 0.25,
         min_error: float = 0.05,
     ) -> None:
+        if margin_threshold is not None and not math.isfinite(margin_threshold):
+            # the core takes NaN for "the model's own": a NaN given here must not pass for that
+            raise ValueError(f"margin_threshold {margin_threshold} is not a finite number")
         self.model_path = Path(model)
         self.classifier = _lidar_legs.LegClassifier.load(str(self.model_path))
         self._det = _lidar_legs.Detector(

@@ -45,7 +45,7 @@ class DetectorSection(_S):
     """Metres between consecutive points that split a segment; the model's training value."""
     min_points: Annotated[int, msgspec.Meta(ge=3)] = 3
     """Smallest segment considered."""
-    margin_threshold: float | None = None
+    margin_threshold: Finite | None = None
     """A segment is a leg when the boosted sum exceeds this; absent = the model's calibrated threshold."""
     max_leg_distance: Annotated[float, msgspec.Meta(ge=0.0)] = 8.0
     """Metres; farther legs are ignored (a few points only; the training legs were within 5 m). 0 = all."""

@@ -24,9 +24,11 @@ class RfidLocator(Component[RfidLocatorConfig]):
     config_type = RfidLocatorConfig
     period = 0.25  # seconds between checks for windows left open by a silent stream (idle_flush_s)
 
+    def prepare(self) -> None:
+        self.worker = RfidWorker(self.config, on_reject=self._on_reject, on_count=self.count)
+
     def setup(self) -> None:
         cfg = self.config
-        self.worker = RfidWorker(cfg, on_reject=self._on_reject, on_count=self.count)
         self.out = self.publisher(self.key("objects", cfg.output.generator), block=True)
         self.subscribe(self.key("sensors", "rfid", cfg.reader.name), RfidReads, self.on_reads)
         self.subscribe(self.key("odom"), Odometry, self.on_odometry)

@@ -219,9 +219,11 @@ class FaceComponent(WorkerComponent[FacesConfig]):
 
     config_type = FacesConfig
 
+    def make_worker(self) -> FaceWorker:
+        return FaceWorker(self.config)
+
     def setup(self) -> None:
         cfg = self.config
-        self.worker = FaceWorker(cfg)
         if cfg.recogniser.enabled:
             r = cfg.recogniser
             self.subscribe(self.key("sensors", "rgbd", r.camera), RGBDFrame, self.on_frame, queue_size=2)

@@ -169,9 +169,11 @@ class VisionObjects(WorkerComponent[VisionConfig]):
 
     config_type = VisionConfig
 
+    def make_worker(self) -> VisionWorker:
+        return VisionWorker(self.config)
+
     def setup(self) -> None:
         cfg = self.config
-        self.worker = VisionWorker(cfg)
         self.out = self.publisher(self.key("objects", cfg.output.generator), block=True)
         cam = cfg.camera.name
         if cfg.camera.frames:

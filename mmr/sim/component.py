@@ -33,9 +33,11 @@ class SimComponent(Component[SimConfig]):
 
     config_type = SimConfig
 
-    def setup(self) -> None:
+    def prepare(self) -> None:
         self.config = apply_env(self.config, dict(os.environ))
-        self.sim = Simulator(self.config)
+        self.sim = Simulator(self.config)  # loads the scenario: a missing one fails the check
+
+    def setup(self) -> None:
         for note in self.sim.notes:
             self.log.warning("%s", note)
         self.pubs: dict[str, Publisher] = {
