@@ -10,9 +10,9 @@
     [[component]]
     name = "mpi"           # the launcher's label; the status key comes from the config's [component]
     module = "mpi"         # run as: python -m mpi etc/mpi.toml
-    config = "etc/mpi.toml"
+    config = "mpi.toml"    # beside this file (else in the current directory)
 
-Relative `config` paths are taken from the current directory, or else from the deployment file's folder.
+Relative `config` paths are taken from the deployment file's folder, or else from the current directory.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ class ComponentEntry(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     module: str
     """The Python module run as `python -m <module> <config>`."""
     config: str
-    """Its TOML config."""
+    """Its TOML config (relative: to the deployment file's folder, else to the current directory)."""
     args: list[str] = msgspec.field(default_factory=list)
     """Extra command-line arguments after the config path."""
     env: dict[str, str] = msgspec.field(default_factory=dict)
@@ -78,6 +78,18 @@ class _ComponentOnly(msgspec.Struct, kw_only=True):
     component: ComponentSection
 
 
+def config_path(config: str, deployment: Path) -> Path:
+    """Where a `[[component]]`'s `config` is: an absolute path as it is; a relative one in the
+    deployment file's folder, else in the current directory (so the shipped files run from anywhere,
+    and an older file naming `etc/x.toml` still runs from the project's root). The path returned may
+    not exist."""
+    p = Path(config)
+    if p.is_absolute():
+        return p
+    beside = deployment.parent / p
+    return beside if beside.exists() or not p.exists() else p
+
+
 def load_deployment(path: str | Path) -> tuple[Deployment, dict[str, tuple[Path, ComponentSection]]]:
     """Loads a deployment file; returns it and, per entry name, its resolved config path and `[component]`.
 
@@ -96,9 +108,7 @@ def load_deployment(path: str | Path) -> tuple[Deployment, dict[str, tuple[Path,
         if entry.name in where:
             raise ConfigError(str(path), f"component.{i}.name", find_line(text, ["component", i, "name"]),
                               f"name {entry.name!r} is used twice")
-        config = Path(entry.config)
-        if not config.is_absolute() and not config.exists():
-            config = path.parent / config
+        config = config_path(entry.config, path)
         if not config.is_file():
             raise ConfigError(str(path), f"component.{i}.config", find_line(text, ["component", i, "config"]),
                               f"config {entry.config!r} of {entry.name!r} does not exist")

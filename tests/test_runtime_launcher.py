@@ -118,6 +118,22 @@ def test_component_with_invalid_config_is_not_restarted(tmp_path: Path, runtime_
     assert "key 'relay.outptu': unknown key" in msg, msg
 
 
+def test_config_paths_are_found_beside_the_deployment_file_from_any_directory(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # the shipped files once named etc/x.toml, found only from the project's root
+    monkeypatch.chdir(tmp_path)
+    for name in ("robot.toml", "paper.toml"):
+        _, where = load_deployment(ROOT / "etc" / name)
+        assert where and all(path.parent == ROOT / "etc" for path, _ in where.values()), where
+    # a file naming its configs from the current directory still works there
+    (tmp_path / "etc").mkdir()
+    (tmp_path / "etc" / "mpi.toml").write_text((ROOT / "etc" / "mpi.toml").read_text())
+    old_style = tmp_path / "deployments" / "d.toml"
+    old_style.parent.mkdir()
+    old_style.write_text('[[component]]\nname = "mpi"\nmodule = "mpi"\nconfig = "etc/mpi.toml"\n')
+    assert load_deployment(old_style)[1]["mpi"][0] == Path("etc/mpi.toml")
+
+
 def test_deployment_errors_name_key_and_line(tmp_path: Path, runtime_port: int) -> None:
     dep = write_deployment(tmp_path, runtime_port)
     text = dep.read_text()

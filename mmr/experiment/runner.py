@@ -24,7 +24,7 @@ import tomllib
 
 from mmr import messages as m
 from mmr.config import ComponentSection, load
-from mmr.deployment import ComponentEntry, Deployment
+from mmr.deployment import ComponentEntry, Deployment, config_path
 from mmr.experiment.evaluate import Evaluation, RunData, evaluate
 from mmr.experiment.recording import Record, Recorder
 from mmr.sim.scenario import load_scenario
@@ -94,9 +94,7 @@ def available_entries(path: Path) -> tuple[Deployment, dict[str, tuple[Path, Com
     where: dict[str, tuple[Path, ComponentSection]] = {}
     missing: list[str] = []
     for e in dep.component:
-        config = Path(e.config)
-        if not config.is_absolute() and not config.exists():
-            config = path.parent.parent / e.config if (path.parent.parent / e.config).exists() else config
+        config = config_path(e.config, path)
         try:
             spec = importlib.util.find_spec(e.module)
         except (ImportError, ValueError):
