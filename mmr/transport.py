@@ -117,6 +117,8 @@ def with_overrides(config: TransportConfig, *, port: int | None = None, listen: 
         what, _, where = str(err).partition(" - at `$.")
         option = where.split("`")[0].split("[")[0]
         value = changes.get(option, "")
+        if option in ("listen", "connect") and "regex" in what:
+            what = "an endpoint is <protocol>/<address>, e.g. tcp/127.0.0.1:7447"
         raise ValueError(f"--{option} {value}: {what}" if option else str(err)) from None
 
 

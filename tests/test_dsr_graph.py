@@ -243,6 +243,20 @@ def test_json_errors_name_the_place(tmp_path) -> None:
                                          "links": [second]}
     with pytest.raises(dsrjson.DsrJsonError, match="two RT parents"):
         dsrjson.load_into(Graph(1), two)
+    # two nodes of one name, and a symbol whose id is not its key: once errors without a place, or about
+    # an edge "to a missing node"
+    twice = json.loads(json.dumps(REAL_STYLE))
+    twice["DSRModel"]["symbols"]["101"]["name"] = twice["DSRModel"]["symbols"]["100"]["name"]
+    with pytest.raises(dsrjson.DsrJsonError, match=r"symbols/101/name: .* also the name of symbols/100"):
+        dsrjson.parse(twice)
+    moved = json.loads(json.dumps(REAL_STYLE))
+    moved["DSRModel"]["symbols"]["101"]["id"] = 105
+    with pytest.raises(dsrjson.DsrJsonError, match="symbols/101/id: id 105 differs from the symbol's key"):
+        dsrjson.parse(moved)
+    taken = Graph(1)
+    taken.insert_node("object", REAL_STYLE["DSRModel"]["symbols"]["101"]["name"])
+    with pytest.raises(dsrjson.DsrJsonError, match=r"g\.json: symbols/101: node name .* already taken"):
+        dsrjson.load_into(taken, REAL_STYLE, "g.json")
     deep = tmp_path / "deep.json"
     deep.write_text("[" * 100_000)
     with pytest.raises(dsrjson.DsrJsonError, match=r"deep\.json"):

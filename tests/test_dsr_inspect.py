@@ -43,7 +43,7 @@ def test_inspect_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     out = capsys.readouterr().out
     assert "obj_c_type" in out and "(2) 0.75" in out and "<- RT robot" in out
     assert main(["inspect", "--file", str(path), "node", "nothing"]) == 1
-    assert "no node 'nothing'" in capsys.readouterr().err
+    assert f"no node 'nothing' in {path}" in capsys.readouterr().err  # not in a graph 'dsr'
     # export then import into another file
     out_path = tmp_path / "copy.json"
     assert main(["inspect", "--file", str(path), "export", str(out_path)]) == 0

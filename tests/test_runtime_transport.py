@@ -122,7 +122,7 @@ def test_tls_links_carry_messages(tmp_path: Path, runtime_port: int) -> None:
 @pytest.mark.parametrize(("options", "match"), [
     ({"port": 0}, r"--port 0: .*>= 1"),
     ({"port": 70000}, r"--port 70000: .*<= 65535"),
-    ({"connect": ["127.0.0.1:7447"]}, r"--connect .*regex"),  # the protocol is missing
+    ({"connect": ["127.0.0.1:7447"]}, r"--connect .*<protocol>/<address>"),  # the protocol is missing
 ])
 def test_command_line_transport_options_are_checked_like_the_file(options: dict, match: str) -> None:
     # they once went unchecked into the launcher's children, which each failed on their own

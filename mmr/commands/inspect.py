@@ -5,7 +5,8 @@
     mmr inspect node NAME_OR_ID          a node's attributes (type code, writer) and edges
     mmr inspect watch [--duration S]     changes as they happen
     mmr inspect export FILE              the graph as a DSR JSON file
-    mmr inspect import FILE              a DSR JSON file's nodes and edges into the graph
+    mmr inspect import FILE              a DSR JSON file's nodes and edges into the graph (with
+                                         --file G.json: merged into G.json, which is rewritten)
     mmr inspect serve [--host H] [--http-port P]   the read-only web viewer
 
 Source (before or after the action): `--file G.json`, or a running graph: `--config etc/dsr_bridge.toml`
@@ -61,7 +62,8 @@ def register(subparsers: Any) -> None:
     w = action("watch", "print changes as they happen")
     w.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: Ctrl-C)")
     action("export", "write the graph as DSR JSON").add_argument("path")
-    action("import", "insert a DSR JSON file's nodes and edges into the graph").add_argument("path")
+    action("import", "insert a DSR JSON file's nodes and edges into the graph (with --file: merge them "
+                     "into that file, which is rewritten)").add_argument("path")
     s = action("serve", "the read-only web viewer")
     s.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     s.add_argument("--http-port", type=port_number_or_any, default=8770,
@@ -84,10 +86,11 @@ class _Source:
         self.file = args.file
         if args.file:
             self.graph = dsrjson.read(args.file, agent_id=args.agent_id or 0)
+            self.where = str(args.file)
             return
         from mmr.config import load
         from mmr.dsr.participant import DsrSection, Participant
-        from mmr.transport import Transport, TransportConfig
+        from mmr.transport import Transport, TransportConfig, with_overrides
 
         tconf, graph_name = TransportConfig(), "world"
         if args.config:
@@ -96,8 +99,8 @@ class _Source:
             tconf, graph_name = cfg.transport, cfg.dsr.graph
         if args.port:
             tconf = TransportConfig(port=args.port, host=tconf.host)
-        if args.connect:
-            tconf = TransportConfig(listen=["tcp/127.0.0.1:0"], connect=list(args.connect))
+        if args.connect:  # checked as a config's endpoints are
+            tconf = with_overrides(TransportConfig(), listen=["tcp/127.0.0.1:0"], connect=list(args.connect))
         graph_name = args.graph or graph_name
         agent_id = args.agent_id if args.agent_id is not None else 4000 + os.getpid() % 96
         self.transport = Transport(tconf)
@@ -182,13 +185,13 @@ def _nodes(graph: Any, type_: str | None, as_json: bool) -> int:
     return 0
 
 
-def _node(graph: Any, which: str, as_json: bool) -> int:
+def _node(graph: Any, which: str, as_json: bool, where: str) -> int:
     from mmr.dsr.view import _json_value
 
     key: int | str = int(which) if which.isdigit() else which
     n = graph.find_node(key)
     if n is None:
-        print(f"error: no node {which!r} in graph {graph.name!r}", file=sys.stderr)
+        print(f"error: no node {which!r} in {where}", file=sys.stderr)
         return 1
     edges = graph.edges(n.id)
     if as_json:
@@ -273,7 +276,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         source = _Source(args)
-    except (dsrjson.DsrJsonError, ConfigError, DsrError, OSError) as err:
+    except (dsrjson.DsrJsonError, ConfigError, DsrError, OSError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     g = source.graph
@@ -288,7 +291,7 @@ def run(args: argparse.Namespace) -> int:
         if args.action == "nodes":
             return _nodes(g, args.type, args.json)
         if args.action == "node":
-            return _node(g, args.node, args.json)
+            return _node(g, args.node, args.json, source.where)
         if args.action == "watch":
             return _watch(g, args.duration)
         if args.action == "export":

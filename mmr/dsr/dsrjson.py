@@ -16,7 +16,7 @@ import json
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from mmr.dsr.graph import RT, Graph, Typed
+from mmr.dsr.graph import RT, DsrError, Graph, Typed
 from mmr.dsr.types import AttrTypeError, coerce_json_value, to_json_value
 
 
@@ -61,17 +61,24 @@ def parse(data: Any, source: str = "<json>") -> tuple[list[dict[str, Any]], list
     if not isinstance(symbols, dict):
         raise DsrJsonError(f"{source}: DSRModel.symbols must be an object keyed by node id")
     nodes, edges = [], []
+    named: dict[str, str] = {}  # node name -> the key of the symbol that has it
     for key, sym in symbols.items():
         where = f"{source}: symbols/{key}"
         if not isinstance(sym, dict):
             raise DsrJsonError(f"{where}: expected an object")
         nid = _id(sym.get("id", key), f"{where}/id")
+        if str(key).strip().isdigit() and int(key) != nid:  # else its edges would seem to point nowhere
+            raise DsrJsonError(f"{where}/id: id {nid} differs from the symbol's key {key}")
         ntype = sym.get("type")
         if not isinstance(ntype, str) or not ntype:
             raise DsrJsonError(f"{where}/type: missing or not a string")
         name = sym.get("name", "")
         if not isinstance(name, str):
             raise DsrJsonError(f"{where}/name: not a string")
+        if name and name in named:
+            raise DsrJsonError(f"{where}/name: {name!r} is also the name of symbols/{named[name]}; "
+                               f"node names are unique")
+        named[name] = str(key)
         nodes.append({"id": nid, "name": name, "type": "root" if ntype == "world" else ntype,
                       "attrs": _attrs(sym.get("attribute"), f"{where}/attribute")})
         links = sym.get("links", [])
@@ -136,7 +143,10 @@ def load_into(graph: Graph, data: Any, source: str = "<json>") -> Loaded:
         elif graph.is_dead(n["id"]):
             raise DsrJsonError(f"{source}: node {n['id']} was deleted in this graph (ids are never reused)")
         else:
-            graph.insert_node(n["type"], n["name"], n["attrs"], node_id=n["id"])
+            try:
+                graph.insert_node(n["type"], n["name"], n["attrs"], node_id=n["id"])
+            except DsrError as err:  # e.g. its name is another node's in this graph
+                raise DsrJsonError(f"{source}: symbols/{n['id']}: {err}") from None
     for e in edges:
         graph.insert_or_assign_edge(e["src"], e["dst"], e["type"], e["attrs"])
     return Loaded(len(nodes), len(edges), frozenset(n["id"] for n in nodes))

@@ -209,7 +209,7 @@ def coerce_json_value(code: int, value: Any) -> Any:
         try:
             value = int(value)
         except ValueError:
-            raise AttrTypeError(f"{c.name.lower()}: {value!r} is not an integer") from None
+            raise AttrTypeError(f"{c.name.lower()} (type {int(c)}): {value!r} is not an integer") from None
     elif c == AttrType.UINT64_VECTOR and isinstance(value, list):
         value = [int(x) if isinstance(x, str) and x.strip().lstrip("-").isdigit() else x for x in value]
     elif c in (AttrType.FLOAT, AttrType.DOUBLE) and isinstance(value, int) and not isinstance(value, bool):
