@@ -69,7 +69,7 @@ class ConfigError(ValueError):
 
     def __init__(self, file: str, key: str, line: int, reason: str) -> None:
         where = f"{file}:{line}" if line else file
-        super().__init__(f"{where}: key '{key or '<top level>'}': {reason}")
+        super().__init__(f"{where}: key '{key}': {reason}" if key else f"{where}: {reason}")
         self.file, self.key, self.line, self.reason = file, key, line, reason
 
 
@@ -160,8 +160,33 @@ def load_data(data: dict[str, Any], schema: type[T], *, file: str = "<config>", 
     except msgspec.ValidationError as err:
         key, reason = _explain(str(err))
         key = _name_table_keys(data, schema, key, str(err))
+        if reason.startswith("Invalid enum value"):
+            allowed = _literal_values(schema, key)
+            if allowed:
+                reason = f"{reason}; expected one of {', '.join(repr(v) for v in allowed)}"
         line = find_line(text, key) if text else 0
         raise ConfigError(file, ".".join(str(k) for k in key), line, reason) from err
+
+
+def _literal_values(schema: type, key: list[str | int]) -> tuple[Any, ...]:
+    """The values a Literal field at `key` (a path into `schema`) allows; () when it is not one."""
+    import msgspec.inspect as mi
+
+    t: Any = mi.type_info(schema)
+    for part in key:
+        if isinstance(t, mi.UnionType):  # an optional table: its struct
+            t = next((u for u in t.types if isinstance(u, (mi.StructType, mi.DictType))), t)
+        if isinstance(t, mi.StructType):
+            t = next((f.type for f in t.fields if f.encode_name == part), None)
+        elif isinstance(t, mi.DictType):
+            t = t.value_type
+        elif isinstance(t, (mi.ListType, mi.TupleType)) and isinstance(part, int):
+            t = t.item_type if isinstance(t, mi.ListType) else t.item_types[part]
+        else:
+            return ()
+    if isinstance(t, mi.UnionType):
+        t = next((u for u in t.types if isinstance(u, mi.LiteralType)), t)
+    return tuple(t.values) if isinstance(t, mi.LiteralType) else ()
 
 
 def _nan_key(value: Any, path: tuple[str | int, ...] = ()) -> list[str | int] | None:

@@ -107,8 +107,19 @@ def test_invalid_toml_and_missing_file(tmp_path: Path) -> None:
     path = write(tmp_path, GOOD.replace("jump = 0.2", "jump = = 0.2"))
     with pytest.raises(ConfigError, match=rf"{path.name}:10: .*invalid TOML"):
         load(path, LegsConfig)
-    with pytest.raises(ConfigError, match="cannot read"):
+    with pytest.raises(ConfigError) as info:
         load(tmp_path / "nope.toml", LegsConfig)
+    assert str(info.value) == f"{tmp_path / 'nope.toml'}: cannot read: No such file or directory"
+
+
+def test_a_choice_out_of_its_list_names_the_choices(tmp_path: Path) -> None:
+    from mpi.component import MpiConfig
+
+    text = (ROOT / "etc" / "mpi.toml").read_text()
+    path = tmp_path / "mpi.toml"
+    path.write_text(text.replace('clock = "odom"', 'clock = "odm"', 1))
+    with pytest.raises(ConfigError, match=r"'mpi.clock': .*'odm'; expected one of 'inputs', 'odom', 'wall'"):
+        load(path, MpiConfig)
 
 
 def test_find_line_inline_tables_dotted_keys_and_strings() -> None:
