@@ -94,3 +94,13 @@ def test_too_few_positions_is_an_error(tmp_path: Path) -> None:
     write_csv(rows, path)
     with pytest.raises(CalibrationError, match=r"groups|same range"):
         fit(read_csv(path, [1, 2]), default_model())
+
+
+def test_the_calibration_example_is_also_a_reads_recording(capsys: pytest.CaptureFixture[str]) -> None:
+    # docs/rfid.md offers it to `mmr rfid locate` and `publish`: its tag is a person of etc/rfid_locator.toml
+    from mmr.cli import main
+
+    example = ROOT / "components" / "rfid_locator" / "examples" / "calibration_example.csv"
+    assert main(["rfid", "locate", str(example)]) == 0
+    rows = [line.split() for line in capsys.readouterr().out.splitlines()[1:] if line.strip()]
+    assert len(rows) > 50 and {r[1] for r in rows} == {"Ale"}

@@ -26,7 +26,7 @@ DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "etc" / "rfid_locator.tom
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("rfid", help="RFID locator tools: calibrate the path-loss model",
+    parser = subparsers.add_parser("rfid", help="RFID locator tools: calibrate, locate, publish reads",
                                    description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="rfid_command", metavar="RFID_COMMAND")
     cal = sub.add_parser("calibrate", help="fit p0, exponent, noise, shadowing to reads at known positions")
@@ -37,18 +37,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     cal.add_argument("--json", metavar="FILE", help="also write the report as JSON ('-' for stdout only)")
     cal.set_defaults(handler=calibrate)
     ex = sub.add_parser("example-csv", help="write a calibration CSV synthesised by the forward model")
-    ex.add_argument("out", type=Path)
-    ex.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
-    ex.add_argument("--seed", type=int, default=0)
+    config_help = "the locator's config (default etc/rfid_locator.toml)"
+    ex.add_argument("out", type=Path, help="the CSV to write")
+    ex.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
+                    help=config_help + ": the model's parameters")
+    ex.add_argument("--seed", type=int, default=0, help="seed of the noise and shadowing draws (default 0)")
     ex.set_defaults(handler=example_csv)
     loc = sub.add_parser("locate", help="run the locator offline on recorded reads (robot frame)")
-    loc.add_argument("csv", type=Path, help="reads: t,epc,antenna,rssi_dbm")
-    loc.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
+    loc.add_argument("csv", type=Path, help="reads: t,epc,antenna,rssi_dbm (e.g. the calibration example)")
+    loc.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help=config_help)
     loc.add_argument("--json", metavar="FILE", help="also write the estimates as JSON ('-' for stdout only)")
     loc.set_defaults(handler=locate)
     pub = sub.add_parser("publish", help="publish recorded reads on the reader's key (a driver)")
     pub.add_argument("csv", type=Path, help="reads: t,epc,antenna,rssi_dbm")
-    pub.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
+    pub.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
+                     help=config_help + ": the reader's key and the transport")
     pub.add_argument("--speed", type=float, default=1.0, help="x the reads' own clock; 0 = at once")
     pub.add_argument("--port", type=port_number,
                      help="the deployment's Zenoh hub port (default: the config's)")
