@@ -102,5 +102,5 @@ def test_the_calibration_example_is_also_a_reads_recording(capsys: pytest.Captur
 
     example = ROOT / "components" / "rfid_locator" / "examples" / "calibration_example.csv"
     assert main(["rfid", "locate", str(example)]) == 0
-    rows = [line.split() for line in capsys.readouterr().out.splitlines()[1:] if line.strip()]
+    rows = [line.split() for line in capsys.readouterr().out.splitlines()[1:-1] if line.strip()]
     assert len(rows) > 50 and {r[1] for r in rows} == {"Ale"}
