@@ -202,6 +202,9 @@ class FusedSet(_Message, tag="fused_set"):
     header: Header
     iteration: int
     objects: list[FusedObjectMsg]
+    run: int = 0
+    """One start of the MPI (random, drawn at each start; 0: not said). Uids and iterations count within
+    a run: a consumer that sees another run knows the MPI restarted and its uids began again."""
 
 
 class FusedEvent(msgspec.Struct, kw_only=True):
@@ -216,6 +219,8 @@ class FusedEvents(_Message, tag="fused_events"):
     header: Header
     iteration: int
     events: list[FusedEvent]
+    run: int = 0
+    """As FusedSet's."""
 
 
 # --- monitoring and evaluation --------------------------------------------------------------------

@@ -23,6 +23,7 @@ Forgetting without input runs on the clock named by `[mpi] clock` (see `MpiSecti
 from __future__ import annotations
 
 import math
+import secrets
 import time
 from typing import Annotated, Literal
 
@@ -110,6 +111,7 @@ class Mpi(Component[MpiConfig]):
         super().__init__(config, **kwargs)  # type: ignore[arg-type]
         self.settings: FusionSettings = config.fusion
         self.integrator = Integrator.from_settings(self.settings)
+        self.run_id = secrets.randbits(62) + 1  # FusedSet.run: uids start again at each start
         self.period = config.mpi.tick_period
         self._msgs: dict[int, tuple[FusedObject, FusedObjectMsg]] = {}  # uid -> converted message
         # events until the next publication (None: an entry moved to the end by a later state)
@@ -255,13 +257,14 @@ class Mpi(Component[MpiConfig]):
             objects.append(cached[1])
         stamp = self._stamp if math.isfinite(self._stamp) else 0.0
         return FusedSet(header=Header(stamp=stamp, frame_id=self.config.mpi.frame, seq=self._inputs),
-                        iteration=self.integrator.iteration, objects=objects)
+                        iteration=self.integrator.iteration, objects=objects, run=self.run_id)
 
     def _publish(self, events: bool = True) -> None:
         fused = self.fused_set()
         if events and self._events:
             batch = self._event_messages()
-            self.out_events.put(FusedEvents(header=fused.header, iteration=fused.iteration, events=batch))
+            self.out_events.put(FusedEvents(header=fused.header, iteration=fused.iteration, events=batch,
+                                            run=fused.run))
             self.count("events", len(batch))
         self.out_set.put(fused)
         self.count("fused_sets")

@@ -155,6 +155,9 @@ def test_a_burst_folds_repeated_updates_in_the_cores_order() -> None:
     mpi.on_idle()
     assert [e.kind for e in mpi.out_events.messages[-1].events] == ["updated"]
     assert len(mpi.out_set.messages) == 2 and len(mpi.out_set.messages[-1].objects) == 2
+    # every message says which start of the MPI it is from; another start draws another
+    runs = {m.run for m in mpi.out_set.messages + mpi.out_events.messages}
+    assert len(runs) == 1 and 0 not in runs and Mpi(cfg).run_id not in runs
 
 
 def test_by_default_every_event_of_the_core_is_published_in_order() -> None:

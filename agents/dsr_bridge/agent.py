@@ -112,6 +112,9 @@ class DsrBridge(Component[BridgeConfig]):
                 self.uids[uid] = node.id
         self.iteration = -1  # the MPI iteration of the latest events processed in this run
         self._reconciled_away: set[int] = set()  # uids deleted because a set lacked them before their event
+        # the MPI run whose uids self.uids maps (FusedSet.run; 0: not known), kept with the store
+        self.mpi_run = self.dsr.durable_marks.get("mpi_run", 0)
+        self._past_runs: set[int] = set()
         if self.config.viewer.enabled:
             from mmr.dsr.viewer import ViewerServer
             v = self.config.viewer
@@ -142,8 +145,38 @@ class DsrBridge(Component[BridgeConfig]):
         g.insert_or_assign_rt(self.root_node, nid, translation, rotation)  # type: ignore[arg-type]
         return created
 
+    def _follow_run(self, run: int) -> bool:
+        """Whether a message of MPI run `run` is to be used. A new run means the MPI restarted and its
+        uids began again: the nodes of the previous run's objects would be overwritten by other objects
+        of the same uid, so they are removed, and the new run's events and sets write what it has. A
+        message of a run before that (a late one) is not used."""
+        if run == self.mpi_run or run == 0:
+            return True
+        if run in self._past_runs:
+            self.count("old_run")
+            return False
+        # the nodes of an unknown run (restored from a store that did not say) go too: this run's set
+        # writes again whatever is still there
+        g = self.dsr.graph
+        gone = [nid for nid in self.uids.values() if nid in g]
+        for nid in gone:
+            g.delete_node(nid)
+        if self.mpi_run != 0:
+            self.log.warning("the MPI restarted (run %x after %x): the %d objects of its last run removed",
+                             run, self.mpi_run, len(gone))
+            self.count("mpi_restarts")
+            self._past_runs.add(self.mpi_run)
+        self.uids.clear()
+        self._reconciled_away.clear()
+        self.iteration = -1
+        self.mpi_run = run
+        self.dsr.mark("mpi_run", run)
+        return True
+
     def on_set(self, msg: FusedSet, key: str) -> None:
         """Reconciles the graph with the MPI's whole set, unless the set is older than the latest events."""
+        if not self._follow_run(msg.run):
+            return
         if msg.iteration < self.iteration:
             self.count("sets_stale")
             return
@@ -171,6 +204,8 @@ class DsrBridge(Component[BridgeConfig]):
         self.count("sets")
 
     def on_events(self, msg: FusedEvents, key: str) -> None:
+        if not self._follow_run(msg.run):
+            return
         g = self.dsr.graph
         bad: list[InvalidObject] = []
         for ev in msg.events:
