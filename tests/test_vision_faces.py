@@ -168,3 +168,16 @@ def test_a_face_without_depth_is_located_from_its_size() -> None:
     )
     with pytest.raises(VisionInputError, match="no depth"):
         reject.locate([((236.0, 216.0, 284.0, 264.0), "Ale", 0.9)], None, 1000.0, k)
+
+
+def test_with_a_depth_image_its_size_bounds_a_face_located_from_its_size() -> None:
+    import numpy as np
+
+    cfg = FacesConfig(component=ComponentSection(name="faces"))
+    locator = FaceLocator(cfg, Mount())
+    k = CameraIntrinsics(fx=600.0, fy=600.0, cx=100.0, cy=240.0)  # a principal point far off the middle
+    holes = np.zeros((480, 640), np.uint16)  # a depth image without a return at the faces
+    inside, beyond = (476.0, 216.0, 524.0, 264.0), (676.0, 216.0, 724.0, 264.0)
+    # the first is centred beyond 2 cx (once taken for outside the image), the second is beyond its width
+    found, dropped = locator.locate([(inside, "Ale", 0.9), (beyond, "Bob", 0.9)], holes, 1000.0, k)
+    assert [identity for _, identity in found] == ["Ale"] and dropped == {"bad_box": 1}

@@ -101,10 +101,12 @@ class FaceLocator:
                 continue
             found = None if d is None else _vision.extract_box(d, float(depth_scale), k, b, self.params)
             if found is None and by_size:
-                # no image size comes with a face-ID result, but the principal point lies near the
-                # image's middle: a box centred beyond twice it is no face the camera saw
+                # a box centred outside the image is no face the camera saw; without a depth image
+                # no image size comes with a face-ID result, but the principal point lies near its middle
                 u, v = 0.5 * (b[0] + b[2]), 0.5 * (b[1] + b[3])
-                if not (0.0 <= u <= 2.0 * k[2] + 1.0 and 0.0 <= v <= 2.0 * k[3] + 1.0):
+                width, height = (d.shape[1], d.shape[0]) if d is not None else (2.0 * k[2] + 1.0,
+                                                                                  2.0 * k[3] + 1.0)
+                if not (0.0 <= u <= width and 0.0 <= v <= height):
                     dropped["bad_box"] = dropped.get("bad_box", 0) + 1
                     continue
                 found = self.from_size(b, k)
