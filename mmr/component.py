@@ -72,7 +72,7 @@ import traceback
 from collections import deque
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, ClassVar, Generic, Literal, TypeVar
+from typing import Any, ClassVar, Generic, Literal, NamedTuple, TypeVar
 
 import msgspec
 import zenoh
@@ -567,6 +567,21 @@ CHECK_OK = ": ok ("
 for it)."""
 
 
+class WorkerInput(NamedTuple):
+    """One input of a sensor worker. Its component subscribes `<robot>/<key>` and publishes what
+    `handle(message)` returns; `mmr experiment paper --in-process` feeds the simulator's stream of that
+    key to the same `handle`, so the two are wired alike by construction."""
+
+    key: str
+    """Relative to the robot, e.g. `sensors/laser/front` or `odom`."""
+    kind: type
+    """The message type the payloads decode to."""
+    handle: Callable[[Any], Any]
+    """The worker's method: None, one DetectedObjects or a list of them to publish (see `outputs`)."""
+    queue_size: int | None = None
+    """Bound of the subscription's queue; None: `[component] queue_size`."""
+
+
 def outputs(result: Any) -> Sequence[messages.DetectedObjects]:
     """A worker's answer (None, one DetectedObjects or a list of them) as a sequence."""
     if result is None:
@@ -577,9 +592,10 @@ def outputs(result: Any) -> Sequence[messages.DetectedObjects]:
 
 
 class WorkerComponent(Component[C]):
-    """A component whose work is a worker's (the object `mmr experiment paper --in-process` also runs):
-    handlers pass what the worker returns to `publish`, which puts it on `out`, and the worker's `counts`
-    join the heartbeat's counters. `prepare` builds `worker` (`make_worker`), `setup` builds `out`."""
+    """A component whose work is a worker's (the object `mmr experiment paper --in-process` also runs).
+    `prepare` builds `worker` (`make_worker`); `setup` publishes on `<robot>/objects/<generator>` (the
+    worker's `config.output.generator`) and subscribes each of the worker's `inputs()` (`WorkerInput`),
+    passing what its handler returns to `publish`; the worker's `counts` join the heartbeat's counters."""
 
     worker: Any
     out: Publisher
@@ -590,6 +606,14 @@ class WorkerComponent(Component[C]):
 
     def prepare(self) -> None:
         self.worker = self.make_worker()
+
+    def setup(self) -> None:
+        self.out = self.publisher(self.key("objects", self.worker.config.output.generator), block=True)
+        for put in self.worker.inputs():
+            self.subscribe(self.key(put.key), put.kind, self._feeding(put.handle), queue_size=put.queue_size)
+
+    def _feeding(self, handle: Callable[[Any], Any]) -> Callable[[Any, str], None]:
+        return lambda msg, _key: self.publish(handle(msg))
 
     def publish(self, result: Any) -> None:
         for msg in outputs(result):

@@ -13,7 +13,7 @@ from __future__ import annotations
 from components.lidar_legs_cpp.settings import LidarLegsConfig
 from components.lidar_legs_cpp.worker import LidarWorker, ros2_scan_to_message
 from mmr.component import Rejected, WorkerComponent
-from mmr.messages import LaserScan, MessageError, Odometry
+from mmr.messages import MessageError
 
 
 class LidarLegs(WorkerComponent[LidarLegsConfig]):
@@ -25,13 +25,8 @@ class LidarLegs(WorkerComponent[LidarLegsConfig]):
         return LidarWorker(self.config)  # loads the model: a bad one fails with its reason
 
     def setup(self) -> None:
+        super().setup()  # laser scans and odometry: LidarWorker.inputs
         cfg = self.config
-        self.out = self.publisher(self.key("objects", cfg.output.generator), block=True)
-        self.subscribe(self.key(cfg.input.odom_key), Odometry, self.on_odometry, queue_size=1000)
-        if cfg.input.laser_key:
-            self.subscribe(
-                self.key(cfg.input.laser_key), LaserScan, self.on_scan, queue_size=cfg.input.queue_size
-            )
         if cfg.input.ros2_key:  # an absolute key: what zenoh-bridge-ros2dds publishes
             self.subscribe_raw(cfg.input.ros2_key, self.on_ros2_scan, queue_size=cfg.input.queue_size)
 
@@ -41,10 +36,4 @@ class LidarLegs(WorkerComponent[LidarLegsConfig]):
             scan = ros2_scan_to_message(payload)
         except MessageError as err:
             raise Rejected("malformed_ros2", str(err)) from err
-        self.on_scan(scan, key)
-
-    def on_scan(self, msg: LaserScan, key: str) -> None:
-        self.publish(self.worker.on_scan(msg))
-
-    def on_odometry(self, msg: Odometry, key: str) -> None:
-        self.worker.on_odometry(msg)
+        self.publish(self.worker.on_scan(scan))

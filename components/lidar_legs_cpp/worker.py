@@ -17,7 +17,7 @@ import numpy as np
 
 from components.lidar_legs_cpp.detector import DEFAULT_MODEL, LegDetector
 from components.lidar_legs_cpp.settings import LidarLegsConfig
-from mmr.component import Rejected, checked_stamp
+from mmr.component import Rejected, WorkerInput, checked_stamp
 from mmr.frames import to_fixed_frame
 from mmr.messages import Array, DetectedObjects, Header, LaserScan, MessageError, ObjectMsg, Odometry
 from mmr.odometry import PoseHistory
@@ -74,6 +74,11 @@ class LidarWorker:
         self.poses = PoseHistory(config.output.frame, config.output.odom_max_age,
                                  on_reset=lambda: self.counts.update(odom_clock_resets=1))
         self._seq = 0
+
+    def inputs(self) -> list[WorkerInput]:
+        i = self.config.input
+        laser = [WorkerInput(i.laser_key, LaserScan, self.on_scan, i.queue_size)] if i.laser_key else []
+        return [WorkerInput(i.odom_key, Odometry, self.on_odometry, 1000), *laser]
 
     def on_odometry(self, odom: Odometry) -> None:
         self.poses.add(odom)

@@ -11,52 +11,49 @@ connects it to the runtime, whose heartbeat then carries the worker's counters a
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from typing import Any
 
 from components.rfid_locator.settings import RfidLocatorConfig
 from components.rfid_locator.worker import RfidWorker
-from mmr.component import Component
-from mmr.messages import DetectedObjects, Odometry, RfidReads
+from mmr.component import WorkerComponent
 
 
-class RfidLocator(Component[RfidLocatorConfig]):
+class RfidLocator(WorkerComponent[RfidLocatorConfig]):
     """RFID tag locator: per-antenna RSSI windows -> located, identified persons."""
 
     config_type = RfidLocatorConfig
     period = 0.25  # seconds between checks for windows left open by a silent stream (idle_flush_s)
 
-    def prepare(self) -> None:
-        self.worker = RfidWorker(self.config, on_reject=self._on_reject, on_count=self.count)
+    def make_worker(self) -> RfidWorker:
+        return RfidWorker(self.config, on_reject=self._on_reject, on_count=self.count)
 
     def setup(self) -> None:
-        cfg = self.config
-        self.out = self.publisher(self.key("objects", cfg.output.generator), block=True)
-        self.subscribe(self.key("sensors", "rfid", cfg.reader.name), RfidReads, self.on_reads)
-        self.subscribe(self.key("odom"), Odometry, self.on_odometry)
         self._last_input = time.monotonic()
         self._reported_unknown: set[str] = set()
+        super().setup()  # reads and odometry: RfidWorker.inputs
 
-    def on_reads(self, msg: RfidReads, key: str) -> None:
-        self._last_input = time.monotonic()
-        self._publish(self.worker.on_reads(msg))
-        for epc in self.worker.unknown_epcs.keys() - self._reported_unknown:
-            self._reported_unknown.add(epc)
-            self.log.warning("unknown EPC %s on %s: not in [people], counted under rejected 'unknown_epc'",
-                             epc, key)
+    def _feeding(self, handle: Callable[[Any], Any]) -> Callable[[Any, str], None]:
+        feed = super()._feeding(handle)
 
-    def on_odometry(self, msg: Odometry, key: str) -> None:
-        self._last_input = time.monotonic()
-        self._publish(self.worker.on_odometry(msg))
+        def fed(msg: Any, key: str) -> None:
+            self._last_input = time.monotonic()
+            feed(msg, key)
+            for epc in self.worker.unknown_epcs.keys() - self._reported_unknown:
+                self._reported_unknown.add(epc)
+                self.log.warning("unknown EPC %s on %s: not in [people], counted under rejected "
+                                 "'unknown_epc'", epc, key)
+        return fed
+
+    def extra_counters(self) -> dict[str, int]:
+        return {}  # the worker counts into the component's own counters (on_count)
 
     def step(self) -> None:
         if time.monotonic() - self._last_input >= self.config.window.idle_flush_s:
-            self._publish(self.worker.flush())
+            self.publish(self.worker.flush())
 
     def teardown(self) -> None:
-        self._publish(self.worker.flush())
-
-    def _publish(self, messages: list[DetectedObjects]) -> None:
-        for m in messages:
-            self.out.put(m)
+        self.publish(self.worker.flush())
 
     def _on_reject(self, reason: str, detail: str) -> None:
         self.reject(reason, detail)

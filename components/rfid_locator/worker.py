@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from components.rfid_locator.locator import GridLocator, summarise
 from components.rfid_locator.model import ReaderModel
 from components.rfid_locator.settings import RfidLocatorConfig, is_hex_epc, normalise_epc
+from mmr.component import WorkerInput
 from mmr.messages import DetectedObjects, Header, ObjectMsg, Odometry, RfidRead, RfidReads
 from mmr.odometry import OdometryError, PoseHistory
 
@@ -73,6 +74,10 @@ class RfidWorker:
         self._antennas = set(self.model.antenna_ids)
 
     # --- inputs -----------------------------------------------------------------------------------
+
+    def inputs(self) -> list[WorkerInput]:
+        return [WorkerInput(f"sensors/rfid/{self.config.reader.name}", RfidReads, self.on_reads),
+                WorkerInput("odom", Odometry, self.on_odometry)]
 
     def on_odometry(self, odom: Odometry) -> list[DetectedObjects]:
         """Takes one pose; returns the objects of windows that odometry's clock has closed (maybe none).

@@ -39,7 +39,7 @@ from components.vision.pipeline import (
     check_intrinsics,
 )
 from components.vision.settings import FacesConfig, Mount, resolve
-from mmr.component import Rejected, WorkerComponent, checked_stamp
+from mmr.component import Rejected, WorkerComponent, WorkerInput, checked_stamp
 from mmr.messages import CameraIntrinsics, DetectedObjects, FaceIdResult, Header, Odometry, RGBDFrame
 from mmr.odometry import PoseHistory
 
@@ -140,6 +140,15 @@ class FaceWorker:
             )
             self.camera = (FaceLocator(config, r.mount), mount_pose(r.mount))
 
+    def inputs(self) -> list[WorkerInput]:
+        c = self.config
+        return [
+            WorkerInput(f"sensors/faceid/{c.camera.name}", FaceIdResult, self.on_faces),
+            *([WorkerInput(f"sensors/rgbd/{c.recogniser.camera}", RGBDFrame, self.on_frame, 2)]
+              if c.recogniser.enabled else []),
+            *([WorkerInput("odom", Odometry, self.on_odometry)] if c.output.require_odometry else []),
+        ]
+
     def on_odometry(self, msg: Odometry) -> None:
         self.poses.add(msg)  # unusable odometry raises OdometryError, a Rejected: counted by reason
 
@@ -223,25 +232,6 @@ class FaceComponent(WorkerComponent[FacesConfig]):
 
     def make_worker(self) -> FaceWorker:
         return FaceWorker(self.config)
-
-    def setup(self) -> None:
-        cfg = self.config
-        if cfg.recogniser.enabled:
-            r = cfg.recogniser
-            self.subscribe(self.key("sensors", "rgbd", r.camera), RGBDFrame, self.on_frame, queue_size=2)
-        self.out = self.publisher(self.key("objects", cfg.output.generator), block=True)
-        self.subscribe(self.key("sensors", "faceid", cfg.camera.name), FaceIdResult, self.on_faces)
-        if cfg.output.require_odometry:
-            self.subscribe(self.key("odom"), Odometry, self.on_odometry)
-
-    def on_odometry(self, msg: Odometry, key: str) -> None:
-        self.worker.on_odometry(msg)
-
-    def on_faces(self, msg: FaceIdResult, key: str) -> None:
-        self.publish(self.worker.on_faces(msg))
-
-    def on_frame(self, msg: RGBDFrame, key: str) -> None:
-        self.publish(self.worker.on_frame(msg))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

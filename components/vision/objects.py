@@ -24,7 +24,7 @@ import numpy as np
 from components.vision import _vision
 from components.vision.pipeline import Located, Object3D, ObjectPipeline, VisionInputError
 from components.vision.settings import Mount, VisionConfig
-from mmr.component import Rejected, WorkerComponent, checked_stamp
+from mmr.component import Rejected, WorkerComponent, WorkerInput, checked_stamp
 from mmr.messages import (
     CameraIntrinsics,
     DetectedObjects,
@@ -113,6 +113,15 @@ class VisionWorker:
         self.poses = PoseHistory(config.output.frame, config.output.odom_max_age,
                                  on_reset=lambda: self.counts.update(odom_clock_resets=1))
 
+    def inputs(self) -> list[WorkerInput]:
+        cam, out = self.config.camera, self.config.output
+        return [
+            *([WorkerInput(f"sensors/rgbd/{cam.name}", RGBDFrame, self.on_frame, 4)] if cam.frames else []),
+            *([WorkerInput(f"sensors/rgbd/{cam.name}/detections", Detections2D, self.on_detections, 16)]
+              if cam.detections else []),
+            *([WorkerInput("odom", Odometry, self.on_odometry)] if out.require_odometry else []),
+        ]
+
     def on_odometry(self, msg: Odometry) -> None:
         self.poses.add(msg)  # unusable odometry raises OdometryError, a Rejected: counted by reason
 
@@ -171,31 +180,6 @@ class VisionObjects(WorkerComponent[VisionConfig]):
 
     def make_worker(self) -> VisionWorker:
         return VisionWorker(self.config)
-
-    def setup(self) -> None:
-        cfg = self.config
-        self.out = self.publisher(self.key("objects", cfg.output.generator), block=True)
-        cam = cfg.camera.name
-        if cfg.camera.frames:
-            self.subscribe(self.key("sensors", "rgbd", cam), RGBDFrame, self.on_frame, queue_size=4)
-        if cfg.camera.detections:
-            self.subscribe(
-                self.key("sensors", "rgbd", cam, "detections"),
-                Detections2D,
-                self.on_detections,
-                queue_size=16,
-            )
-        if cfg.output.require_odometry:
-            self.subscribe(self.key("odom"), Odometry, self.on_odometry)
-
-    def on_odometry(self, msg: Odometry, key: str) -> None:
-        self.worker.on_odometry(msg)
-
-    def on_frame(self, msg: RGBDFrame, key: str) -> None:
-        self.publish(self.worker.on_frame(msg))
-
-    def on_detections(self, msg: Detections2D, key: str) -> None:
-        self.publish(self.worker.on_detections(msg))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

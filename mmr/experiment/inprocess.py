@@ -58,56 +58,40 @@ class _Sensor:
 
 def _sensor(name: str, config: Path, robot: str, overrides: Mapping[str, Any] | None = None) -> _Sensor:
     """The worker of deployment entry `name` (one of SENSOR_ENTRIES) with its config (`overrides` laid
-    over it), subscribed to the keys its component's `setup` subscribes to (components/*/component.py,
-    vision/objects.py, faces.py)."""
+    over it), fed the keys its component subscribes (the worker's own `inputs()`)."""
+    why = f"--set {name}.* overrides"
+    s = _Sensor(name, key="")  # its key once the config is known
+    worker: Any
     if name == "lidar":
         from components.lidar_legs_cpp.settings import LidarLegsConfig
         from components.lidar_legs_cpp.worker import LidarWorker
 
-        lidar = LidarWorker(load(config, LidarLegsConfig, overrides, f"--set {name}.* overrides"))
-        c = lidar.config
-        s = _Sensor(name, f"{robot}/objects/{c.output.generator}")
-        s.handlers[c.input.odom_key] = lidar.on_odometry
-        if c.input.laser_key:
-            s.handlers[c.input.laser_key] = lidar.on_scan
-        return s
-    if name == "vision":
+        worker = LidarWorker(load(config, LidarLegsConfig, overrides, why))
+    elif name == "vision":
         from components.vision.objects import VisionWorker
         from components.vision.settings import VisionConfig
 
-        c = load(config, VisionConfig, overrides, f"--set {name}.* overrides")
+        c = load(config, VisionConfig, overrides, why)
         # the simulator sends no colour frames, so the SSD network is neither loaded nor needed
         no_frames = msgspec.structs.replace(c.camera, frames=False)
-        vision = VisionWorker(msgspec.structs.replace(c, camera=no_frames))
-        s = _Sensor(name, f"{robot}/objects/{c.output.generator}")
-        if c.camera.detections:
-            s.handlers[f"sensors/rgbd/{c.camera.name}/detections"] = vision.on_detections
-        if c.output.require_odometry:
-            s.handlers["odom"] = vision.on_odometry
-        return s
-    if name == "faces":
+        worker = VisionWorker(msgspec.structs.replace(c, camera=no_frames))
+    elif name == "faces":
         from components.vision.faces import FaceWorker
         from components.vision.settings import FacesConfig
 
-        faces = FaceWorker(load(config, FacesConfig, overrides, f"--set {name}.* overrides"))
-        c = faces.config
-        s = _Sensor(name, f"{robot}/objects/{c.output.generator}")
-        s.handlers[f"sensors/faceid/{c.camera.name}"] = faces.on_faces
-        if c.output.require_odometry:
-            s.handlers["odom"] = faces.on_odometry
-        return s
-    if name == "rfid":
+        worker = FaceWorker(load(config, FacesConfig, overrides, why))
+    elif name == "rfid":
         from components.rfid_locator.settings import RfidLocatorConfig
         from components.rfid_locator.worker import RfidWorker
 
-        c = load(config, RfidLocatorConfig, overrides, f"--set {name}.* overrides")
-        s = _Sensor(name, f"{robot}/objects/{c.output.generator}")
-        rfid = RfidWorker(c, on_reject=s.reject)  # it reports rejections rather than raising them
-        s.handlers[f"sensors/rfid/{c.reader.name}"] = rfid.on_reads
-        s.handlers["odom"] = rfid.on_odometry
-        s.flush = rfid.flush
-        return s
-    raise ValueError(f"no in-process worker for deployment entry {name!r}")
+        worker = RfidWorker(load(config, RfidLocatorConfig, overrides, why),
+                            on_reject=s.reject)  # it reports rejections rather than raising them
+        s.flush = worker.flush
+    else:
+        raise ValueError(f"no in-process worker for deployment entry {name!r}")
+    s.key = f"{robot}/objects/{worker.config.output.generator}"
+    s.handlers = {put.key: put.handle for put in worker.inputs()}
+    return s
 
 
 def load_sim_config(path: Path, scenario: str, duration: float,
