@@ -195,10 +195,15 @@ class Component(Generic[C]):
 
     # --- for subclasses ------------------------------------------------------------------------
 
+    config_errors: ClassVar[tuple[type[Exception], ...]] = (OSError, ValueError)
+    """What `prepare` raises when a file the config names cannot be used (missing, unreadable, not a
+    model): `--check` fails and a start exits 2, which the launcher does not restart. Anything else
+    raised there is a fault: exit 1, with its traceback."""
+
     def prepare(self) -> None:
-        """Loads what the config names (models, galleries, scenarios) before any transport exists. It
-        runs once, before `setup`, and alone under `--check`, so a config naming a missing or broken
-        file fails the check, and a real start exits 2 (not restarted) as for an invalid file."""
+        """Loads what the config names (models, galleries, scenarios): once, before `setup` (the state
+        is `starting` meanwhile), and alone under `--check`, so a config naming a missing or broken file
+        fails the check, and a real start exits 2 (`config_errors`) as for an invalid file."""
 
     def setup(self) -> None:
         """Declares subscriptions and publishers; runs once, before any input is processed."""
@@ -405,7 +410,8 @@ class Component(Generic[C]):
         return self.transport
 
     def run(self) -> int:
-        """Runs until `stop()` or SIGINT/SIGTERM; returns the exit code (0 clean, 1 failed)."""
+        """Runs until `stop()` or SIGINT/SIGTERM; returns the exit code (0 clean, 1 failed, 2 a file the
+        config names cannot be loaded)."""
         if threading.current_thread() is threading.main_thread():
             self._install_signals()
         code = 1
@@ -425,17 +431,28 @@ class Component(Generic[C]):
         # Taken out of the environment, as systemd's sd_listen_fds does with its variables: a process this
         # component starts is not the launcher's child and would take the launcher for gone at once.
         launcher = int(os.environ.pop(LAUNCHER_ENV, "0") or 0)
+        code = 0
         try:
             self.prepare_once()
-            self.setup()
+        except self.config_errors as err:  # a file the config names cannot be loaded: not restarted
+            self.log.critical("cannot start with this config: %s", err)
+            code = 2
         except Exception as err:
+            self.log.critical("prepare failed: %s\n%s", err, traceback.format_exc())
+            code = 1
+        if code == 0:
+            try:
+                self.setup()
+            except Exception as err:
+                self.log.critical("setup failed: %s\n%s", err, traceback.format_exc())
+                code = 1
+        if code:
             self.state = "failed"
-            self.log.critical("setup failed: %s\n%s", err, traceback.format_exc())
             self._heartbeat()
             time.sleep(0.5)  # a just-opened session may not know its subscribers yet: say it twice
             self._heartbeat()
             self._close(linger=0.2)
-            return 1
+            return code
         self.state = "running"
         self.log.info("running: %s (zenoh %s, %s)", status_key, transport.session.zid(), transport.role)
         self._worker = threading.Thread(target=self._work, name=f"{self.name}-worker", daemon=True)
@@ -544,14 +561,16 @@ class Component(Generic[C]):
             logging.getLogger(f"mmr.{config.component.name}").critical(
                 "cannot create the component: %s\n%s", err, traceback.format_exc())
             return 1
-        try:
-            component.prepare_once()
-        except Exception as err:
-            print(f"error: {args.config}: the component cannot start with this config: {err}",
-                  file=sys.stderr)
-            logging.getLogger(f"mmr.{config.component.name}").debug("prepare failed", exc_info=True)
-            return 2
         if args.check:
+            try:
+                component.prepare_once()
+            except cls.config_errors as err:
+                print(f"error: {args.config}: the component cannot start with this config: {err}",
+                      file=sys.stderr)
+                return 2
+            except Exception as err:
+                component.log.critical("prepare failed: %s\n%s", err, traceback.format_exc())
+                return 1
             c = config.component
             print(f"{args.config}{CHECK_OK}{cls.__name__}, status on {c.robot}/status/{c.name})")
             return 0
@@ -620,7 +639,7 @@ class WorkerComponent(Component[C]):
             self.out.put(msg)
 
     def extra_counters(self) -> dict[str, int]:
-        worker = getattr(self, "worker", None)  # None until setup has built it
+        worker = getattr(self, "worker", None)  # None until prepare has built it
         return dict(worker.counts) if worker is not None else {}
 
 

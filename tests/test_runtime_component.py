@@ -234,3 +234,21 @@ def test_work_that_cannot_go_on_fails_the_component(runtime_port: int) -> None:
                           transport=TransportConfig(port=runtime_port))
     comp = Broken(cfg).start()
     assert comp.join(20.0) == 1 and comp.status().state == "failed"
+
+
+@pytest.mark.parametrize(("fault", "code"), [(FileNotFoundError("no model.onnx"), 2),
+                                             (ZeroDivisionError("a bug"), 1)])
+def test_a_file_that_cannot_load_exits_2_and_a_fault_in_prepare_exits_1(runtime_port: int,
+                                                                        fault: Exception, code: int) -> None:
+    # 2 is "fix the config", not restarted by the launcher; a bug must not pass for one, nor hide its trace
+    from mmr.component import Component
+    from mmr.config import ComponentConfig, ComponentSection
+
+    class Loading(Component):
+        def prepare(self) -> None:
+            raise fault
+
+    cfg = ComponentConfig(component=ComponentSection(name="loading", robot="q"),
+                          transport=TransportConfig(port=runtime_port))
+    comp = Loading(cfg).start()
+    assert comp.join(20.0) == code and comp.status().state == "failed"

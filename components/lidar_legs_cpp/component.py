@@ -10,6 +10,7 @@ sensor_msgs/msg/LaserScan in CDR, e.g. from zenoh-bridge-ros2dds) and to `<robot
 
 from __future__ import annotations
 
+from components.lidar_legs_cpp.detector import ModelError
 from components.lidar_legs_cpp.settings import LidarLegsConfig
 from components.lidar_legs_cpp.worker import LidarWorker, ros2_scan_to_message
 from mmr.component import Rejected, WorkerComponent
@@ -20,6 +21,7 @@ class LidarLegs(WorkerComponent[LidarLegsConfig]):
     """LIDAR leg and person detector: LaserScan -> persons (type=person, id unknown) in the fused frame."""
 
     config_type = LidarLegsConfig
+    config_errors = (OSError, ValueError, ModelError)  # ModelError: a model file that is none
 
     def make_worker(self) -> LidarWorker:
         return LidarWorker(self.config)  # loads the model: a bad one fails with its reason

@@ -42,6 +42,10 @@ class ModelMissingError(FileNotFoundError):
     """The detector's model or labels are not there: the set-up makes them, nothing downloads at run time."""
 
 
+class ModelUnreadableError(ValueError):
+    """The detector's model is there but OpenCV's dnn cannot read it (a truncated or foreign file)."""
+
+
 Intrinsics = tuple[float, float, float, float]
 Box2D = tuple[float, float, float, float]
 
@@ -225,7 +229,10 @@ class ObjectPipeline:
         self.detector = None
         if with_detector:
             model = detector_config(config.detector)
-            self.detector = _vision.SsdDetector(model)
+            try:
+                self.detector = _vision.SsdDetector(model)
+            except RuntimeError as err:  # the core's one error on construction: the file cannot be read
+                raise ModelUnreadableError(f"[detector] model: {err}") from None
             # only the model names classes here, so a [types] key it does not know is a typo; with
             # upstream detections, their detector's labels may be others
             unknown = sorted(set(config.types) - set(model.class_names))
