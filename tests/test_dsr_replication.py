@@ -12,11 +12,12 @@ import textwrap
 import threading
 import time
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mmr.dsr import dsrjson
-from mmr.dsr.graph import Graph
+from mmr.dsr.graph import DsrError, Graph
 from mmr.dsr.ops import NodeOp
 from mmr.dsr.replica import Replica
 from mmr.dsr.transport import InProcNetwork
@@ -149,6 +150,10 @@ def test_tombstones_are_compacted_and_a_delayed_copy_does_not_bring_a_node_back(
     stale = a.stale_ignored
     assert not a.apply(old_parts)
     assert a.pending == 0 and a.stale_ignored >= stale + len(old_parts)
+    # nor is such a node inserted again from a file (it once reported success and wrote nothing)
+    assert a.is_dead(people[0])
+    with pytest.raises(DsrError, match="already used"):
+        a.insert_node("person", "again", node_id=people[0])
     # what is new is still applied
     fresh = b.insert_node("person", "late")
     rb.flush()

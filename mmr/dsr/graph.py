@@ -644,8 +644,8 @@ class Graph:
         typed = self._typed(attrs)
         with self.lock:
             nid = self.ids.new_id() if node_id is None else int(node_id)
-            if nid in self._nodes or nid in self._dead:
-                raise DsrError(f"node id {nid} is already used")
+            if nid in self._nodes or nid in self._dead or nid in self._compacted_ids:
+                raise DsrError(f"node id {nid} is already used")  # a deleted node's too: never reused
             if name and self._names.get(name):
                 raise DsrError(f"node name {name!r} is already taken by node {min(self._names[name])}")
             t, a = self._stamp()
@@ -832,7 +832,8 @@ class Graph:
             return None
 
     def is_dead(self, nid: int) -> bool:
-        return nid in self._dead
+        """Whether node `nid` was deleted here (its tombstone kept, or compacted away)."""
+        return nid in self._dead or nid in self._compacted_ids
 
     @property
     def tombstones(self) -> int:
