@@ -103,11 +103,15 @@ def with_overrides(config: TransportConfig, *, port: int | None = None, listen: 
                    connect: list[str] | None = None) -> TransportConfig:
     """`config` with the command-line transport options applied (None keeps a field, a list replaces
     it), checked as the file's `[transport]` is: a port beyond 1..65535 or an endpoint without its
-    protocol is refused here, before any session or child process sees it.
+    protocol is refused here, before any session or child process sees it. A `port` given without
+    `listen` and `connect` means the automatic loopback endpoints on that port: the config's explicit
+    endpoints, which would leave the port unused, are dropped.
 
     Raises:
         ValueError: an option's value is not valid; names the option.
     """
+    if port is not None and listen is None and connect is None:
+        listen, connect = [], []
     changes = {k: v for k, v in (("port", port), ("listen", listen), ("connect", connect)) if v is not None}
     if not changes:
         return config

@@ -133,9 +133,12 @@ def test_command_line_transport_options_are_checked_like_the_file(options: dict,
 def test_command_line_transport_options_replace_only_what_is_given() -> None:
     base = TransportConfig(port=7000, connect=["tcp/10.0.0.2:7447"])
     assert with_overrides(base) is base
+    assert with_overrides(base, connect=[]).connect == [] and with_overrides(base, connect=[]).port == 7000
+    # a port alone means the automatic endpoints on it: the explicit ones would leave it unused
     moved = with_overrides(base, port=7001)
-    assert (moved.port, moved.connect) == (7001, ["tcp/10.0.0.2:7447"])
-    assert with_overrides(base, connect=[]).connect == []
+    assert (moved.port, moved.listen, moved.connect, moved.automatic) == (7001, [], [], True)
+    both = with_overrides(base, port=7001, connect=["tcp/10.0.0.3:7447"])
+    assert (both.port, both.connect) == (7001, ["tcp/10.0.0.3:7447"])
 
 
 @pytest.mark.parametrize("argv", [

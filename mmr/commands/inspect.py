@@ -97,10 +97,10 @@ class _Source:
             from agents.dsr_bridge.agent import BridgeConfig
             cfg = load(args.config, BridgeConfig)
             tconf, graph_name = cfg.transport, cfg.dsr.graph
-        if args.port:
-            tconf = TransportConfig(port=args.port, host=tconf.host)
         if args.connect:  # checked as a config's endpoints are
             tconf = with_overrides(TransportConfig(), listen=["tcp/127.0.0.1:0"], connect=list(args.connect))
+        elif args.port:
+            tconf = with_overrides(tconf, port=args.port)
         graph_name = args.graph or graph_name
         agent_id = args.agent_id if args.agent_id is not None else 4000 + os.getpid() % 96
         self.transport = Transport(tconf)

@@ -153,9 +153,7 @@ def run_experiment(opts: ExperimentOptions, *, progress: Callable[[float, float]
         entries.append(msgspec.structs.replace(e, restart=e.restart))
     dep = msgspec.structs.replace(dep, component=entries)
     robot = where["sim"][1].robot
-    # a test's own port also drops explicit endpoints, which would still point at the deployment's
-    transport = dep.transport if opts.port is None else with_overrides(dep.transport, port=opts.port,
-                                                                        listen=[], connect=[])
+    transport = with_overrides(dep.transport, port=opts.port)
     assert isinstance(transport, TransportConfig)
     logs = opts.out_dir / "logs"
     recorder = Recorder()
