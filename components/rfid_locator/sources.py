@@ -91,25 +91,30 @@ def pump(source: ReadSource, put: Callable[[RfidReads], None], *, speed: float =
     """Passes a source's messages to `put` (a publisher's), paced at `speed` x their own clock
     (0: as fast as possible); returns how many were passed. Stops early when `stop` is set. A wait of
     more than MAX_PAUSE_S (a long idle stretch, or a time typo such as 1e300) is skipped and reported to
-    `on_gap(stamp, skipped wall seconds)`; so is a jump back of more than that (a second recording
-    appended, or the typo's neighbours after it), reported with a negative wait, which would otherwise
-    send everything after it unpaced. The messages keep their stamps, only the pacing resumes from there."""
+    `on_gap(stamp, skipped wall seconds)`. A stamp before the one before it (a second recording
+    appended, or the neighbours after a typo) would send everything after it unpaced: the pacing
+    restarts there, reported as `on_gap(stamp, -seconds back)`. The messages keep their stamps."""
     n = 0
-    t0_wall = t0_data = None
+    t0_wall: float | None = None
+    t0_data = previous = -math.inf
     try:
         for msg in source.reads():
             if stop is not None and stop.is_set():
                 break
+            stamp = msg.header.stamp
             if speed > 0:
-                if t0_wall is None:
-                    t0_wall, t0_data = time.monotonic(), msg.header.stamp
-                delay = (msg.header.stamp - t0_data) / speed - (time.monotonic() - t0_wall)
-                if abs(delay) > MAX_PAUSE_S:
+                if t0_wall is None or stamp < previous:
+                    if t0_wall is not None and on_gap is not None:
+                        on_gap(stamp, stamp - previous)
+                    t0_wall, t0_data = time.monotonic(), stamp
+                delay = (stamp - t0_data) / speed - (time.monotonic() - t0_wall)
+                if delay > MAX_PAUSE_S:
                     if on_gap is not None:
-                        on_gap(msg.header.stamp, delay)
-                    t0_wall, t0_data, delay = time.monotonic(), msg.header.stamp, 0.0
+                        on_gap(stamp, delay)
+                    t0_wall, t0_data, delay = time.monotonic(), stamp, 0.0
                 if delay > 0:
                     time.sleep(delay)
+            previous = stamp
             put(msg)
             n += 1
     finally:

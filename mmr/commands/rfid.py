@@ -183,11 +183,12 @@ def locate(args: argparse.Namespace) -> int:
 
 
 
-def _report_gap(stamp: float, wait_s: float) -> None:
-    if wait_s > 0:
-        print(f"skipped a wait of {wait_s:.3g} s before the reads at t={stamp:g}", file=sys.stderr)
+def _report_gap(stamp: float, seconds: float) -> None:
+    """pump's on_gap: a long wait skipped (seconds > 0), or the reads' clock gone back (< 0)."""
+    if seconds > 0:
+        print(f"skipped a wait of {seconds:.3g} s before the reads at t={stamp:g}", file=sys.stderr)
     else:
-        print(f"the reads' clock went back by {-wait_s:.3g} s at t={stamp:g}: pacing restarts there",
+        print(f"the reads' clock went back by {-seconds:.3g} s at t={stamp:g}: pacing restarts there",
               file=sys.stderr)
 
 
