@@ -155,20 +155,18 @@ class DsrBridge(Component[BridgeConfig]):
         if run in self._past_runs:
             self.count("old_run")
             return False
-        # the nodes of an unknown run (restored from a store that did not say) go too: this run's set
-        # writes again whatever is still there
-        g = self.dsr.graph
-        gone = [nid for nid in self.uids.values() if nid in g]
-        for nid in gone:
-            g.delete_node(nid)
-        if self.mpi_run != 0:
+        if self.mpi_run != 0:  # with no run known (a new store, or nodes joined from peers) nodes stay
+            g = self.dsr.graph
+            gone = [nid for nid in self.uids.values() if nid in g]
+            for nid in gone:
+                g.delete_node(nid)
             self.log.warning("the MPI restarted (run %x after %x): the %d objects of its last run removed",
                              run, self.mpi_run, len(gone))
             self.count("mpi_restarts")
             self._past_runs.add(self.mpi_run)
-        self.uids.clear()
-        self._reconciled_away.clear()
-        self.iteration = -1
+            self.uids.clear()
+            self._reconciled_away.clear()
+            self.iteration = -1
         self.mpi_run = run
         self.dsr.mark("mpi_run", run)
         return True

@@ -60,11 +60,7 @@ def run(args: argparse.Namespace) -> int:
         console.print(f"[bold red]error:[/] {escape(str(err))}", highlight=False)
         return 2
     dep = loaded[0]
-    try:
-        transport = transport_for(dep, args.port)
-    except ValueError as err:
-        console.print(f"[bold red]error:[/] {escape(str(err))}", highlight=False)
-        return 2
+    transport = transport_for(dep, args.port)  # --port was checked by its argparse type
     if args.check:
         return check(loaded, transport)
     stop = threading.Event()

@@ -206,11 +206,7 @@ def publish(args: argparse.Namespace) -> int:
     except (ConfigError, SourceError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    try:
-        transport = with_overrides(cfg.transport, port=args.port)
-    except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    transport = with_overrides(cfg.transport, port=args.port)  # --port was checked by its argparse type
     key = f"{cfg.component.robot}/sensors/rfid/{cfg.reader.name}"
     with Transport(transport, role="spoke") as tr:
         pub = tr.publisher(key)
