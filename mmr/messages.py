@@ -295,7 +295,10 @@ def decode(payload: bytes | bytearray | memoryview, kind: type[T]) -> T:
 
 def decode_any(payload: bytes | bytearray | memoryview) -> AnyMessage:
     """Decodes a payload of any message type (by its `kind` tag)."""
-    return decode(payload, AnyMessage)  # type: ignore[arg-type]
+    try:
+        return decode(payload, AnyMessage)  # type: ignore[arg-type]
+    except MessageError as err:  # named after the union ("Union: ..."), which says nothing
+        raise MessageError(f"no mmr message: {str(err).removeprefix('Union: ')}") from err
 
 
 def _peek_version(payload: bytes | bytearray | memoryview) -> int | None:

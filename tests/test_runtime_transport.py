@@ -152,3 +152,44 @@ def test_every_port_option_refuses_an_impossible_port(argv: list[str], capsys: p
     with pytest.raises(SystemExit) as exit_:
         main([*argv, *([] if argv[-1] == "--http-port" else ["--port"]), bad])
     assert exit_.value.code == 2 and f"{bad} is not a port number" in capsys.readouterr().err
+
+
+def test_mmr_echo_prints_each_message_and_names_what_it_cannot_read(
+        runtime_port: int, capsys: pytest.CaptureFixture) -> None:
+    import json
+
+    from mmr import messages as m
+    from mmr.cli import main
+
+    def publish() -> None:
+        with Transport(TransportConfig(port=runtime_port)) as tr:
+            objects, odom = tr.publisher("r9/objects/sonar"), tr.publisher("r9/odom")
+            time.sleep(0.8)  # the echo's subscription reaches this session
+            for i in range(3):
+                o = m.ObjectMsg(id="unknown", c_id=0.0, type="person", c_type=0.5,
+                                pose=(1.5, -0.25, 0, 0, 0, 0), pose_err=(0.1, 0.1, -1, -1, -1, -1),
+                                t=float(i))
+                objects.put(m.encode(m.DetectedObjects(header=m.Header(stamp=float(i), frame_id="world"),
+                                                       objects=[o])))
+                objects.put(b"\x93not mmr")
+                odom.put(m.encode(m.Odometry(header=m.Header(stamp=float(i), frame_id="world"), x=0.5, y=0.0,
+                                             yaw=0.0)))
+                time.sleep(0.1)
+
+    sender = threading.Thread(target=publish)
+    sender.start()
+    assert main(["echo", "r9/**", "--port", str(runtime_port), "--duration", "4"]) == 0
+    sender.join()
+    out, err = capsys.readouterr()
+    lines = out.splitlines()
+    assert sum("detected_objects t=" in ln and "person unknown (1.50, -0.25)" in ln for ln in lines) == 3
+    assert sum(line.startswith("r9/odom  odometry") for line in lines) == 3
+    assert err.count("r9/objects/sonar: not an mmr message (no mmr message:") == 3
+    assert "6 messages, 3 undecodable" in err
+    sender = threading.Thread(target=publish)
+    sender.start()
+    assert main(["echo", "r9/odom", "--port", str(runtime_port), "--count", "2", "--json",
+                 "--duration", "10"]) == 0
+    sender.join()
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [(r["key"], r["kind"], r["x"]) for r in rows] == [("r9/odom", "odometry", 0.5)] * 2

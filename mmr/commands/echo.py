@@ -1,0 +1,127 @@
+"""`mmr echo [KEY]`: the mmr messages on a key expression as they arrive, one line each (or JSON), as
+`ros2 topic echo` does for a topic: what a new sensor publishes, what the MPI makes of it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+import time
+from typing import Any
+
+from mmr.commands import port_number
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("echo", help="print the messages on a key expression as they arrive",
+                              description=__doc__.splitlines()[0] + " Undecodable payloads are named on "
+                              "stderr and counted, never a crash.")
+    p.add_argument("key", nargs="?", default="robot/mpi/objects",
+                   help="Zenoh key expression (default robot/mpi/objects, the fused set; e.g. "
+                        "'robot/objects/*', 'robot/status/*')")
+    p.add_argument("--port", type=port_number, default=7447,
+                   help="the deployment's hub port (default 7447)")
+    p.add_argument("--connect", action="append", metavar="ENDPOINT",
+                   help="explicit Zenoh endpoint instead of the loopback port, e.g. tcp/10.0.0.2:7447")
+    p.add_argument("--count", type=int, default=0, help="stop after this many messages (default: no limit)")
+    p.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: Ctrl-C)")
+    p.add_argument("--json", action="store_true",
+                   help="one JSON object per message (arrays as dtype and shape)")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from mmr import messages
+    from mmr.messages import MessageError
+    from mmr.transport import Transport, TransportConfig, with_overrides
+
+    try:
+        config = with_overrides(TransportConfig(port=args.port), listen=["tcp/127.0.0.1:0"] if args.connect
+                                else None, connect=list(args.connect) if args.connect else None)
+    except ValueError as err:
+        print(f"mmr echo: {err}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    lock = threading.Lock()
+    seen = {"messages": 0, "undecodable": 0}
+
+    def on_sample(sample: Any) -> None:
+        key = str(sample.key_expr)
+        try:
+            msg = messages.decode_any(sample.payload.to_bytes())
+        except MessageError as err:
+            with lock:
+                seen["undecodable"] += 1
+            print(f"{key}: not an mmr message ({err})", file=sys.stderr, flush=True)
+            return
+        line = json.dumps({"key": key, **plain(msg)}) if args.json else f"{key}  {summary(msg)}"
+        with lock:
+            if stop.is_set():
+                return
+            print(line, flush=True)
+            seen["messages"] += 1
+            if args.count and seen["messages"] >= args.count:
+                stop.set()
+
+    with Transport(config, role="spoke") as tr:
+        tr.subscriber(args.key, on_sample)
+        end = time.monotonic() + args.duration if args.duration > 0 else float("inf")
+        while not stop.is_set() and time.monotonic() < end:
+            stop.wait(0.1)
+    print(f"{seen['messages']} messages, {seen['undecodable']} undecodable", file=sys.stderr)
+    return 0
+
+
+def summary(msg: Any) -> str:
+    """One line: the message's kind, stamp and what matters in it."""
+    from mmr import messages as m
+
+    head = str(type(msg).__struct_config__.tag)
+    header = getattr(msg, "header", None)
+    if header is not None:
+        head += f" t={header.stamp:.3f} {header.frame_id}"
+    if isinstance(msg, (m.DetectedObjects, m.FusedSet)):
+        objs = "; ".join(_object(o) for o in msg.objects)
+        extra = f" iteration {msg.iteration}" if isinstance(msg, m.FusedSet) else ""
+        return f"{head}{extra}: {len(msg.objects)} objects{': ' + objs if objs else ''}"
+    if isinstance(msg, m.FusedEvents):
+        evs = ", ".join(f"{e.kind} {e.uid}" + (f" ({e.reason})" if e.reason else "") for e in msg.events)
+        return f"{head} iteration {msg.iteration}: {evs}"
+    if isinstance(msg, m.Odometry):
+        return f"{head}: x {msg.x:.3f} y {msg.y:.3f} yaw {msg.yaw:.3f}"
+    if isinstance(msg, m.ComponentStatus):
+        return (f"{head} {msg.component}: {msg.state}, received {msg.counters.get('received', 0)}, "
+                f"published {msg.counters.get('published', 0)}, rejected {dict(msg.rejected) or 0}")
+    if isinstance(msg, m.LaserScan):
+        return f"{head}: {msg.ranges.shape[0] if msg.ranges.shape else 0} beams"
+    return head
+
+
+def _object(o: Any) -> str:
+    uid = f"#{o.uid} " if hasattr(o, "uid") else ""
+    return f"{uid}{o.type} {o.id} ({o.pose[0]:.2f}, {o.pose[1]:.2f}) c_type {o.c_type:.2f}"
+
+
+def plain(value: Any) -> Any:
+    """`value` as JSON-ready builtins, with each Array's bytes summarised by their count."""
+    import msgspec
+
+    from mmr.messages import Array
+
+    if isinstance(value, Array):
+        return {"dtype": value.dtype, "shape": list(value.shape), "bytes": len(value.data)}
+    if isinstance(value, msgspec.Struct):
+        out = {f: plain(getattr(value, f)) for f in value.__struct_fields__}
+        tag = value.__struct_config__.tag
+        return {"kind": tag, **out} if isinstance(tag, str) else out
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): plain(v) for k, v in value.items()}
+    if isinstance(value, bytes):
+        return {"bytes": len(value)}
+    return value
