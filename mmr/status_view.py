@@ -9,7 +9,10 @@ import msgspec
 
 from mmr.messages import ComponentStatus
 
-__all__ = ["ComponentView", "StatusBook", "render_table"]
+__all__ = ["REJECTED_FROM", "ComponentView", "StatusBook", "render_table"]
+
+REJECTED_FROM = "rejected_from_"
+"""Prefix of a receiver's counter of the inputs it rejected from one sender (`rejected_from_<sender>`)."""
 
 
 class ComponentView(msgspec.Struct, kw_only=True):
@@ -111,6 +114,10 @@ def render_table(rows: list[ComponentView], title: str = "") -> object:
         rejected = str(r.rejected)
         if r.rejected_by:
             rejected += " (" + ", ".join(f"{k} {v}" for k, v in sorted(r.rejected_by.items())) + ")"
+        senders = sorted((k.removeprefix(REJECTED_FROM), v) for k, v in r.counters.items()
+                         if k.startswith(REJECTED_FROM) and v)
+        if senders:  # the MPI's per-generator count: whose objects they were
+            rejected += " from " + ", ".join(f"{k} {v}" for k, v in senders)
         table.add_row(
             r.name, f"[{style}]{r.state}[/]", str(r.pid or r.status_pid or "-"),
             "-" if r.age is None else f"{r.age:.1f}s", f"{r.rate_in:.0f}", f"{r.rate_out:.0f}",

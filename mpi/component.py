@@ -40,6 +40,7 @@ from mmr.messages import (
     Header,
     Odometry,
 )
+from mmr.status_view import REJECTED_FROM
 from mpi import Event, FusedObject, Integrator, InvalidObject
 from mpi.settings import FusionSettings
 
@@ -284,4 +285,4 @@ class Mpi(Component[MpiConfig]):
 def _rejected_from(key: str) -> str:
     """The counter of objects rejected from one generator (the last segment of its key): the generator's
     own status says only what it published, so this is where its author sees a wrong frame or clock."""
-    return f"rejected_from_{key.rsplit('/', 1)[-1]}"
+    return f"{REJECTED_FROM}{key.rsplit('/', 1)[-1]}"

@@ -294,3 +294,8 @@ def test_the_status_table_shows_components_words_as_they_are() -> None:
     console.print(render_table([row], "t"))
     text = console.export_text()
     assert "invalid [component]" in text and "[/] [bold]not markup" in text
+    # the MPI's rejections per generator say whose objects they were
+    mpi = ComponentView(name="mpi", rejected=3, rejected_by={"frame": 3},
+                        counters={"rejected_from_sonar": 3, "rejected_from_lidar": 0})
+    console.print(render_table([mpi]))
+    assert "3 (frame 3) from sonar 3" in console.export_text()
