@@ -100,3 +100,40 @@ def test_component_detects_persons_from_both_inputs_and_counts_bad_ones(
 
         proc.proc.send_signal(signal.SIGINT)
         assert proc.proc.wait(15) == 0, proc.output()
+
+
+def test_a_ros_bag_replayed_drives_the_component_as_a_laser_would(
+    tmp_path: Path, lidar_port: int, spawn, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # `mmr replay BAG --laser-topic /scan --fixed-odom`: recorded data through the running component
+    from mmr.cli import main
+    from tests.test_lidar_detect_bag import write_ros2_bag
+
+    bag = tmp_path / "walk"
+    inc = 4.71238898 / 768
+    write_ros2_bag(bag, [(100.0 + 0.05 * i, person_scan(1.2 + 0.02 * i, 0.4).ranges.to_numpy(), inc)
+                         for i in range(20)])
+    assert main(["replay", str(bag), "--port", str(lidar_port)]) == 2  # a bag needs its topic named
+    assert "give --laser-topic (its LaserScan topics: /scan)" in capsys.readouterr().err
+    text = (ROOT / "etc" / "lidar_legs.toml").read_text()
+    text = text.replace(
+        'robot = "robot"', f'robot = "rb"\nheartbeat_period = 0.2\n\n[transport]\nport = {lidar_port}'
+    )
+    config = tmp_path / "lidar_legs.toml"
+    config.write_text(text)
+    with Transport(TransportConfig(port=lidar_port), role="spoke") as tr:
+        watch = Watcher(tr, "rb/objects/lidar", "rb/status/lidar")
+        spawn("components.lidar_legs_cpp", config)
+        wait_for(lambda: watch.status is not None and watch.status.state == "running", 30,
+                 "the component to run")
+        time.sleep(0.5)  # its subscriptions reach the replay's session
+        assert main(["replay", str(bag), "--laser-topic", "/scan", "--laser-key", "rb/sensors/laser/front",
+                     "--fixed-odom", "rb/odom", "--port", str(lidar_port), "--speed", "2"]) == 0
+        wait_for(lambda: watch.status is not None and watch.status.counters.get("scans", 0) == 20, 10,
+                 "every scan detected")
+        persons = [o for msg in watch.received for o in msg.objects]
+        assert len(persons) >= 18 and {msg.header.stamp for msg in watch.received} <= {
+            100.0 + 0.05 * i for i in range(20)}
+        # the laser sits at its mount on a robot at the origin: the person 1.2-1.6 m ahead, 0.4 m left
+        assert all(1.1 < o.pose[0] < 1.75 and 0.25 < o.pose[1] < 0.55 for o in persons), persons[:3]
+        assert not watch.status.rejected

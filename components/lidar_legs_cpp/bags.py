@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mmr.messages import Array, Header, LaserScan
+
 
 class BagError(RuntimeError):
     """A bag that cannot be read as asked: missing, unreadable, or without the topic."""
@@ -24,6 +26,14 @@ class ScanRecord:
     angle_increment: float
     range_min: float
     range_max: float
+
+    def message(self, seq: int = 0, frame_id: str | None = None) -> LaserScan:
+        """The scan as the mmr LaserScan a laser driver publishes (`frame_id` replaces the bag's)."""
+        return LaserScan(header=Header(stamp=self.t, frame_id=self.frame_id if frame_id is None else frame_id,
+                                       seq=seq),
+                         angle_min=self.angle_min, angle_increment=self.angle_increment,
+                         range_min=self.range_min, range_max=self.range_max,
+                         ranges=Array.from_numpy(self.ranges))
 
 
 def scan_from_ros(msg: object, bag_time_ns: int | None = None) -> ScanRecord:
@@ -58,6 +68,11 @@ def _open(path: Path):
     except Exception as err:  # rosbags raises several types; name the file whatever it was
         raise BagError(f"bag {path}: cannot read ({err})") from err
     return reader
+
+
+def laser_topics(path: Path) -> list[str]:
+    """The LaserScan topics of a bag."""
+    return sorted(t for t, kind in topics(path).items() if kind.endswith("LaserScan"))
 
 
 def topics(path: Path) -> dict[str, str]:

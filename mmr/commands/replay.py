@@ -1,4 +1,6 @@
-"""`mmr replay FILE.mcap`: publishes a recording again over Zenoh, in its recorded order and pace."""
+"""`mmr replay FILE`: publishes a recording again over Zenoh, in its recorded order and pace: an MCAP
+recording of this project, or the laser scans of a ROS 1 or ROS 2 bag (`--laser-topic`), so the running
+components work on recorded data as on a robot."""
 
 from __future__ import annotations
 
@@ -6,25 +8,44 @@ import argparse
 import signal
 import sys
 import threading
+import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mmr.commands import port_number
+
+if TYPE_CHECKING:
+    from mmr.experiment.recording import Record
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "replay", help="replay an MCAP recording over Zenoh",
+        "replay", help="replay an MCAP recording, or a ROS bag's laser scans, over Zenoh",
         description="Publishes the recorded messages again, in recorded order, paced by their recorded "
                     "arrival times. --streams raw (default) replays the sensors' raw data, odometry and "
                     "ground truth, so the running components recompute everything; objects replays the "
                     "generators' objects, so only the MPI recomputes (the same inputs in the same order "
-                    "give the same fused output: the MPI runs on perception time); all replays everything.")
+                    "give the same fused output: the MPI runs on perception time); all replays everything. "
+                    "With --laser-topic the file is a ROS 1 .bag or a ROS 2 bag folder: its LaserScans are "
+                    "published as the laser driver would, paced by their stamps.")
     p.add_argument("file", type=Path,
-                   help="an MCAP file from `mmr record`, `mmr experiment --record` or the demo")
+                   help="an MCAP file from `mmr record`, `mmr experiment --record` or the demo; or a ROS bag")
     p.add_argument("--streams", choices=["raw", "objects", "all"], default="raw")
     p.add_argument("--speed", type=float, default=1.0, help="replay speed factor (0 = as fast as possible)")
     p.add_argument("--port", type=port_number,
                    default=7447, help="the deployment's Zenoh hub port (default 7447)")
+    p.add_argument("--wait", type=float, default=2.0,
+                   help="seconds to wait for a subscriber of every key before the first message "
+                        "(default 2; what nobody subscribes to is named, and sent anyway)")
+    bag = p.add_argument_group("ROS bags")
+    bag.add_argument("--laser-topic", help="the bag's sensor_msgs/LaserScan topic, e.g. /scan")
+    bag.add_argument("--laser-key", default="robot/sensors/laser/front",
+                     help="where the scans go (default robot/sensors/laser/front, etc/lidar_legs.toml's)")
+    bag.add_argument("--frame-id", help="the scans' frame instead of the bag's (the LIDAR component "
+                                        "checks it: etc/lidar_legs.toml [laser] frame_id)")
+    bag.add_argument("--fixed-odom", metavar="KEY", nargs="?", const="robot/odom",
+                     help="also publish, before each scan, odometry of a robot standing at the origin of "
+                          "`world` (bags of a sensor that did not move carry none; default key robot/odom)")
     p.set_defaults(handler=run)
 
 
@@ -33,22 +54,60 @@ def run(args: argparse.Namespace) -> int:
     from mmr.transport import Transport, TransportConfig
 
     try:
-        records = select(read_mcap(args.file), args.streams)
-    except ValueError as err:  # RecordingError names the file and what is wrong
+        if args.laser_topic:
+            records = bag_records(args.file, args.laser_topic, args.laser_key, args.frame_id, args.fixed_odom)
+            what = f"{args.laser_topic} as {args.laser_key}"
+            what += " with fixed odometry" if args.fixed_odom else ""
+        else:
+            _refuse_bag(args.file)
+            records = select(read_mcap(args.file), args.streams)
+            what = args.streams
+    except (ValueError, RuntimeError) as err:  # RecordingError, BagError: name the file and what is wrong
         print(f"mmr replay: {err}", file=sys.stderr)
         return 2
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     with Transport(TransportConfig(port=args.port), role="spoke") as tr:
-        pubs = {}
-
-        def publish(key: str, payload: bytes) -> None:
-            pub = pubs.get(key)
-            if pub is None:
-                pub = pubs[key] = tr.publisher(key, block=True)
-            pub.put(payload)
-
-        print(f"replaying {len(records)} messages ({args.streams}) from {args.file} at speed {args.speed}")
-        n = replay(records, publish, speed=args.speed, stop=stop)
+        # declared first, and matched, so that the first messages are not published into the void
+        pubs = {key: tr.publisher(key, block=True) for key in dict.fromkeys(r.key for r in records)}
+        deadline = time.monotonic() + args.wait
+        while (not all(p.matching_status.matching for p in pubs.values()) and time.monotonic() < deadline
+               and not stop.is_set()):
+            time.sleep(0.05)
+        alone = [k for k, p in pubs.items() if not p.matching_status.matching]
+        if alone:
+            print(f"nobody subscribes to {', '.join(alone)} (yet); sent anyway", file=sys.stderr)
+        print(f"replaying {len(records)} messages ({what}) from {args.file} at speed {args.speed}")
+        n = replay(records, lambda key, payload: pubs[key].put(payload), speed=args.speed, stop=stop)
+        tr.close(linger=0.2)  # the last messages leave before the session closes
     print(f"published {n} messages")
     return 0 if n == len(records) else 130
+
+
+def bag_records(path: Path, topic: str, key: str, frame_id: str | None, odom_key: str | None) -> list[Record]:
+    """The LaserScans of a bag's `topic` as records of `key` (and, with `odom_key`, an Odometry at the
+    origin of `world` with each scan's stamp just before it), timed by the scans' stamps."""
+    from components.lidar_legs_cpp.bags import iter_scans
+    from mmr import messages as m
+    from mmr.experiment.recording import Record
+
+    records: list[Record] = []
+    last_ns = -1
+    for seq, scan in enumerate(iter_scans(Path(path), topic), 1):
+        log_ns = max(int(scan.t * 1e9), last_ns + 1)  # strictly increasing: the replay's order is kept
+        if odom_key:
+            odom = m.Odometry(header=m.Header(stamp=scan.t, frame_id="world", seq=seq), x=0.0, y=0.0, yaw=0.0)
+            records.append(Record(log_ns, odom_key, m.encode(odom)))
+            log_ns += 1
+        records.append(Record(log_ns, key, m.encode(scan.message(seq, frame_id))))
+        last_ns = log_ns
+    return records
+
+
+def _refuse_bag(path: Path) -> None:
+    """A ROS bag given without --laser-topic: say which topics it has instead of failing as an MCAP."""
+    if path.is_dir() or path.suffix == ".bag":
+        from components.lidar_legs_cpp.bags import laser_topics
+
+        raise ValueError(f"{path}: a ROS bag; give --laser-topic (its LaserScan topics: "
+                         f"{', '.join(laser_topics(path)) or 'none'})")
