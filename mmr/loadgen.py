@@ -22,7 +22,7 @@ import time
 import msgspec
 
 from mmr import messages
-from mmr.commands import port_number
+from mmr.commands import non_negative_number, port_number
 from mmr.messages import DetectedObjects, Header, ObjectMsg
 from mmr.transport import Transport, TransportConfig
 
@@ -72,17 +72,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--robot", default="robot")
     p.add_argument("--source", default="loadgen")
     p.add_argument("--count", type=int, default=1000, help="messages to send")
-    p.add_argument("--rate", type=float, default=0.0, help="objects/s (0: as fast as possible)")
+    p.add_argument("--rate", type=non_negative_number, default=0.0, help="objects/s (0: as fast as possible)")
     p.add_argument("--places", type=int, default=50, help="distinct persons (spots 10 m apart)")
     p.add_argument("--bad-every", type=int, default=0, help="every K-th message is a bad one (0: none)")
-    p.add_argument("--wait-match", type=float, default=10.0, help="seconds to wait for a subscriber")
+    p.add_argument("--wait-match", type=non_negative_number, default=10.0,
+                   help="seconds to wait for a subscriber")
     p.add_argument("--clock", choices=("wall", "sim"), default="wall",
                    help="object times: wall clock (epoch seconds), or seconds since the first message "
                         "(a simulation's clock)")
     p.add_argument("--wait-for", metavar="COMPONENT",
                    help="before closing, wait until <robot>/status/COMPONENT has received every message "
                         "(Zenoh drops what is still queued for a slow receiver when a session closes)")
-    p.add_argument("--linger", type=float, default=60.0, help="at most this long (s) for --wait-for")
+    p.add_argument("--linger", type=non_negative_number, default=60.0,
+                   help="at most this long (s) for --wait-for")
     p.add_argument("--seed", type=int, default=1)
     args = p.parse_args(argv)
 

@@ -193,3 +193,20 @@ def test_mmr_echo_prints_each_message_and_names_what_it_cannot_read(
     sender.join()
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert [(r["key"], r["kind"], r["x"]) for r in rows] == [("r9/odom", "odometry", 0.5)] * 2
+
+
+@pytest.mark.parametrize(("argv", "bad", "needle"), [
+    (["echo", "--duration"], "nan", "nan is not a finite number >= 0"),  # once: an echo that ended at once
+    (["replay", "x.mcap", "--speed"], "-1", "-1 is not a finite number >= 0"),  # once: as fast as possible
+    (["launch", "etc/robot.toml", "--duration"], "inf", "inf is not a finite number >= 0"),
+    (["rfid", "publish", "x.csv", "--wait"], "nan", "nan is not a finite number >= 0"),
+    (["experiment", "paper", "--gate"], "0", "0 is not a finite number > 0"),
+    (["status", "--listen-time"], "0", "0 is not a finite number > 0"),
+])
+def test_durations_speeds_and_waits_are_finite_numbers(argv: list[str], bad: str, needle: str,
+                                                       capsys: pytest.CaptureFixture) -> None:
+    from mmr.cli import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main([*argv, bad])
+    assert exit_.value.code == 2 and needle in capsys.readouterr().err

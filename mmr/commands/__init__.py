@@ -7,6 +7,7 @@ heavy imports belong inside the handler so that `mmr --help` stays fast.
 from __future__ import annotations
 
 import argparse
+import math
 
 
 def port_number(text: str) -> int:
@@ -28,3 +29,25 @@ def _port(text: str, *, lowest: int) -> int:
     if not lowest <= port <= 65535:
         raise argparse.ArgumentTypeError(f"{port} is not a port number ({lowest}..65535)")
     return port
+
+
+def non_negative_number(text: str) -> float:
+    """The argparse type of durations, speeds and waits: a finite number >= 0 (`nan` and `inf` once
+    passed, and made a loop end at once or never)."""
+    return _number(text, lowest=0.0, strict=False)
+
+
+def positive_number(text: str) -> float:
+    """The argparse type of periods, gates and scales: a finite number > 0."""
+    return _number(text, lowest=0.0, strict=True)
+
+
+def _number(text: str, *, lowest: float, strict: bool) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(x) or x < lowest or (strict and x == lowest):
+        bound = f"{'>' if strict else '>='} {lowest:g}"
+        raise argparse.ArgumentTypeError(f"{text} is not a finite number {bound}")
+    return x

@@ -8,7 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from mmr.commands import port_number
+from mmr.commands import non_negative_number, port_number
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -18,12 +18,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "paper's scenario, shows progress, prints the paper's tables and metrics, and leaves "
                     "the results, plots, recording, logs and the graph in an output folder.")
     p.add_argument("--scenario", default="away", help="away (default) | closer")
-    p.add_argument("--duration", type=float, default=None,
+    p.add_argument("--duration", type=non_negative_number, default=None,
                    help="seconds of simulation (default: the scenario's)")
     p.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder (default out/demo)")
     p.add_argument("--port", type=port_number,
                    default=None, help="Zenoh hub port (default: etc/paper.toml's)")
-    p.add_argument("--speed", type=float, default=1.0, help="simulation seconds per wall second")
+    p.add_argument("--speed", type=non_negative_number, default=1.0,
+                   help="simulation seconds per wall second")
     p.set_defaults(handler=run)
 
 

@@ -11,7 +11,7 @@ import threading
 import time
 from typing import Any
 
-from mmr.commands import port_number
+from mmr.commands import non_negative_number, port_number
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -26,7 +26,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--connect", action="append", metavar="ENDPOINT",
                    help="explicit Zenoh endpoint instead of the loopback port, e.g. tcp/10.0.0.2:7447")
     p.add_argument("--count", type=int, default=0, help="stop after this many messages (default: no limit)")
-    p.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: Ctrl-C)")
+    p.add_argument("--duration", type=non_negative_number, default=0.0,
+                   help="stop after this many seconds (0: Ctrl-C)")
     p.add_argument("--json", action="store_true",
                    help="one JSON object per message (arrays as dtype and shape)")
     p.set_defaults(handler=run)

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from mmr.commands import port_number
+from mmr.commands import non_negative_number, port_number, positive_number
 
 if TYPE_CHECKING:
     from rich.console import Console
@@ -24,7 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "output's CLEAR MOT and identity metrics.")
     p.add_argument("which", choices=["paper"], help="the experiment (the paper's section 5)")
     p.add_argument("--scenario", default="away", help="away | closer (etc/scenarios/), or a scenario file")
-    p.add_argument("--duration", type=float, default=None,
+    p.add_argument("--duration", type=non_negative_number, default=None,
                    help="seconds of simulation (default: the scenario's)")
     p.add_argument("--sensors", default=None,
                    help="comma-separated sensors to run (lidar, vision, faces, rfid or the paper's column "
@@ -35,13 +35,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--markdown", type=Path, default=None,
                    help="write the tables as Markdown, each cell 'this run / paper', to this file")
     p.add_argument("--record", type=Path, default=None, help="write every stream to this MCAP file")
-    p.add_argument("--speed", type=float, default=1.0,
+    p.add_argument("--speed", type=non_negative_number, default=1.0,
                    help="simulation seconds per wall second (default 1; a live run)")
     p.add_argument("--port", type=port_number,
                    default=None, help="Zenoh hub port (default: etc/paper.toml's)")
     p.add_argument("--deployment", type=Path, default=None, help="deployment file (default etc/paper.toml)")
     p.add_argument("--out", type=Path, default=None, help="folder for logs (default out/experiment)")
-    p.add_argument("--gate", type=float, default=1.0, help="attribution gate in metres (default 1.0)")
+    p.add_argument("--gate", type=positive_number, default=1.0,
+                   help="attribution gate in metres (default 1.0)")
     p.add_argument("--error-structure", action="store_true",
                    help="also print how each source's person error is made (bias, what averaging leaves, "
                         "error correlation of sensor pairs) and add it to the JSON as \"error_structure\"")

@@ -23,7 +23,7 @@ import sys
 import time
 from typing import Any
 
-from mmr.commands import port_number, port_number_or_any
+from mmr.commands import non_negative_number, port_number, port_number_or_any, positive_number
 
 
 def _add_source(p: argparse.ArgumentParser, sub: bool) -> None:
@@ -41,7 +41,8 @@ def _add_source(p: argparse.ArgumentParser, sub: bool) -> None:
                      help="explicit Zenoh endpoint to connect to")
     src.add_argument("--agent-id", type=int, default=d(None),
                      help="this tool's agent id in the graph (default: 4000 + pid %% 96)")
-    src.add_argument("--join-timeout", type=float, default=d(2.0), help="seconds to wait for the graph")
+    src.add_argument("--join-timeout", type=non_negative_number, default=d(2.0),
+                     help="seconds to wait for the graph")
     p.add_argument("--json", action="store_true", default=d(False), help="machine-readable output")
 
 
@@ -60,7 +61,8 @@ def register(subparsers: Any) -> None:
     action("nodes", "list nodes").add_argument("--type", help="only nodes of this type")
     action("node", "one node's attributes and edges").add_argument("node", help="node name or id")
     w = action("watch", "print changes as they happen")
-    w.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: Ctrl-C)")
+    w.add_argument("--duration", type=non_negative_number, default=0.0,
+                   help="stop after this many seconds (0: Ctrl-C)")
     action("export", "write the graph as DSR JSON").add_argument("path")
     action("import", "insert a DSR JSON file's nodes and edges into the graph (with --file: merge them "
                      "into that file, which is rewritten)").add_argument("path")
@@ -68,8 +70,10 @@ def register(subparsers: Any) -> None:
     s.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     s.add_argument("--http-port", type=port_number_or_any, default=8770,
                    help="TCP port of the viewer (0: any free one)")
-    s.add_argument("--refresh", type=float, default=0.2, help="seconds between live updates")
-    s.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: Ctrl-C)")
+    s.add_argument("--refresh", type=positive_number, default=0.2,
+                   help="seconds between live updates")
+    s.add_argument("--duration", type=non_negative_number, default=0.0,
+                   help="stop after this many seconds (0: Ctrl-C)")
     p.set_defaults(handler=run)
 
 

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from mmr.commands import port_number
+from mmr.commands import non_negative_number, port_number
 
 if TYPE_CHECKING:
     from mmr.transport import TransportConfig
@@ -29,7 +29,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--check", action="store_true",
                    help="only validate: the deployment, then each component's config (`python -m <module> "
                         "<config> --check`); exit 0 when all are fine")
-    p.add_argument("--duration", type=float, default=0.0,
+    p.add_argument("--duration", type=non_negative_number, default=0.0,
                    help="stop by itself after this many seconds (0: run until Ctrl-C/SIGTERM)")
     p.set_defaults(handler=run)
 

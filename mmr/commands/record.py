@@ -8,7 +8,7 @@ import threading
 import time
 from pathlib import Path
 
-from mmr.commands import port_number
+from mmr.commands import non_negative_number, port_number
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -18,7 +18,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("out", type=Path, help="the MCAP file to write")
     p.add_argument("--robot", default="robot", help="the robot's name (default robot)")
     p.add_argument("--keys", default=None, help="key expression to record (default <robot>/**)")
-    p.add_argument("--duration", type=float, default=0.0,
+    p.add_argument("--duration", type=non_negative_number, default=0.0,
                    help="wall seconds to record (default: until Ctrl-C)")
     p.add_argument("--port", type=port_number,
                    default=7447, help="the deployment's Zenoh hub port (default 7447)")

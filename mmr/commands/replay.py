@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from mmr.commands import port_number
+from mmr.commands import non_negative_number, port_number
 
 if TYPE_CHECKING:
     from mmr.experiment.recording import Record
@@ -31,10 +31,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("file", type=Path,
                    help="an MCAP file from `mmr record`, `mmr experiment --record` or the demo; or a ROS bag")
     p.add_argument("--streams", choices=["raw", "objects", "all"], default="raw")
-    p.add_argument("--speed", type=float, default=1.0, help="replay speed factor (0 = as fast as possible)")
+    p.add_argument("--speed", type=non_negative_number, default=1.0,
+                   help="replay speed factor (0 = as fast as possible)")
     p.add_argument("--port", type=port_number,
                    default=7447, help="the deployment's Zenoh hub port (default 7447)")
-    p.add_argument("--wait", type=float, default=2.0,
+    p.add_argument("--wait", type=non_negative_number, default=2.0,
                    help="seconds to wait for a subscriber of every key before the first message "
                         "(default 2; what nobody subscribes to is named, and sent anyway)")
     bag = p.add_argument_group("ROS bags")

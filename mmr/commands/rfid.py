@@ -20,7 +20,7 @@ import json
 import sys
 from pathlib import Path
 
-from mmr.commands import port_number
+from mmr.commands import non_negative_number, port_number
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "etc" / "rfid_locator.toml"  # the project's
 
@@ -52,10 +52,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     pub.add_argument("csv", type=Path, help="reads: t,epc,antenna,rssi_dbm")
     pub.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
                      help=config_help + ": the reader's key and the transport")
-    pub.add_argument("--speed", type=float, default=1.0, help="x the reads' own clock; 0 = at once")
+    pub.add_argument("--speed", type=non_negative_number, default=1.0,
+                     help="x the reads' own clock; 0 = at once")
     pub.add_argument("--port", type=port_number,
                      help="the deployment's Zenoh hub port (default: the config's)")
-    pub.add_argument("--wait", type=float, default=10.0, help="seconds to wait for a subscriber")
+    pub.add_argument("--wait", type=non_negative_number, default=10.0,
+                     help="seconds to wait for a subscriber")
     pub.set_defaults(handler=publish)
     parser.set_defaults(handler=lambda args: (parser.print_help(), 2)[1])
 

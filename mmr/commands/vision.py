@@ -20,6 +20,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from mmr.commands import positive_number
+
 DEFAULT_CONFIG = "etc/vision.toml"
 DEFAULT_FACES_CONFIG = "etc/faces.toml"
 
@@ -39,7 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--depth", required=True, type=Path, help="16-bit depth PNG registered to the colour image"
     )
     d.add_argument(
-        "--depth-scale", required=True, type=float, help="depth units per metre (1000 mm, TUM 5000)"
+        "--depth-scale", required=True, type=positive_number, help="depth units per metre (1000 mm, TUM 5000)"
     )
     d.add_argument("--intrinsics", required=True, help="fx,fy,cx,cy in pixels")
     d.add_argument(
