@@ -298,7 +298,10 @@ def decode_any(payload: bytes | bytearray | memoryview) -> AnyMessage:
     try:
         return decode(payload, AnyMessage)  # type: ignore[arg-type]
     except MessageError as err:  # named after the union ("Union: ..."), which says nothing
-        raise MessageError(f"no mmr message: {str(err).removeprefix('Union: ')}") from err
+        reason = str(err).removeprefix("Union: ")
+        if reason.startswith("unknown schema version"):  # an mmr message, of another build
+            raise MessageError(f"an mmr message of an {reason}") from err
+        raise MessageError(f"not an mmr message: {reason}") from err
 
 
 def _peek_version(payload: bytes | bytearray | memoryview) -> int | None:

@@ -143,7 +143,7 @@ class Mpi(Component[MpiConfig]):
             self.reject("frame", f"{key}: frame {msg.header.frame_id!r}, the MPI fuses in "
                                  f"{self.config.mpi.frame!r} ({len(msg.objects)} objects)")
             self.count("objects", len(msg.objects))
-            self.count(_rejected_from(key), len(msg.objects))
+            self.count(_rejected_from(key))  # as `rejected`: the message once
             return
         integrator = self.integrator
         for obj in msg.objects:
@@ -283,6 +283,6 @@ class Mpi(Component[MpiConfig]):
 
 
 def _rejected_from(key: str) -> str:
-    """The counter of objects rejected from one generator (the last segment of its key): the generator's
+    """The counter of inputs rejected from one generator (the last segment of its key): the generator's
     own status says only what it published, so this is where its author sees a wrong frame or clock."""
     return f"{REJECTED_FROM}{key.rsplit('/', 1)[-1]}"

@@ -240,7 +240,7 @@ def test_a_stalled_clock_does_not_stop_fusion_and_a_future_stamp_leaves_the_head
                   pose_err=(0.2, 0.2, -1.0, -1.0, -1.0, -1.0), t=10.0, source="mine")] * 2)
     mpi.on_objects(laser_frame, "robot/objects/mine")
     assert mpi.status().rejected == {"invalid t": 1, "frame": 1}
-    assert mpi.status().counters["rejected_from_k"] == 1 and mpi.status().counters["rejected_from_mine"] == 2
+    assert mpi.status().counters["rejected_from_k"] == 1 and mpi.status().counters["rejected_from_mine"] == 1
     mpi._clock_seen = time.monotonic() - 10.0  # odometry silent for longer than clock_timeout
     mpi.step()
     feed(0.0, 20.0)  # now fused: a stopped odometry driver does not stop the sensors

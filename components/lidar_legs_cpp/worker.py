@@ -15,11 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
+from components.lidar_legs_cpp.bags import scan_from_ros
 from components.lidar_legs_cpp.detector import DEFAULT_MODEL, LegDetector
 from components.lidar_legs_cpp.settings import LidarLegsConfig
 from mmr.component import Rejected, WorkerInput, checked_stamp
 from mmr.frames import to_fixed_frame
-from mmr.messages import Array, DetectedObjects, Header, LaserScan, MessageError, ObjectMsg, Odometry
+from mmr.messages import DetectedObjects, Header, LaserScan, MessageError, ObjectMsg, Odometry
 from mmr.odometry import PoseHistory
 
 UNKNOWN_ID = "unknown"
@@ -42,15 +43,7 @@ def ros2_scan_to_message(payload: bytes) -> LaserScan:
         msg = _ros2_typestore().deserialize_cdr(bytes(payload), "sensor_msgs/msg/LaserScan")
     except Exception as err:  # rosbags raises assorted errors on truncated or foreign payloads
         raise MessageError(f"ROS 2 LaserScan (CDR): {type(err).__name__}: {err}") from err
-    stamp = float(msg.header.stamp.sec) + 1e-9 * float(msg.header.stamp.nanosec)
-    return LaserScan(
-        header=Header(stamp=stamp, frame_id=str(msg.header.frame_id)),
-        angle_min=float(msg.angle_min),
-        angle_increment=float(msg.angle_increment),
-        range_min=float(msg.range_min),
-        range_max=float(msg.range_max),
-        ranges=Array.from_numpy(np.asarray(msg.ranges, dtype=np.float32)),
-    )
+    return scan_from_ros(msg).message()
 
 
 class LidarWorker:

@@ -8,7 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from mmr.commands import non_negative_number, port_number
+from mmr.commands import non_negative_number, port_number, positive_number
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -18,7 +18,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "paper's scenario, shows progress, prints the paper's tables and metrics, and leaves "
                     "the results, plots, recording, logs and the graph in an output folder.")
     p.add_argument("--scenario", default="away", help="away (default) | closer")
-    p.add_argument("--duration", type=non_negative_number, default=None,
+    p.add_argument("--duration", type=positive_number, default=None,
                    help="seconds of simulation (default: the scenario's)")
     p.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder (default out/demo)")
     p.add_argument("--port", type=port_number,

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import signal
 import sys
 import threading
@@ -25,7 +27,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="the deployment's hub port (default 7447)")
     p.add_argument("--connect", action="append", metavar="ENDPOINT",
                    help="explicit Zenoh endpoint instead of the loopback port, e.g. tcp/10.0.0.2:7447")
-    p.add_argument("--count", type=int, default=0, help="stop after this many messages (default: no limit)")
+    p.add_argument("--count", type=_count, default=0,
+                   help="stop after this many messages (default: no limit)")
     p.add_argument("--duration", type=non_negative_number, default=0.0,
                    help="stop after this many seconds (0: Ctrl-C)")
     p.add_argument("--json", action="store_true",
@@ -57,13 +60,17 @@ def run(args: argparse.Namespace) -> int:
         except MessageError as err:
             with lock:
                 seen["undecodable"] += 1
-            print(f"{key}: not an mmr message ({err})", file=sys.stderr, flush=True)
+            print(f"{key}: {err}", file=sys.stderr, flush=True)
             return
         line = json.dumps({"key": key, **plain(msg)}) if args.json else f"{key}  {summary(msg)}"
         with lock:
             if stop.is_set():
                 return
-            print(line, flush=True)
+            try:
+                print(line, flush=True)
+            except BrokenPipeError:  # `mmr echo | head`: the reader is gone, so is the point
+                stop.set()
+                return
             seen["messages"] += 1
             if args.count and seen["messages"] >= args.count:
                 stop.set()
@@ -73,8 +80,22 @@ def run(args: argparse.Namespace) -> int:
         end = time.monotonic() + args.duration if args.duration > 0 else float("inf")
         while not stop.is_set() and time.monotonic() < end:
             stop.wait(0.1)
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:  # as Python's docs advise: no second error at exit
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     print(f"{seen['messages']} messages, {seen['undecodable']} undecodable", file=sys.stderr)
     return 0
+
+
+def _count(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a count (0, 1, 2, ...)")
+    return n
 
 
 def summary(msg: Any) -> str:
@@ -108,7 +129,8 @@ def _object(o: Any) -> str:
 
 
 def plain(value: Any) -> Any:
-    """`value` as JSON-ready builtins, with each Array's bytes summarised by their count."""
+    """`value` as JSON-ready builtins, with each Array's bytes summarised by their count and non-finite
+    numbers as the strings "nan", "inf", "-inf" (strict JSON has none; a bad value is what one looks for)."""
     import msgspec
 
     from mmr.messages import Array
@@ -125,4 +147,6 @@ def plain(value: Any) -> Any:
         return {str(k): plain(v) for k, v in value.items()}
     if isinstance(value, bytes):
         return {"bytes": len(value)}
+    if isinstance(value, float) and not math.isfinite(value):  # JSON has no NaN: said as a string
+        return str(value)
     return value

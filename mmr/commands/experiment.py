@@ -24,7 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "output's CLEAR MOT and identity metrics.")
     p.add_argument("which", choices=["paper"], help="the experiment (the paper's section 5)")
     p.add_argument("--scenario", default="away", help="away | closer (etc/scenarios/), or a scenario file")
-    p.add_argument("--duration", type=non_negative_number, default=None,
+    p.add_argument("--duration", type=positive_number, default=None,
                    help="seconds of simulation (default: the scenario's)")
     p.add_argument("--sensors", default=None,
                    help="comma-separated sensors to run (lidar, vision, faces, rfid or the paper's column "

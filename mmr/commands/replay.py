@@ -30,14 +30,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "published as the laser driver would, paced by their stamps.")
     p.add_argument("file", type=Path,
                    help="an MCAP file from `mmr record`, `mmr experiment --record` or the demo; or a ROS bag")
-    p.add_argument("--streams", choices=["raw", "objects", "all"], default="raw")
+    p.add_argument("--streams", choices=["raw", "objects", "all"], default=None,
+                   help="which streams of an MCAP recording (default raw)")
     p.add_argument("--speed", type=non_negative_number, default=1.0,
                    help="replay speed factor (0 = as fast as possible)")
     p.add_argument("--port", type=port_number,
                    default=7447, help="the deployment's Zenoh hub port (default 7447)")
     p.add_argument("--wait", type=non_negative_number, default=2.0,
-                   help="seconds to wait for a subscriber of every key before the first message "
-                        "(default 2; what nobody subscribes to is named, and sent anyway)")
+                   help="seconds to wait for a first subscriber before the first message (default 2); "
+                        "the other keys then get half a second more, and those without one are named")
     bag = p.add_argument_group("ROS bags")
     bag.add_argument("--laser-topic", help="the bag's sensor_msgs/LaserScan topic, e.g. /scan")
     bag.add_argument("--laser-key", default="robot/sensors/laser/front",
@@ -55,14 +56,16 @@ def run(args: argparse.Namespace) -> int:
     from mmr.transport import Transport, TransportConfig
 
     try:
+        if args.laser_topic and args.streams:
+            raise ValueError("--streams is for MCAP recordings; a bag's --laser-topic is its one stream")
         if args.laser_topic:
             records = bag_records(args.file, args.laser_topic, args.laser_key, args.frame_id, args.fixed_odom)
             what = f"{args.laser_topic} as {args.laser_key}"
             what += " with fixed odometry" if args.fixed_odom else ""
         else:
             _refuse_bag(args.file)
-            records = select(read_mcap(args.file), args.streams)
-            what = args.streams
+            records = select(read_mcap(args.file), args.streams or "raw")
+            what = args.streams or "raw"
     except (ValueError, RuntimeError) as err:  # RecordingError, BagError: name the file and what is wrong
         print(f"mmr replay: {err}", file=sys.stderr)
         return 2
@@ -71,13 +74,7 @@ def run(args: argparse.Namespace) -> int:
     with Transport(TransportConfig(port=args.port), role="spoke") as tr:
         # declared first, and matched, so that the first messages are not published into the void
         pubs = {key: tr.publisher(key, block=True) for key in dict.fromkeys(r.key for r in records)}
-        deadline = time.monotonic() + args.wait
-        while (not all(p.matching_status.matching for p in pubs.values()) and time.monotonic() < deadline
-               and not stop.is_set()):
-            time.sleep(0.05)
-        alone = [k for k, p in pubs.items() if not p.matching_status.matching]
-        if alone:
-            print(f"nobody subscribes to {', '.join(alone)} (yet); sent anyway", file=sys.stderr)
+        _wait_for_subscribers(pubs, args.wait, stop)
         print(f"replaying {len(records)} messages ({what}) from {args.file} at speed {args.speed}")
         n = replay(records, lambda key, payload: pubs[key].put(payload), speed=args.speed, stop=stop)
         tr.close(linger=0.2)  # the last messages leave before the session closes
@@ -87,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
 
 def bag_records(path: Path, topic: str, key: str, frame_id: str | None, odom_key: str | None) -> list[Record]:
     """The LaserScans of a bag's `topic` as records of `key` (and, with `odom_key`, an Odometry at the
-    origin of `world` with each scan's stamp just before it), timed by the scans' stamps."""
+    origin of `world` with each scan's stamp, sent up to 20 ms before it: two keys keep no order between
+    them, and a scan that overtook its pose would be rejected as `no_odometry`), timed by their stamps."""
     from components.lidar_legs_cpp.bags import iter_scans
     from mmr import messages as m
     from mmr.experiment.recording import Record
@@ -95,11 +93,13 @@ def bag_records(path: Path, topic: str, key: str, frame_id: str | None, odom_key
     records: list[Record] = []
     last_ns = -1
     for seq, scan in enumerate(iter_scans(Path(path), topic), 1):
-        log_ns = max(int(scan.t * 1e9), last_ns + 1)  # strictly increasing: the replay's order is kept
+        log_ns = max(int(scan.t * 1e9), last_ns + 2)  # strictly increasing: the replay's order is kept
         if odom_key:
             odom = m.Odometry(header=m.Header(stamp=scan.t, frame_id="world", seq=seq), x=0.0, y=0.0, yaw=0.0)
-            records.append(Record(log_ns, odom_key, m.encode(odom)))
-            log_ns += 1
+            ahead = log_ns - 20_000_000  # half-way to it from the scan before, when closer
+            if last_ns >= 0:
+                ahead = max(ahead, (last_ns + log_ns) // 2, last_ns + 1)
+            records.append(Record(ahead, odom_key, m.encode(odom)))
         records.append(Record(log_ns, key, m.encode(scan.message(seq, frame_id))))
         last_ns = log_ns
     return records
@@ -112,3 +112,19 @@ def _refuse_bag(path: Path) -> None:
 
         raise ValueError(f"{path}: a ROS bag; give --laser-topic (its LaserScan topics: "
                          f"{', '.join(laser_topics(path)) or 'none'})")
+
+
+def _wait_for_subscribers(pubs: dict, wait: float, stop: threading.Event) -> None:
+    """Until one publisher has a subscriber (at most `wait` s), then until all have (half a second
+    more: a ground truth nobody consumes must not cost the whole wait); the keys left are named."""
+    deadline = time.monotonic() + wait
+    while not stop.is_set() and time.monotonic() < deadline:
+        matched = [p.matching_status.matching for p in pubs.values()]
+        if all(matched):
+            return
+        if any(matched):
+            deadline = min(deadline, time.monotonic() + 0.5)
+        time.sleep(0.05)
+    alone = [k for k, p in pubs.items() if not p.matching_status.matching]
+    if alone:
+        print(f"no subscriber for {', '.join(alone)}; sent anyway", file=sys.stderr)
