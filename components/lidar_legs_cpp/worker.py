@@ -8,7 +8,6 @@ component counts; nothing here crashes on data.
 
 from __future__ import annotations
 
-import functools
 import math
 from collections import Counter
 from pathlib import Path
@@ -22,15 +21,9 @@ from mmr.component import Rejected, WorkerInput, checked_stamp
 from mmr.frames import to_fixed_frame
 from mmr.messages import DetectedObjects, Header, LaserScan, MessageError, ObjectMsg, Odometry
 from mmr.odometry import PoseHistory
+from mmr.ros2 import decode_cdr
 
 UNKNOWN_ID = "unknown"
-
-
-@functools.lru_cache(maxsize=1)
-def _ros2_typestore():
-    from rosbags.typesys import Stores, get_typestore
-
-    return get_typestore(Stores.ROS2_HUMBLE)
 
 
 def ros2_scan_to_message(payload: bytes) -> LaserScan:
@@ -39,11 +32,7 @@ def ros2_scan_to_message(payload: bytes) -> LaserScan:
     Raises:
         MessageError: the payload is not a CDR LaserScan.
     """
-    try:
-        msg = _ros2_typestore().deserialize_cdr(bytes(payload), "sensor_msgs/msg/LaserScan")
-    except Exception as err:  # rosbags raises assorted errors on truncated or foreign payloads
-        raise MessageError(f"ROS 2 LaserScan (CDR): {type(err).__name__}: {err}") from err
-    return scan_from_ros(msg).message()
+    return scan_from_ros(decode_cdr(payload, "sensor_msgs/msg/LaserScan")).message()
 
 
 class LidarWorker:
