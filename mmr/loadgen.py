@@ -24,7 +24,7 @@ import msgspec
 from mmr import messages
 from mmr.commands import non_negative_number, port_number
 from mmr.messages import DetectedObjects, Header, ObjectMsg
-from mmr.transport import Transport, TransportConfig
+from mmr.transport import Transport, TransportConfig, wait_for_subscribers
 
 BAD_KINDS = ("malformed", "schema_version", "invalid pose", "invalid c_type")
 
@@ -90,13 +90,11 @@ def main(argv: list[str] | None = None) -> int:
 
     rng = random.Random(args.seed)
     with Transport(TransportConfig(port=args.port), role="spoke") as tr:
-        pub = tr.publisher(f"{args.robot}/objects/{args.source}")
-        deadline = time.monotonic() + args.wait_match
-        while not pub.matching_status.matching:
-            if time.monotonic() > deadline:
-                print(f"loadgen: no subscriber on {args.robot}/objects/{args.source}", file=sys.stderr)
-                return 1
-            time.sleep(0.01)
+        key = f"{args.robot}/objects/{args.source}"
+        pub = tr.publisher(key)
+        if wait_for_subscribers({key: pub}, args.wait_match):
+            print(f"loadgen: no subscriber on {key}", file=sys.stderr)
+            return 1
         time.sleep(0.2)  # the matching subscriber's other declarations settle
         bad: dict[str, int] = dict.fromkeys(BAD_KINDS, 0)
         valid = 0

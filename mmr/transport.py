@@ -260,3 +260,20 @@ class Transport:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def wait_for_subscribers(publishers: dict[str, zenoh.Publisher], timeout: float, *,
+                         stop: threading.Event | None = None, settle: float = 0.5) -> list[str]:
+    """Waits until every publisher has a subscriber, or until one has and `settle` seconds more have
+    passed (a key nobody consumes, such as a ground truth, must not cost the whole wait), or `timeout`,
+    or `stop`; returns the keys still without one. Tools call it before their first message, which Zenoh
+    would otherwise send before the route to its subscribers exists."""
+    deadline = time.monotonic() + timeout
+    while not (stop is not None and stop.is_set()) and time.monotonic() < deadline:
+        matched = [p.matching_status.matching for p in publishers.values()]
+        if all(matched):
+            return []
+        if any(matched):
+            deadline = min(deadline, time.monotonic() + settle)
+        time.sleep(0.02)
+    return [k for k, p in publishers.items() if not p.matching_status.matching]

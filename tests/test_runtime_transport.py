@@ -210,3 +210,15 @@ def test_durations_speeds_and_waits_are_finite_numbers(argv: list[str], bad: str
     with pytest.raises(SystemExit) as exit_:
         main([*argv, bad])
     assert exit_.value.code == 2 and needle in capsys.readouterr().err
+
+
+def test_waiting_for_subscribers_names_the_keys_nobody_consumes(runtime_port: int) -> None:
+    from mmr.transport import wait_for_subscribers
+
+    with Transport(TransportConfig(port=runtime_port)) as tr:
+        tr.subscriber("w1/consumed", lambda _s: None)
+        pubs = {k: tr.publisher(k) for k in ("w1/consumed", "w1/ground_truth")}
+        start = time.monotonic()
+        assert wait_for_subscribers(pubs, 10.0, settle=0.3) == ["w1/ground_truth"]
+        assert time.monotonic() - start < 3.0  # one consumed key ends the wait soon, not the whole 10 s
+        assert wait_for_subscribers({"w1/consumed": pubs["w1/consumed"]}, 5.0) == []

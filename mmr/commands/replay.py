@@ -8,7 +8,6 @@ import argparse
 import signal
 import sys
 import threading
-import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -53,7 +52,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from mmr.experiment.recording import read_mcap, replay, select
-    from mmr.transport import Transport, TransportConfig
+    from mmr.transport import Transport, TransportConfig, wait_for_subscribers
 
     try:
         if args.laser_topic and args.streams:
@@ -74,7 +73,9 @@ def run(args: argparse.Namespace) -> int:
     with Transport(TransportConfig(port=args.port), role="spoke") as tr:
         # declared first, and matched, so that the first messages are not published into the void
         pubs = {key: tr.publisher(key, block=True) for key in dict.fromkeys(r.key for r in records)}
-        _wait_for_subscribers(pubs, args.wait, stop)
+        alone = wait_for_subscribers(pubs, args.wait, stop=stop)
+        if alone:
+            print(f"no subscriber for {', '.join(alone)}; sent anyway", file=sys.stderr)
         print(f"replaying {len(records)} messages ({what}) from {args.file} at speed {args.speed}")
         n = replay(records, lambda key, payload: pubs[key].put(payload), speed=args.speed, stop=stop)
         tr.close(linger=0.2)  # the last messages leave before the session closes
@@ -112,19 +113,3 @@ def _refuse_bag(path: Path) -> None:
 
         raise ValueError(f"{path}: a ROS bag; give --laser-topic (its LaserScan topics: "
                          f"{', '.join(laser_topics(path)) or 'none'})")
-
-
-def _wait_for_subscribers(pubs: dict, wait: float, stop: threading.Event) -> None:
-    """Until one publisher has a subscriber (at most `wait` s), then until all have (half a second
-    more: a ground truth nobody consumes must not cost the whole wait); the keys left are named."""
-    deadline = time.monotonic() + wait
-    while not stop.is_set() and time.monotonic() < deadline:
-        matched = [p.matching_status.matching for p in pubs.values()]
-        if all(matched):
-            return
-        if any(matched):
-            deadline = min(deadline, time.monotonic() + 0.5)
-        time.sleep(0.05)
-    alone = [k for k, p in pubs.items() if not p.matching_status.matching]
-    if alone:
-        print(f"no subscriber for {', '.join(alone)}; sent anyway", file=sys.stderr)

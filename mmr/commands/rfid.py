@@ -195,12 +195,11 @@ def _report_gap(stamp: float, seconds: float) -> None:
 
 
 def publish(args: argparse.Namespace) -> int:
-    import time
 
     from components.rfid_locator.sources import CsvReadSource, SourceError, pump
     from mmr import messages
     from mmr.config import ConfigError
-    from mmr.transport import Transport, with_overrides
+    from mmr.transport import Transport, wait_for_subscribers, with_overrides
 
     try:
         cfg = _config(args.config)
@@ -212,10 +211,7 @@ def publish(args: argparse.Namespace) -> int:
     key = f"{cfg.component.robot}/sensors/rfid/{cfg.reader.name}"
     with Transport(transport, role="spoke") as tr:
         pub = tr.publisher(key)
-        deadline = time.monotonic() + args.wait
-        while not pub.matching_status.matching and time.monotonic() < deadline:
-            time.sleep(0.05)
-        if not pub.matching_status.matching:
+        if wait_for_subscribers({key: pub}, args.wait):
             print(f"warning: nobody subscribes to {key} yet; publishing anyway", file=sys.stderr)
         n = pump(source, lambda m: pub.put(messages.encode(m)), speed=args.speed,
                  on_gap=_report_gap)
