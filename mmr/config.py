@@ -30,6 +30,7 @@ from typing import Annotated, Any, TypeVar
 import msgspec
 import tomllib
 
+from mmr.keys import KEY_EXPR, SEGMENT, key_problem
 from mmr.transport import TransportConfig
 
 T = TypeVar("T")
@@ -45,6 +46,12 @@ NonNegative = Annotated[float, msgspec.Meta(ge=0.0, le=LARGEST)]
 """A finite number at or above 0, e.g. a noise's standard deviation."""
 Fraction = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
 """A number in [0, 1], e.g. a probability."""
+KeyExpr = Annotated[str, msgspec.Meta(pattern=KEY_EXPR)]
+"""A Zenoh key expression (`mmr.keys`): refused at load when Zenoh would refuse it at the first use."""
+OptionalKeyExpr = Annotated[str, msgspec.Meta(pattern=f"^$|{KEY_EXPR}")]
+"""A key expression, or "" for an input that is off."""
+KeySegment = Annotated[str, msgspec.Meta(pattern=SEGMENT)]
+"""A name that becomes one chunk of a key (letters, digits, '_', '-')."""
 
 __all__ = [
     "ComponentConfig",
@@ -52,7 +59,10 @@ __all__ = [
     "ConfigError",
     "Finite",
     "Fraction",
+    "KeyExpr",
+    "KeySegment",
     "NonNegative",
+    "OptionalKeyExpr",
     "Positive",
     "TransportConfig",
     "find_line",
@@ -160,12 +170,25 @@ def load_data(data: dict[str, Any], schema: type[T], *, file: str = "<config>", 
     except msgspec.ValidationError as err:
         key, reason = _explain(str(err))
         key = _name_table_keys(data, schema, key, str(err))
+        if "matching regex" in reason and (KEY_EXPR in reason or SEGMENT in reason):
+            value = _value_at(data, key)
+            reason = (key_problem(str(value)) if KEY_EXPR in reason else
+                      f"{value!r} must be letters, digits, '_' or '-' (one chunk of a key)")
         if reason.startswith("Invalid enum value"):
             allowed = _literal_values(schema, key)
             if allowed:
                 reason = f"{reason}; expected one of {', '.join(repr(v) for v in allowed)}"
         line = find_line(text, key) if text else 0
         raise ConfigError(file, ".".join(str(k) for k in key), line, reason) from err
+
+
+def _value_at(data: Any, key: list[str | int]) -> Any:
+    for part in key:
+        try:
+            data = data[part]
+        except (KeyError, IndexError, TypeError):
+            return None
+    return data
 
 
 def _literal_values(schema: type, key: list[str | int]) -> tuple[Any, ...]:

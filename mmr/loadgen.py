@@ -22,7 +22,7 @@ import time
 import msgspec
 
 from mmr import messages
-from mmr.commands import non_negative_number, port_number
+from mmr.commands import key_segment, non_negative_number, port_number
 from mmr.messages import DetectedObjects, Header, ObjectMsg
 from mmr.transport import Transport, TransportConfig, wait_for_subscribers
 
@@ -69,8 +69,8 @@ def _delivered(tr: Transport, status_key: str, count: int, timeout: float) -> bo
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m mmr.loadgen", description=__doc__.splitlines()[0])
     p.add_argument("--port", type=port_number, default=7447)
-    p.add_argument("--robot", default="robot")
-    p.add_argument("--source", default="loadgen")
+    p.add_argument("--robot", default="robot", type=key_segment)
+    p.add_argument("--source", default="loadgen", type=key_segment)
     p.add_argument("--count", type=int, default=1000, help="messages to send")
     p.add_argument("--rate", type=non_negative_number, default=0.0, help="objects/s (0: as fast as possible)")
     p.add_argument("--places", type=int, default=50, help="distinct persons (spots 10 m apart)")

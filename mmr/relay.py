@@ -12,16 +12,16 @@ import math
 import msgspec
 
 from mmr.component import Component, Rejected
-from mmr.config import ComponentConfig
+from mmr.config import ComponentConfig, KeyExpr
 from mmr.messages import DetectedObjects
 
 
 class RelaySection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """`[relay]`: what is relayed where."""
 
-    input: str = "objects/*"
+    input: KeyExpr = "objects/*"
     """Key expression subscribed to, relative to `<robot>/` (wildcards allowed)."""
-    output: str = "relay/objects"
+    output: KeyExpr = "relay/objects"
     """Key published on, relative to `<robot>/`."""
     check_values: bool = True
     """Reject objects with non-finite numbers or confidences outside [0, 1] (reason names the field)."""

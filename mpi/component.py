@@ -30,7 +30,7 @@ from typing import Annotated, Literal
 import msgspec
 
 from mmr.component import Component, Rejected
-from mmr.config import ComponentConfig
+from mmr.config import ComponentConfig, KeyExpr
 from mmr.messages import (
     DetectedObjects,
     FusedEvent,
@@ -50,13 +50,13 @@ __all__ = ["Mpi", "MpiConfig", "MpiSection", "fused_to_msg"]
 class MpiSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """`[mpi]`: the component's keys, frame, clock and publishing policy."""
 
-    inputs: list[str] = msgspec.field(default_factory=lambda: ["objects/*"])
+    inputs: list[KeyExpr] = msgspec.field(default_factory=lambda: ["objects/*"])
     """Key expressions of DetectedObjects streams, relative to `<robot>/` (wildcards allowed)."""
-    extra_inputs: list[str] = msgspec.field(default_factory=list)
+    extra_inputs: list[KeyExpr] = msgspec.field(default_factory=list)
     """Absolute key expressions of more streams (other robots', fixed sensors'), e.g. `other/objects/*`."""
-    objects_key: str = "mpi/objects"
+    objects_key: KeyExpr = "mpi/objects"
     """Where the fused set is published, relative to `<robot>/`."""
-    events_key: str = "mpi/events"
+    events_key: KeyExpr = "mpi/events"
     """Where the change events are published, relative to `<robot>/`."""
     frame: str = "world"
     """The fused frame: inputs in any other frame are rejected (reason `frame`)."""
@@ -64,7 +64,7 @@ class MpiSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """What drives forgetting without input: "odom" the stamps of `clock_key` messages (the robot's or
     the simulation's clock: replays stay deterministic), "wall" time.time() every `tick_period` (for
     sensors stamping wall-clock time), "inputs" nothing beyond the inputs' own times."""
-    clock_key: str = "odom"
+    clock_key: KeyExpr = "odom"
     """The Odometry stream whose stamps are the clock (clock = "odom"), relative to `<robot>/`."""
     clock_timeout: Annotated[float, msgspec.Meta(gt=0.0)] = 2.0
     """Wall seconds without a `clock_key` message after which the MPI has no clock until the next one:

@@ -229,6 +229,11 @@ ROOT = Path(__file__).resolve().parent.parent
     ("sim.toml", "mmr.sim.config:SimConfig", "range_noise = 0.015", "range_noise = -1", "laser.range_noise",
      ">= 0"),
     ("sim.toml", "mmr.sim.config:SimConfig", "jitter = 0.04", "jitter = inf", "detector.jitter", "<="),
+    # a key Zenoh refuses passed the check, and the component then failed at each start: a restart loop
+    ("lidar_legs.toml", "components.lidar_legs_cpp.settings:LidarLegsConfig", 'ros2_key = ""',
+     'ros2_key = "/scan"', "input.ros2_key", "the ROS topic /scan is the key scan"),
+    ("mpi.toml", "mpi.component:MpiConfig", 'inputs = ["objects/*"]', 'inputs = ["objects//x"]',
+     "mpi.inputs.0", "empty chunk"),
     # an infinite threshold passed the config check, and the component then failed at its start
     ("lidar_legs.toml", "components.lidar_legs_cpp.settings:LidarLegsConfig", 'model = ""',
      'model = ""\nmargin_threshold = inf', "detector.margin_threshold", "<="),

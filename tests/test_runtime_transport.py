@@ -222,3 +222,17 @@ def test_waiting_for_subscribers_names_the_keys_nobody_consumes(runtime_port: in
         assert wait_for_subscribers(pubs, 10.0, settle=0.3) == ["w1/ground_truth"]
         assert time.monotonic() - start < 3.0  # one consumed key ends the wait soon, not the whole 10 s
         assert wait_for_subscribers({"w1/consumed": pubs["w1/consumed"]}, 5.0) == []
+
+
+
+@pytest.mark.parametrize("argv", [["echo", "robot//x"], ["echo", ""], ["status", "--robot", "/robot"],
+                                  ["replay", "x.bag", "--laser-topic", "/scan", "--laser-key", "a//b"],
+                                  ["record", "x.mcap", "--keys", "r/#"]])
+def test_key_arguments_that_zenoh_refuses_are_usage_errors(argv: list[str],
+                                                           capsys: pytest.CaptureFixture) -> None:
+    from mmr.cli import main
+
+    # they once reached Zenoh, which raised ZError with a traceback
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2 and "not a key expression" in capsys.readouterr().err

@@ -25,7 +25,7 @@ import msgspec
 
 from agents.dsr_bridge.mapping import InvalidObject, attributes, check, node_type, rt_of
 from mmr.component import Component, Rejected
-from mmr.config import ComponentConfig
+from mmr.config import ComponentConfig, KeyExpr, OptionalKeyExpr
 from mmr.dsr.graph import DsrError
 from mmr.dsr.participant import DsrSection, Participant
 from mmr.messages import FusedEvents, FusedObjectMsg, FusedSet, Odometry
@@ -37,13 +37,13 @@ DEFAULT_NODE_TYPES = ["person", "chair", "table", "sofa", "bed", "plant", "bottl
 class BridgeSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """`[bridge]`: what the agent reads and how it names things in the graph."""
 
-    events: str = "mpi/events"
+    events: KeyExpr = "mpi/events"
     """Key (after `<robot>/`) of the MPI's FusedEvents."""
-    objects: str = "mpi/objects"
+    objects: OptionalKeyExpr = "mpi/objects"
     """Key (after `<robot>/`) of the MPI's whole fused set (FusedSet), used to reconcile the graph with it:
     nodes of objects the set no longer has are deleted, objects missing from the graph are created (after a
     restart of the agent or of the MPI, or lost events). Empty: events only."""
-    odom: str = "odom"
+    odom: OptionalKeyExpr = "odom"
     """Key (after `<robot>/`) of the robot's Odometry; empty: no robot pose."""
     root_name: str = "world"
     """Name of the root node (type `root`), the fused frame the MPI's poses are in."""

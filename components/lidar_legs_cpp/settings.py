@@ -6,7 +6,7 @@ from typing import Annotated
 
 import msgspec
 
-from mmr.config import ComponentConfig, Finite
+from mmr.config import ComponentConfig, Finite, KeyExpr, KeySegment, OptionalKeyExpr
 
 
 class _S(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
@@ -16,12 +16,12 @@ class _S(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
 class InputSection(_S):
     """`[input]`: where scans and odometry come from."""
 
-    laser_key: str = "sensors/laser/front"
+    laser_key: OptionalKeyExpr = "sensors/laser/front"
     """Key of mmr LaserScan messages, relative to `<robot>/` ("" = none)."""
-    ros2_key: str = ""
+    ros2_key: OptionalKeyExpr = ""
     """Absolute key of ROS 2 sensor_msgs/msg/LaserScan in CDR, as zenoh-bridge-ros2dds publishes a topic
     (/scan -> "scan"); "" = none."""
-    odom_key: str = "odom"
+    odom_key: KeyExpr = "odom"
     """Key of mmr Odometry, relative to `<robot>/`: the robot's pose in the fused frame."""
     queue_size: Annotated[int, msgspec.Meta(ge=1)] = 50
     """Scans buffered per input; when full, the newest is dropped and counted (a late scan is useless)."""
@@ -62,7 +62,7 @@ class DetectorSection(_S):
 class OutputSection(_S):
     """`[output]`: the DetectedObjects published on `<robot>/objects/<generator>`."""
 
-    generator: str = "lidar"
+    generator: KeySegment = "lidar"
     frame: str = "world"
     """The fused frame; odometry must be expressed in it."""
     type: str = "person"

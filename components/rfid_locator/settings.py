@@ -16,7 +16,7 @@ import msgspec
 
 from components.rfid_locator.locator import GridConfig
 from components.rfid_locator.model import AntennaConfig, PathLossConfig, default_antennas
-from mmr.config import ComponentConfig, NonNegative, invalid_key
+from mmr.config import ComponentConfig, KeySegment, NonNegative, invalid_key
 
 
 def normalise_epc(epc: str) -> str:
@@ -56,7 +56,7 @@ class WindowConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
 class OutputConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """The objects the locator publishes."""
 
-    generator: str = "rfid"  # objects go to `<robot>/objects/<generator>` with source = generator
+    generator: KeySegment = "rfid"  # objects go to `<robot>/objects/<generator>` with source = generator
     frame: str = "world"  # the fixed frame of the objects; odometry must be in it
     type: str = "person"  # a tag is worn by a person
     c_id: float = 1.0  # confidence of the id of a known EPC (the paper: 1.0)

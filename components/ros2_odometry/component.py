@@ -11,11 +11,12 @@ velocities from the twist. Rejected and counted by reason: `malformed_ros2` (not
 from __future__ import annotations
 
 import math
+from typing import Annotated
 
 import msgspec
 
 from mmr.component import Component, Rejected
-from mmr.config import ComponentConfig
+from mmr.config import ComponentConfig, KeyExpr
 from mmr.messages import Header, MessageError, Odometry
 from mmr.ros2 import decode_cdr, stamp_seconds
 
@@ -23,7 +24,7 @@ from mmr.ros2 import decode_cdr, stamp_seconds
 class InputSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """`[input]`: where the ROS 2 odometry arrives."""
 
-    key: str = "odom"
+    key: KeyExpr = "odom"
     """Absolute Zenoh key of the ROS 2 topic as zenoh-bridge-ros2dds names it (/odom -> `odom`; with a
     namespace or the bridge's prefix, e.g. `robot1/odom`)."""
     frame_id: str = "odom"
@@ -33,9 +34,9 @@ class InputSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
 class OutputSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """`[output]`: the mmr odometry published."""
 
-    key: str = "odom"
+    key: KeyExpr = "odom"
     """Published on `<robot>/<key>`: what the components and the MPI subscribe to."""
-    frame: str = "world"
+    frame: Annotated[str, msgspec.Meta(min_length=1)] = "world"
     """The fixed frame of the poses (the components' and the MPI's `frame`)."""
 
 

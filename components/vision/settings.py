@@ -21,7 +21,7 @@ from typing import Annotated, Literal
 
 import msgspec
 
-from mmr.config import ComponentConfig, Finite, Fraction, NonNegative, Positive, invalid_key
+from mmr.config import ComponentConfig, Finite, Fraction, KeySegment, NonNegative, Positive, invalid_key
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 
@@ -167,7 +167,7 @@ class CameraSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
 class OutputSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """The objects published on `<robot>/objects/<generator>`."""
 
-    generator: str = "vision"
+    generator: KeySegment = "vision"
     frame: str = "world"  # the fixed frame; odometry must be in it
     confidence: dict[str, float] = msgspec.field(default_factory=dict)  # per type: C_type = score x this
     default_confidence: Fraction = 1.0  # types not in `confidence`
@@ -210,7 +210,7 @@ class FaceCameraSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True
 class FaceOutputSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """The identified persons published on `<robot>/objects/<generator>`."""
 
-    generator: str = "faces"
+    generator: KeySegment = "faces"
     frame: str = "world"
     type: str = "person"
     id_confidence: Fraction = 1.0  # C_id = faceprint score x this

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
+
+from mmr.keys import SEGMENT, key_problem
 
 
 def port_number(text: str) -> int:
@@ -51,3 +54,18 @@ def _number(text: str, *, lowest: float, strict: bool) -> float:
         bound = f"{'>' if strict else '>='} {lowest:g}"
         raise argparse.ArgumentTypeError(f"{text} is not a finite number {bound}")
     return x
+
+
+def key_expression(text: str) -> str:
+    """The argparse type of a key expression argument (Zenoh would refuse a bad one with a traceback)."""
+    problem = key_problem(text)
+    if problem:
+        raise argparse.ArgumentTypeError(f"not a key expression: {problem}")
+    return text
+
+
+def key_segment(text: str) -> str:
+    """The argparse type of a name that becomes one chunk of a key (a robot, a graph)."""
+    if not re.fullmatch(SEGMENT, text):
+        raise argparse.ArgumentTypeError(f"{text!r} must be letters, digits, '_' or '-' (one chunk of a key)")
+    return text

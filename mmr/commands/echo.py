@@ -13,14 +13,14 @@ import threading
 import time
 from typing import Any
 
-from mmr.commands import non_negative_number, port_number
+from mmr.commands import key_expression, non_negative_number, port_number
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("echo", help="print the messages on a key expression as they arrive",
                               description=__doc__.splitlines()[0] + " Undecodable payloads are named on "
                               "stderr and counted, never a crash.")
-    p.add_argument("key", nargs="?", default="robot/mpi/objects",
+    p.add_argument("key", nargs="?", default="robot/mpi/objects", type=key_expression,
                    help="Zenoh key expression (default robot/mpi/objects, the fused set; e.g. "
                         "'robot/objects/*', 'robot/status/*')")
     p.add_argument("--port", type=port_number, default=7447,

@@ -23,7 +23,7 @@ import sys
 import time
 from typing import Any
 
-from mmr.commands import non_negative_number, port_number, port_number_or_any, positive_number
+from mmr.commands import key_segment, non_negative_number, port_number, port_number_or_any, positive_number
 
 
 def _add_source(p: argparse.ArgumentParser, sub: bool) -> None:
@@ -34,7 +34,8 @@ def _add_source(p: argparse.ArgumentParser, sub: bool) -> None:
     src.add_argument("--file", default=d(None), help="a DSR JSON file instead of a running graph")
     src.add_argument("--config", default=d(None),
                      help="a config with [transport] and [dsr] (e.g. etc/dsr_bridge.toml)")
-    src.add_argument("--graph", default=d(None), help="graph name (default: the config's, else 'world')")
+    src.add_argument("--graph", default=d(None), type=key_segment,
+                     help="graph name (default: the config's, else 'world')")
     src.add_argument("--port", type=port_number,
                      default=d(None), help="the deployment's loopback hub port (7447)")
     src.add_argument("--connect", action="append", default=d(None), metavar="ENDPOINT",

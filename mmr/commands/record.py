@@ -8,7 +8,7 @@ import threading
 import time
 from pathlib import Path
 
-from mmr.commands import non_negative_number, port_number
+from mmr.commands import key_expression, key_segment, non_negative_number, port_number
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -16,8 +16,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                               description="Subscribes to <robot>/** (or --keys) and writes every message, "
                                           "as it travelled, to an MCAP file (one channel per key).")
     p.add_argument("out", type=Path, help="the MCAP file to write")
-    p.add_argument("--robot", default="robot", help="the robot's name (default robot)")
-    p.add_argument("--keys", default=None, help="key expression to record (default <robot>/**)")
+    p.add_argument("--robot", default="robot", type=key_segment, help="the robot's name (default robot)")
+    p.add_argument("--keys", default=None, type=key_expression,
+                   help="key expression to record (default <robot>/**)")
     p.add_argument("--duration", type=non_negative_number, default=0.0,
                    help="wall seconds to record (default: until Ctrl-C)")
     p.add_argument("--port", type=port_number,

@@ -11,7 +11,7 @@ import threading
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from mmr.commands import non_negative_number, port_number
+from mmr.commands import key_expression, non_negative_number, port_number
 
 if TYPE_CHECKING:
     from mmr.experiment.recording import Record
@@ -40,11 +40,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "the other keys then get half a second more, and those without one are named")
     bag = p.add_argument_group("ROS bags")
     bag.add_argument("--laser-topic", help="the bag's sensor_msgs/LaserScan topic, e.g. /scan")
-    bag.add_argument("--laser-key", default="robot/sensors/laser/front",
+    bag.add_argument("--laser-key", default="robot/sensors/laser/front", type=key_expression,
                      help="where the scans go (default robot/sensors/laser/front, etc/lidar_legs.toml's)")
     bag.add_argument("--frame-id", help="the scans' frame instead of the bag's (the LIDAR component "
                                         "checks it: etc/lidar_legs.toml [laser] frame_id)")
-    bag.add_argument("--fixed-odom", metavar="KEY", nargs="?", const="robot/odom",
+    bag.add_argument("--fixed-odom", metavar="KEY", nargs="?", const="robot/odom", type=key_expression,
                      help="also publish, before each scan, odometry of a robot standing at the origin of "
                           "`world` (bags of a sensor that did not move carry none; default key robot/odom)")
     p.set_defaults(handler=run)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from mmr.commands import port_number, positive_number
+from mmr.commands import key_expression, port_number, positive_number
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -19,7 +19,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--port", type=port_number,
                    help="hub port (default: the deployment's, or 7447)")
     p.add_argument("--connect", action="append", metavar="ENDPOINT", help="explicit connect endpoint")
-    p.add_argument("--robot", default="*", help="robot name to show (default: all)")
+    p.add_argument("--robot", default="*", type=key_expression, help="robot name to show (default: all)")
     p.add_argument("--listen-time", type=positive_number, default=2.5,
                    help="seconds to collect heartbeats (rates need two of them)")
     p.add_argument("--watch", action="store_true", help="refresh the table until Ctrl-C")
