@@ -189,6 +189,12 @@ def test_mmr_launch_and_status_commands(tmp_path: Path, runtime_port: int) -> No
         out, _ = launch.communicate(timeout=30)
     assert launch.returncode == 0, out
     assert "a: started" in out and "stopped: a exited with code 0, b exited with code 0" in out, out
+    # a component that failed makes the launch fail, so that a script or CI sees it (it returned 0)
+    cfg = tmp_path / "relay_b.toml"
+    cfg.write_text(cfg.read_text().replace('output = "b/objects"', 'outptu = "b/objects"'))
+    failed = subprocess.run([*mmr, "launch", str(dep), "--no-table", "--duration", "3"], cwd=ROOT,
+                            capture_output=True, text=True, timeout=60)
+    assert failed.returncode == 1 and "did not stop cleanly: {'b': 2}" in failed.stderr, failed.stderr
 
 
 def test_mmr_launch_check_runs_every_components_check(tmp_path: Path, runtime_port: int) -> None:

@@ -184,7 +184,7 @@ def test_mmr_echo_prints_each_message_and_names_what_it_cannot_read(
     lines = out.splitlines()
     assert sum("detected_objects t=" in ln and "person unknown (1.50, -0.25)" in ln for ln in lines) == 3
     assert sum(line.startswith("r9/odom  odometry") for line in lines) == 3
-    assert err.count("r9/objects/sonar: not an mmr message: ") == 3
+    assert err.count("r9/objects/sonar: not an mmr message: ") == 1  # said once per key, counted
     assert "6 messages, 3 undecodable" in err
     sender = threading.Thread(target=publish)
     sender.start()

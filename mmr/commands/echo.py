@@ -28,7 +28,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--connect", action="append", metavar="ENDPOINT",
                    help="explicit Zenoh endpoint instead of the loopback port, e.g. tcp/10.0.0.2:7447")
     p.add_argument("--count", type=_count, default=0,
-                   help="stop after this many messages (default: no limit)")
+                   help="stop after this many messages (default 0: no limit)")
     p.add_argument("--duration", type=non_negative_number, default=0.0,
                    help="stop after this many seconds (0: Ctrl-C)")
     p.add_argument("--json", action="store_true",
@@ -52,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     lock = threading.Lock()
     seen = {"messages": 0, "undecodable": 0}
+    named: set[str] = set()  # keys whose undecodable payloads were said (once each: 'dsr/**' floods)
 
     def on_sample(sample: Any) -> None:
         key = str(sample.key_expr)
@@ -60,7 +61,10 @@ def run(args: argparse.Namespace) -> int:
         except MessageError as err:
             with lock:
                 seen["undecodable"] += 1
-            print(f"{key}: {err}", file=sys.stderr, flush=True)
+                first = key not in named
+                named.add(key)
+            if first:
+                print(f"{key}: {err} (said once per key; counted)", file=sys.stderr, flush=True)
             return
         line = json.dumps({"key": key, **plain(msg)}) if args.json else f"{key}  {summary(msg)}"
         with lock:

@@ -127,7 +127,7 @@ class _Source:
 
 def _fmt_value(v: Any) -> str:
     if isinstance(v, float):
-        return f"{v:.6g}"
+        return f"{v:.6g}" if abs(v) < 1e5 else f"{v:.3f}"  # a stamp (1.4e9 s) to the millisecond
     if isinstance(v, list):
         return "[" + ", ".join(_fmt_value(x) for x in v) + "]"
     if isinstance(v, bytes):

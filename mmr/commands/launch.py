@@ -19,7 +19,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "launch", help="run a deployment: every component its own process, restarted when it dies",
         description="Starts every component of a deployment file as its own process, shows a live status "
                     "table, restarts components that die (with backoff), writes one log per component "
-                    "and stops everything on Ctrl-C (exit code 0).")
+                    "and stops everything on Ctrl-C (exit code 0; 1 if a component did not stop "
+                    "cleanly).")
     p.add_argument("deployment", type=Path, help="deployment TOML ([deployment], [transport], [[component]])")
     p.add_argument("--port", type=port_number,
                    help="hub port for the whole deployment (overrides [transport])")
@@ -99,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
     bad = {n: c for n, c in codes.items() if c not in (0, None, -signal.SIGTERM)}
     if bad:
         print(f"components that did not stop cleanly: {bad}", file=sys.stderr)
-    return 0
+    return 1 if bad else 0  # so that a script or CI sees a run that failed
 
 
 def check(loaded: tuple, transport: TransportConfig) -> int:

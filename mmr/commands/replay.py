@@ -32,7 +32,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--streams", choices=["raw", "objects", "all"], default=None,
                    help="which streams of an MCAP recording (default raw)")
     p.add_argument("--speed", type=non_negative_number, default=1.0,
-                   help="replay speed factor (0 = as fast as possible)")
+                   help="replay speed factor (0 = as fast as possible: a component with a bounded queue, "
+                        "as the LIDAR's 50 scans, drops and counts what it cannot keep up with)")
     p.add_argument("--port", type=port_number,
                    default=7447, help="the deployment's Zenoh hub port (default 7447)")
     p.add_argument("--wait", type=non_negative_number, default=2.0,
@@ -59,7 +60,8 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError("--streams is for MCAP recordings; a bag's --laser-topic is its one stream")
         if args.laser_topic:
             records = bag_records(args.file, args.laser_topic, args.laser_key, args.frame_id, args.fixed_odom)
-            what = f"{args.laser_topic} as {args.laser_key}"
+            frames = sorted({_frame_of(r.payload) for r in records if r.key == args.laser_key})
+            what = f"{args.laser_topic} in frame {', '.join(frames)} as {args.laser_key}"
             what += " with fixed odometry" if args.fixed_odom else ""
         else:
             _refuse_bag(args.file)
@@ -113,3 +115,9 @@ def _refuse_bag(path: Path) -> None:
 
         raise ValueError(f"{path}: a ROS bag; give --laser-topic (its LaserScan topics: "
                          f"{', '.join(laser_topics(path)) or 'none'})")
+
+
+def _frame_of(payload: bytes) -> str:
+    from mmr import messages as m
+
+    return m.decode(payload, m.LaserScan).header.frame_id
