@@ -121,7 +121,7 @@ def test_a_damaged_recording_is_an_error_naming_the_file_not_different_data(tmp_
         with pytest.raises(RecordingError, match=str(bad)):
             read_mcap(bad)
     (tmp_path / "empty.mcap").write_bytes(b"")
-    with pytest.raises(RecordingError, match="damaged MCAP|not an MCAP"):
+    with pytest.raises(RecordingError, match=r"damaged MCAP|not an MCAP"):
         read_mcap(tmp_path / "empty.mcap")
     # a file of another kind is said to be one, not "damaged (InvalidMagic)"
     (tmp_path / "robot.toml").write_text("[deployment]\nname = 'x'\n")
