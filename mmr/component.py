@@ -191,7 +191,6 @@ class Component(Generic[C]):
         self._exit_code: int | None = None
         self._started = threading.Event()
         self._parameters = flatten(config)
-        self._prepared = False
 
     # --- for subclasses ------------------------------------------------------------------------
 
@@ -431,15 +430,7 @@ class Component(Generic[C]):
         # Taken out of the environment, as systemd's sd_listen_fds does with its variables: a process this
         # component starts is not the launcher's child and would take the launcher for gone at once.
         launcher = int(os.environ.pop(LAUNCHER_ENV, "0") or 0)
-        code = 0
-        try:
-            self.prepare_once()
-        except self.config_errors as err:  # a file the config names cannot be loaded: not restarted
-            self.log.critical("cannot start with this config: %s", err)
-            code = 2
-        except Exception as err:
-            self.log.critical("prepare failed: %s\n%s", err, traceback.format_exc())
-            code = 1
+        code = self._prepared(self.log.critical)
         if code == 0:
             try:
                 self.setup()
@@ -500,11 +491,18 @@ class Component(Generic[C]):
         signal.signal(signal.SIGINT, handler)
         signal.signal(signal.SIGTERM, handler)
 
-    def prepare_once(self) -> None:
-        """`prepare`, unless it has run already (`main` runs it before `run`)."""
-        if not self._prepared:
+    def _prepared(self, say: Callable[[str], None]) -> int:
+        """Runs `prepare`; the exit code its outcome means: 0, 2 for `config_errors` (told to `say`),
+        1 for any other exception (logged with its traceback)."""
+        try:
             self.prepare()
-            self._prepared = True
+        except self.config_errors as err:  # a file the config names cannot be loaded: not restarted
+            say(f"the component cannot start with this config: {err}")
+            return 2
+        except Exception as err:
+            self.log.critical("prepare failed: %s\n%s", err, traceback.format_exc())
+            return 1
+        return 0
 
     def start(self) -> Component[C]:
         """Runs the component on a background thread (tests, embedding); returns once it is running."""
@@ -562,15 +560,9 @@ class Component(Generic[C]):
                 "cannot create the component: %s\n%s", err, traceback.format_exc())
             return 1
         if args.check:
-            try:
-                component.prepare_once()
-            except cls.config_errors as err:
-                print(f"error: {args.config}: the component cannot start with this config: {err}",
-                      file=sys.stderr)
-                return 2
-            except Exception as err:
-                component.log.critical("prepare failed: %s\n%s", err, traceback.format_exc())
-                return 1
+            code = component._prepared(lambda what: print(f"error: {args.config}: {what}", file=sys.stderr))
+            if code:
+                return code
             c = config.component
             print(f"{args.config}{CHECK_OK}{cls.__name__}, status on {c.robot}/status/{c.name})")
             return 0

@@ -15,15 +15,12 @@ SEGMENT = r"^[A-Za-z0-9_\-]+$"
 """One chunk of a key that this project builds from a name (a robot, a generator, a sensor)."""
 
 _KEY = re.compile(KEY_EXPR)
-
-
-def is_key_expr(text: str) -> bool:
-    return bool(_KEY.fullmatch(text))
+_SEGMENT = re.compile(SEGMENT)
 
 
 def key_problem(text: str) -> str:
     """What is wrong with `text` as a key expression ("" when nothing)."""
-    if is_key_expr(text):
+    if _KEY.fullmatch(text):
         return ""
     if not text:
         return "an empty key"
@@ -31,3 +28,8 @@ def key_problem(text: str) -> str:
         hint = f": the ROS topic {text} is the key {text.strip('/')}" if text.startswith("/") else ""
         return f"{text!r} has an empty chunk (no leading, trailing or double '/'){hint}"
     return f"{text!r} has '#' or '?', which key expressions cannot hold"
+
+
+def segment_problem(text: str) -> str:
+    """What is wrong with `text` as a name that becomes one chunk of a key ("" when nothing)."""
+    return "" if _SEGMENT.fullmatch(text) else f"{text!r} must be letters, digits, '_' or '-' (a key segment)"

@@ -22,7 +22,7 @@ import time
 import msgspec
 
 from mmr import messages
-from mmr.commands import key_segment, non_negative_number, port_number
+from mmr.commands import count_number, key_segment, non_negative_number, port_number
 from mmr.messages import DetectedObjects, Header, ObjectMsg
 from mmr.transport import Transport, TransportConfig, wait_for_subscribers
 
@@ -71,10 +71,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--port", type=port_number, default=7447)
     p.add_argument("--robot", default="robot", type=key_segment)
     p.add_argument("--source", default="loadgen", type=key_segment)
-    p.add_argument("--count", type=int, default=1000, help="messages to send")
+    p.add_argument("--count", type=count_number, default=1000, help="messages to send")
     p.add_argument("--rate", type=non_negative_number, default=0.0, help="objects/s (0: as fast as possible)")
     p.add_argument("--places", type=int, default=50, help="distinct persons (spots 10 m apart)")
-    p.add_argument("--bad-every", type=int, default=0, help="every K-th message is a bad one (0: none)")
+    p.add_argument("--bad-every", type=count_number, default=0,
+                   help="every K-th message is a bad one (0: none)")
     p.add_argument("--wait-match", type=non_negative_number, default=10.0,
                    help="seconds to wait for a subscriber")
     p.add_argument("--clock", choices=("wall", "sim"), default="wall",

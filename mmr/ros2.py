@@ -36,5 +36,5 @@ def encode_cdr(message: Any, msgtype: str) -> bytes:
 
 
 def stamp_seconds(header: Any) -> float:
-    """A std_msgs/Header's stamp in seconds."""
+    """A std_msgs/Header's stamp in seconds (ROS 1 and ROS 2 stamps have the same fields in rosbags)."""
     return float(header.stamp.sec) + 1e-9 * float(header.stamp.nanosec)

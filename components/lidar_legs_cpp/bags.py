@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from mmr.messages import Array, Header, LaserScan
+from mmr.ros2 import stamp_seconds
 
 
 class BagError(RuntimeError):
@@ -42,8 +43,7 @@ def scan_from_ros(msg: object, bag_time_ns: int | None = None) -> ScanRecord:
     The time is the header stamp; a zero stamp (a driver that does not stamp) falls back to the bag's
     record time when given.
     """
-    stamp = msg.header.stamp  # type: ignore[attr-defined]
-    t = float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+    t = stamp_seconds(msg.header)  # type: ignore[attr-defined]
     if t == 0.0 and bag_time_ns is not None:
         t = bag_time_ns * 1e-9
     return ScanRecord(

@@ -39,6 +39,8 @@ class RfidLocator(WorkerComponent[RfidLocatorConfig]):
         def fed(msg: Any, key: str) -> None:
             self._last_input = time.monotonic()
             feed(msg, key)
+            if len(self.worker.unknown_epcs) == len(self._reported_unknown):
+                return  # the common case, every input: it only grows, and all of it was reported
             for epc in self.worker.unknown_epcs.keys() - self._reported_unknown:
                 self._reported_unknown.add(epc)
                 self.log.warning("unknown EPC %s on %s: not in [people], counted under rejected "

@@ -8,9 +8,8 @@ from __future__ import annotations
 
 import argparse
 import math
-import re
 
-from mmr.keys import SEGMENT, key_problem
+from mmr.keys import key_problem, segment_problem
 
 
 def port_number(text: str) -> int:
@@ -32,6 +31,17 @@ def _port(text: str, *, lowest: int) -> int:
     if not lowest <= port <= 65535:
         raise argparse.ArgumentTypeError(f"{port} is not a port number ({lowest}..65535)")
     return port
+
+
+def count_number(text: str) -> int:
+    """The argparse type of a count: 0, 1, 2, ... (a negative one once stopped an echo after one message)."""
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a count (0, 1, 2, ...)")
+    return n
 
 
 def non_negative_number(text: str) -> float:
@@ -66,6 +76,7 @@ def key_expression(text: str) -> str:
 
 def key_segment(text: str) -> str:
     """The argparse type of a name that becomes one chunk of a key (a robot, a graph)."""
-    if not re.fullmatch(SEGMENT, text):
-        raise argparse.ArgumentTypeError(f"{text!r} must be letters, digits, '_' or '-' (one chunk of a key)")
+    problem = segment_problem(text)
+    if problem:
+        raise argparse.ArgumentTypeError(problem)
     return text

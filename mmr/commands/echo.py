@@ -13,7 +13,7 @@ import threading
 import time
 from typing import Any
 
-from mmr.commands import key_expression, non_negative_number, port_number
+from mmr.commands import count_number, key_expression, non_negative_number, port_number
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -27,7 +27,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="the deployment's hub port (default 7447)")
     p.add_argument("--connect", action="append", metavar="ENDPOINT",
                    help="explicit Zenoh endpoint instead of the loopback port, e.g. tcp/10.0.0.2:7447")
-    p.add_argument("--count", type=_count, default=0,
+    p.add_argument("--count", type=count_number, default=0,
                    help="stop after this many messages (default 0: no limit)")
     p.add_argument("--duration", type=non_negative_number, default=0.0,
                    help="stop after this many seconds (0: Ctrl-C)")
@@ -91,15 +91,6 @@ def run(args: argparse.Namespace) -> int:
     print(f"{seen['messages']} messages, {seen['undecodable']} undecodable", file=sys.stderr)
     return 0
 
-
-def _count(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        n = -1
-    if n < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a count (0, 1, 2, ...)")
-    return n
 
 
 def summary(msg: Any) -> str:

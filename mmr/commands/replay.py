@@ -59,8 +59,8 @@ def run(args: argparse.Namespace) -> int:
         if args.laser_topic and args.streams:
             raise ValueError("--streams is for MCAP recordings; a bag's --laser-topic is its one stream")
         if args.laser_topic:
-            records = bag_records(args.file, args.laser_topic, args.laser_key, args.frame_id, args.fixed_odom)
-            frames = sorted({_frame_of(r.payload) for r in records if r.key == args.laser_key})
+            records, frames = bag_records(args.file, args.laser_topic, args.laser_key, args.frame_id,
+                                          args.fixed_odom)
             what = f"{args.laser_topic} in frame {', '.join(frames)} as {args.laser_key}"
             what += " with fixed odometry" if args.fixed_odom else ""
         else:
@@ -85,15 +85,18 @@ def run(args: argparse.Namespace) -> int:
     return 0 if n == len(records) else 130
 
 
-def bag_records(path: Path, topic: str, key: str, frame_id: str | None, odom_key: str | None) -> list[Record]:
+def bag_records(path: Path, topic: str, key: str, frame_id: str | None,
+                odom_key: str | None) -> tuple[list[Record], list[str]]:
     """The LaserScans of a bag's `topic` as records of `key` (and, with `odom_key`, an Odometry at the
     origin of `world` with each scan's stamp, sent up to 20 ms before it: two keys keep no order between
-    them, and a scan that overtook its pose would be rejected as `no_odometry`), timed by their stamps."""
+    them, and a scan that overtook its pose would be rejected as `no_odometry`), timed by their stamps;
+    and the frames the scans are published in."""
     from components.lidar_legs_cpp.bags import iter_scans
     from mmr import messages as m
     from mmr.experiment.recording import Record
 
     records: list[Record] = []
+    frames: set[str] = set()
     last_ns = -1
     for seq, scan in enumerate(iter_scans(Path(path), topic), 1):
         log_ns = max(int(scan.t * 1e9), last_ns + 2)  # strictly increasing: the replay's order is kept
@@ -103,9 +106,11 @@ def bag_records(path: Path, topic: str, key: str, frame_id: str | None, odom_key
             if last_ns >= 0:
                 ahead = max(ahead, (last_ns + log_ns) // 2, last_ns + 1)
             records.append(Record(ahead, odom_key, m.encode(odom)))
-        records.append(Record(log_ns, key, m.encode(scan.message(seq, frame_id))))
+        msg = scan.message(seq, frame_id)
+        frames.add(msg.header.frame_id)
+        records.append(Record(log_ns, key, m.encode(msg)))
         last_ns = log_ns
-    return records
+    return records, sorted(frames)
 
 
 def _refuse_bag(path: Path) -> None:
@@ -115,9 +120,3 @@ def _refuse_bag(path: Path) -> None:
 
         raise ValueError(f"{path}: a ROS bag; give --laser-topic (its LaserScan topics: "
                          f"{', '.join(laser_topics(path)) or 'none'})")
-
-
-def _frame_of(payload: bytes) -> str:
-    from mmr import messages as m
-
-    return m.decode(payload, m.LaserScan).header.frame_id

@@ -19,6 +19,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 from mmr.commands import non_negative_number, port_number
 
@@ -69,21 +70,21 @@ def _config(config: Path):
     return load(config, RfidLocatorConfig)
 
 
-def _model(config: Path):
+def _model(cfg: Any):
+    """The reader's forward model of a loaded locator config."""
     from components.rfid_locator.model import ReaderModel
 
-    cfg = _config(config)
     return ReaderModel(cfg.reader.antennas, cfg.path_loss)
 
 
 def calibrate(args: argparse.Namespace) -> int:
     from components.rfid_locator.calibration import CalibrationError, fit, read_csv
-    from components.rfid_locator.model import ModelError, ReaderModel
+    from components.rfid_locator.model import ModelError
     from mmr.config import ConfigError
 
     try:
         cfg = _config(args.config)
-        model = ReaderModel(cfg.reader.antennas, cfg.path_loss)
+        model = _model(cfg)
         report = fit(read_csv(args.csv, model.antenna_ids, cfg.window), model,
                      fit_beam_width=args.fit_beam_width)
     except (CalibrationError, ConfigError, ModelError) as err:
@@ -133,7 +134,7 @@ def example_csv(args: argparse.Namespace) -> int:
     from mmr.config import ConfigError
 
     try:
-        model = _model(args.config)
+        model = _model(_config(args.config))
     except (ConfigError, ModelError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

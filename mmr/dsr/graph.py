@@ -644,7 +644,7 @@ class Graph:
         typed = self._typed(attrs)
         with self.lock:
             nid = self.ids.new_id() if node_id is None else int(node_id)
-            if nid in self._nodes or nid in self._dead or nid in self._compacted_ids:
+            if nid in self._nodes or self.is_dead(nid):
                 raise DsrError(f"node id {nid} is already used")  # a deleted node's too: never reused
             if name and self._names.get(name):
                 raise DsrError(f"node name {name!r} is already taken by node {min(self._names[name])}")

@@ -11,7 +11,6 @@ and, when it has a store, a commit every `commit_period` followed by an `Ack` on
 from __future__ import annotations
 
 import logging
-import re
 import threading
 import time
 from typing import Annotated, Any
@@ -23,6 +22,7 @@ from mmr.dsr.ids import MAX_AGENT_ID
 from mmr.dsr.replica import Replica, Runner
 from mmr.dsr.store import Store
 from mmr.dsr.transport import ZenohTransport
+from mmr.keys import segment_problem
 
 log = logging.getLogger("mmr.dsr")
 
@@ -58,15 +58,11 @@ class DsrSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
 
     def __post_init__(self) -> None:
         for field in ("graph", "prefix"):
-            value = getattr(self, field)
-            if not _SEGMENT.fullmatch(value):
-                raise ValueError(f"{field} {value!r} must be letters, digits, '_' or '-' "
-                                 "(it is a key segment)")
+            problem = segment_problem(getattr(self, field))
+            if problem:
+                raise ValueError(f"{field} {problem}")
         if self.synchronous.upper() not in ("OFF", "NORMAL", "FULL", "EXTRA"):
             raise ValueError(f"synchronous {self.synchronous!r} is not OFF, NORMAL, FULL or EXTRA")
-
-
-_SEGMENT = re.compile(r"[A-Za-z0-9_\-]+")
 
 
 class Participant:

@@ -106,6 +106,7 @@ def read_mcap(path: str | Path) -> list[Record]:
     Raises:
         RecordingError: naming the file and what is wrong with it.
     """
+    from mcap.exceptions import InvalidMagic
     from mcap.reader import make_reader
 
     try:
@@ -117,9 +118,9 @@ def read_mcap(path: str | Path) -> list[Record]:
         if isinstance(err, FileNotFoundError | IsADirectoryError | PermissionError):
             raise RecordingError(f"{path}: cannot read: {err.strerror or err}") from err
         raise RecordingError(f"{path}: not a readable MCAP file (truncated? {err})") from err
+    except InvalidMagic as err:  # not one at all (a TOML, a ROS 1 bag, ...)
+        raise RecordingError(f"{path}: not an MCAP file (it does not start as one)") from err
     except Exception as err:  # the mcap reader's and its decompressors' errors: the file is damaged
-        if type(err).__name__ == "InvalidMagic":  # not one at all (a TOML, a ROS 1 bag, ...)
-            raise RecordingError(f"{path}: not an MCAP file (it does not start as one)") from err
         detail = f"{type(err).__name__}: {err}" if str(err) else type(err).__name__
         raise RecordingError(f"{path}: a damaged MCAP file ({detail})") from err
 

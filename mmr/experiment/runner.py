@@ -150,7 +150,7 @@ def run_experiment(opts: ExperimentOptions, *, progress: Callable[[float, float]
             env = {**e.env, "MMR_SIM_SCENARIO": opts.scenario, "MMR_SIM_DURATION": str(duration),
                    "MMR_SIM_SPEED": str(opts.speed), "MMR_SIM_WAIT_FOR": ",".join(others)}
             e = msgspec.structs.replace(e, env=env)
-        entries.append(msgspec.structs.replace(e, restart=e.restart))
+        entries.append(e)
     dep = msgspec.structs.replace(dep, component=entries)
     robot = where["sim"][1].robot
     transport = with_overrides(dep.transport, port=opts.port)

@@ -115,8 +115,6 @@ class Scenario(_S):
 
 
 def _check(s: Scenario, where: str) -> None:
-    if s.duration <= 0:
-        raise ScenarioError(f"{where}: duration must be > 0 (got {s.duration})")
     names = [f.name for f in s.furniture] + [p.name for p in s.people]
     dup = {n for n in names if names.count(n) > 1}
     if dup:
