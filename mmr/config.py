@@ -30,7 +30,7 @@ from typing import Annotated, Any, TypeVar
 import msgspec
 import tomllib
 
-from mmr.keys import KEY_EXPR, SEGMENT, key_problem
+from mmr.keys import KEY_EXPR, SEGMENT, key_problem, segment_problem
 from mmr.transport import TransportConfig
 
 T = TypeVar("T")
@@ -98,15 +98,14 @@ class ComponentSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True)
     """Python logging level name: DEBUG, INFO, WARNING, ERROR."""
 
     def __post_init__(self) -> None:
-        if not _NAME.fullmatch(self.name):
-            raise invalid_key("name", f"{self.name!r} must be letters, digits, '_' or '-' (a key segment)")
-        if not _NAME.fullmatch(self.robot):
-            raise invalid_key("robot", f"{self.robot!r} must be letters, digits, '_' or '-' (a key segment)")
+        for field in ("name", "robot"):
+            problem = segment_problem(getattr(self, field))
+            if problem:
+                raise invalid_key(field, problem)
         if self.log_level.upper() not in ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL"):
             raise invalid_key("log_level", f"{self.log_level!r} is not DEBUG, INFO, WARNING, ERROR, CRITICAL")
 
 
-_NAME = re.compile(r"[A-Za-z0-9_\-]+")
 
 
 class ComponentConfig(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
@@ -145,7 +144,8 @@ def load(path: str | Path, schema: type[T], overrides: Mapping[str, Any] | None 
         raise ConfigError(str(path), "", int(m.group(1)) if m else 0, f"invalid TOML: {err}") from err
     if overrides:
         data = merged(data, overrides)
-    return load_data(data, schema, file=f"{path} (with {why})" if why else str(path), text=text)
+    named = f"{path} (with {why})" if overrides and why else str(path)  # no overrides: the file alone
+    return load_data(data, schema, file=named, text=text)
 
 
 def merged(table: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
@@ -172,8 +172,7 @@ def load_data(data: dict[str, Any], schema: type[T], *, file: str = "<config>", 
         key = _name_table_keys(data, schema, key, str(err))
         if "matching regex" in reason and (KEY_EXPR in reason or SEGMENT in reason):
             value = _value_at(data, key)
-            reason = (key_problem(str(value)) if KEY_EXPR in reason else
-                      f"{value!r} must be letters, digits, '_' or '-' (one chunk of a key)")
+            reason = key_problem(str(value)) if KEY_EXPR in reason else segment_problem(str(value))
         if reason.startswith("Invalid enum value"):
             allowed = _literal_values(schema, key)
             if allowed:

@@ -157,10 +157,11 @@ class Mpi(Component[MpiConfig]):
             except Exception as err:  # a fault of the core on one object must not lose the others
                 self.reject_error(err, f"fusion of an object from {obj.source!r}", key)
                 self.count(_rejected_from(key))
+                self._take_core_events()  # what it did before the fault (forgetting) is published
                 continue
             if obj.t > self._stamp:
                 self._stamp = obj.t
-            self._take_events(integrator.events)
+            self._take_core_events()
         self.count("objects", len(msg.objects))
         self._since_publish += len(msg.objects)
         if self._since_publish >= self.config.mpi.max_coalesce:
@@ -177,11 +178,16 @@ class Mpi(Component[MpiConfig]):
         integrator = self.integrator
         integrator.tick(now)
         self.count("ticks")
-        if self._stamp > now + integrator.max_future:  # the input that set it was from a future
-            self._stamp = max((o.t for o in integrator.objects), default=now)
+        self._stamp = settled_stamp(self._stamp, now, integrator)
         if integrator.events:
-            self._take_events(integrator.events)
+            self._take_core_events()
             self._publish()
+
+    def _take_core_events(self) -> None:
+        """Takes the core's events of its last call, once: its list is emptied, so that a fault before
+        the core's next call (which starts a new one) cannot take them again."""
+        events, self.integrator.events = self.integrator.events, []
+        self._take_events(events)
 
     def _take_events(self, events: list[Event]) -> None:
         """Collects the core's events until the next publication, all of them in the core's order. With
@@ -286,3 +292,12 @@ def _rejected_from(key: str) -> str:
     """The counter of inputs rejected from one generator (the last segment of its key): the generator's
     own status says only what it published, so this is where its author sees a wrong frame or clock."""
     return f"{REJECTED_FROM}{key.rsplit('/', 1)[-1]}"
+
+
+def settled_stamp(stamp: float, now: float, integrator: Integrator) -> float:
+    """The fused set's newest perception time after a tick at `now`: one that an input from a far future
+    (beyond `max_future`) set falls back to the newest kept object's, or to `now` (the MPI component and
+    the offline re-fusion of a recording share it, so both stamp their sets alike)."""
+    if stamp > now + integrator.max_future:
+        return max((o.t for o in integrator.objects), default=now)
+    return stamp

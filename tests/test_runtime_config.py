@@ -279,3 +279,13 @@ def test_a_typo_in_a_keyed_table_is_named(tmp_path: Path, config: str, schema: s
         load(path, cls)
     line = next(i for i, t in enumerate(text.splitlines(), 1) if t.startswith(line_of))
     assert (info.value.key, info.value.line) == (key, line), str(info.value)
+
+
+def test_a_file_loaded_without_overrides_is_named_alone(tmp_path: Path) -> None:
+    # "(with --set lidar.* overrides)" once named a file that had none
+    path = write(tmp_path, GOOD.replace('robot = "shelly"', 'robto = "shelly"'))
+    with pytest.raises(ConfigError) as alone:
+        load(path, LegsConfig, {}, "--set legs.* overrides")
+    assert str(alone.value).startswith(f"{path}:") and "with --set" not in str(alone.value)
+    with pytest.raises(ConfigError, match=r"\(with --set legs\.\* overrides\)"):
+        load(path, LegsConfig, {"legs": {"jump": 0.3}}, "--set legs.* overrides")

@@ -206,6 +206,19 @@ def test_a_fault_of_the_core_on_one_object_loses_none_of_the_others() -> None:
     mpi.on_idle()
     assert sorted(o.pose[0] for o in mpi.out_set.messages[-1].objects) == [0.0, 10.0]
     assert mpi.status().rejected == {"error ZeroDivisionError": 1}
+    assert [e.kind for m in mpi.out_events.messages for e in m.events] == ["created", "created"]  # no repeat
+    # a fault after the core has changed the set (here: created the object) still publishes that change,
+    # or a consumer of the events never hears of it
+    def late_fault(obj):
+        real(obj)
+        raise ZeroDivisionError("injected after the work")
+
+    mpi.integrator.process = late_fault
+    mpi.on_objects(DetectedObjects(header=Header(stamp=1.1, frame_id="world"), objects=[
+        msgspec.structs.replace(objects[0], pose=(20.0, 0.0, 0.0, 0.0, 0.0, 0.0), t=1.1)]), "k")
+    mpi.on_idle()
+    assert [e.kind for e in mpi.out_events.messages[-1].events] == ["created"]
+    assert sorted(o.pose[0] for o in mpi.out_set.messages[-1].objects) == [0.0, 10.0, 20.0]
 
 
 def test_a_stalled_clock_does_not_stop_fusion_and_a_future_stamp_leaves_the_header() -> None:

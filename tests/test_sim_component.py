@@ -34,6 +34,10 @@ def test_env_overrides_and_their_errors() -> None:
     assert (cfg.sim.scenario, cfg.sim.duration, cfg.sim.wait_for) == ("closer", 7.5, ["mpi", "lidar"])
     with pytest.raises(ValueError, match="MMR_SIM_SPEED='fast'"):
         apply_env(cfg, {"MMR_SIM_SPEED": "fast"})
+    # checked as the file is: these once reached the simulator unchecked
+    for bad in ({"MMR_SIM_DURATION": "nan"}, {"MMR_SIM_SPEED": "-1"}):
+        with pytest.raises(ValueError, match=r"not a valid \[sim\] table"):
+            apply_env(cfg, bad)
 
 
 def test_record_then_replay_the_simulated_robot(tmp_path: Path) -> None:

@@ -105,7 +105,7 @@ def refuse(records: Iterable[Record], cfg: MpiConfig, skipped: Counter[str] | No
     `skipped` counts, per key, the messages the MPI would have rejected (undecodable, another frame)."""
     skipped = Counter() if skipped is None else skipped
     from mpi import Integrator, InvalidObject
-    from mpi.component import event_to_msg, fused_to_msg
+    from mpi.component import event_to_msg, fused_to_msg, settled_stamp
 
     integrator = Integrator.from_settings(cfg.fusion)
     robot = cfg.component.robot
@@ -159,6 +159,7 @@ def refuse(records: Iterable[Record], cfg: MpiConfig, skipped: Counter[str] | No
                 skipped[r.key] += 1
                 continue
             integrator.tick(now)
+            stamp = settled_stamp(stamp, now, integrator)
             if integrator.events:
                 publish(r.log_ns, integrator.events)
     return out

@@ -163,4 +163,8 @@ def apply_env(cfg: SimConfig, environ: dict[str, str]) -> SimConfig:
             raise ValueError(f"{var}={raw!r}: not a valid value for [sim] {key}") from None
     if not changes:
         return cfg
-    return msgspec.structs.replace(cfg, sim=msgspec.structs.replace(cfg.sim, **changes))
+    try:  # checked as the file's [sim] is: a nan or negative duration or speed is refused
+        sim = msgspec.convert({**msgspec.structs.asdict(cfg.sim), **changes}, type(cfg.sim))
+    except msgspec.ValidationError as err:
+        raise ValueError(f"MMR_SIM_*: not a valid [sim] table: {err}") from None
+    return msgspec.structs.replace(cfg, sim=sim)
