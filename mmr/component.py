@@ -79,7 +79,7 @@ import zenoh
 
 from mmr import messages
 from mmr.commands import port_number
-from mmr.config import ComponentConfig, ConfigError, flatten, load
+from mmr.config import ComponentConfig, ConfigError, flatten, key_values, load
 from mmr.messages import ComponentStatus, Header, MessageError
 from mmr.transport import Transport, transport_from_env, with_overrides
 
@@ -528,13 +528,17 @@ class Component(Generic[C]):
 
     @classmethod
     def main(cls, argv: Sequence[str] | None = None) -> int:
-        """`python -m <module> CONFIG [--port N] [--listen EP] [--connect EP] [--log-level L] [--check]`.
+        """`python -m <module> CONFIG [--set TABLE.KEY=VALUE ...] [--port N] [--listen EP] [--connect EP]
+        [--log-level L] [--check]`.
 
         Exit codes: 0 stopped cleanly, 1 failed (setup, transport, crash), 2 invalid config."""
         doc = (cls.__doc__ or "").strip().splitlines()
         parser = argparse.ArgumentParser(prog=f"python -m {cls.__module__.removesuffix('.__main__')}",
                                          description=doc[0] if doc else None)
         parser.add_argument("config", type=Path, help="the component's TOML config (etc/<name>.toml)")
+        parser.add_argument("--set", action="append", default=[], metavar="TABLE.KEY=VALUE", dest="settings",
+                            help="replace one setting of the file, validated with it (a TOML value: "
+                                 "--set input.ros2_key=\"scan\"); repeatable")
         add_transport_options(parser)
         parser.add_argument("--log-level", help="overrides [component] log_level")
         parser.add_argument("--check", action="store_true",
@@ -543,7 +547,7 @@ class Component(Generic[C]):
         args = parser.parse_args(argv)
         try:
             config = load_config(args.config, cls.config_type, port=args.port, listen=args.listen,
-                                 connect=args.connect)
+                                 connect=args.connect, settings=args.settings)
         except (ConfigError, ValueError) as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
@@ -644,16 +648,18 @@ def add_transport_options(parser: argparse.ArgumentParser) -> None:
 
 def load_config(path: str | Path, schema: type[C], *, environ: dict[str, str] | None = None,
                 port: int | None = None, listen: list[str] | None = None,
-                connect: list[str] | None = None) -> C:
-    """Loads a component config, then applies the transport overrides in order: the `MMR_TRANSPORT`
-    environment variable replaces `[transport]` as a whole; `port`, `listen`, `connect` (the
-    command-line options) replace those fields.
+                connect: list[str] | None = None, settings: Sequence[str] = ()) -> C:
+    """Loads a component config with `settings` (`--set TABLE.KEY=VALUE` strings) laid over the file and
+    validated with it, then applies the transport overrides in order: the `MMR_TRANSPORT` environment
+    variable replaces `[transport]` as a whole; `port`, `listen`, `connect` (the command-line options)
+    replace those fields.
 
     Raises:
-        ConfigError: the file does not fit `schema`.
-        ValueError: `MMR_TRANSPORT` is not a valid transport table.
+        ConfigError: the file, with `settings`, does not fit `schema`.
+        ValueError: a setting is not KEY=VALUE, or `MMR_TRANSPORT` is not a valid transport table.
     """
-    config = load(path, schema)
+    overrides = key_values(settings, "--set", "input.ros2_key=\"scan\"")
+    config = load(path, schema, overrides, why=" ".join(f"--set {s}" for s in settings))
     transport = with_overrides(transport_from_env(environ) or config.transport, port=port,
                                listen=list(listen) if listen else None,
                                connect=list(connect) if connect else None)

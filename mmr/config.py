@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
@@ -68,6 +68,7 @@ __all__ = [
     "find_line",
     "flatten",
     "invalid_key",
+    "key_values",
     "load",
     "load_data",
     "merged",
@@ -159,6 +160,28 @@ def merged(table: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, 
     return out
 
 
+def key_values(settings: Iterable[str], option: str, example: str) -> dict[str, Any]:
+    """``KEY=VALUE`` strings (TOML values; a dotted KEY names a nested table: ``detector.jitter=0.2``)
+    as a table; a malformed one is a ValueError naming `option`."""
+    table: dict[str, Any] = {}
+    for item in settings:
+        key, sep, value = item.partition("=")
+        parts = [k.strip() for k in key.split(".")]
+        if not sep or not all(parts):
+            raise ValueError(f"{option} {item!r}: expected KEY=VALUE, e.g. {example}")
+        try:
+            parsed = tomllib.loads(f"v = {value.strip()}")["v"]
+        except tomllib.TOMLDecodeError as err:
+            raise ValueError(f"{option} {item!r}: {value!r} is not a TOML value ({err})") from err
+        where = table
+        for k in parts[:-1]:
+            where = where.setdefault(k, {})
+            if not isinstance(where, dict):
+                raise ValueError(f"{option} {item!r}: {k} is both a value and a table")
+        where[parts[-1]] = parsed
+    return table
+
+
 def load_data(data: dict[str, Any], schema: type[T], *, file: str = "<config>", text: str = "") -> T:
     """Validates already-parsed config data against `schema` (the TOML `text`, if given, gives lines)."""
     nan = _nan_key(data)
@@ -170,15 +193,20 @@ def load_data(data: dict[str, Any], schema: type[T], *, file: str = "<config>", 
     except msgspec.ValidationError as err:
         key, reason = _explain(str(err))
         key = _name_table_keys(data, schema, key, str(err))
-        if "matching regex" in reason and (KEY_EXPR in reason or SEGMENT in reason):
+        if "matching regex" in reason and (_names(KEY_EXPR, reason) or _names(SEGMENT, reason)):
             value = _value_at(data, key)
-            reason = key_problem(str(value)) if KEY_EXPR in reason else segment_problem(str(value))
+            reason = key_problem(str(value)) if _names(KEY_EXPR, reason) else segment_problem(str(value))
         if reason.startswith("Invalid enum value"):
             allowed = _literal_values(schema, key)
             if allowed:
                 reason = f"{reason}; expected one of {', '.join(repr(v) for v in allowed)}"
         line = find_line(text, key) if text else 0
         raise ConfigError(file, ".".join(str(k) for k in key), line, reason) from err
+
+
+def _names(pattern: str, reason: str) -> bool:
+    """Whether msgspec's `reason` quotes `pattern` (it prints the regex as a repr: backslashes doubled)."""
+    return pattern in reason or pattern.replace("\\", "\\\\") in reason
 
 
 def _value_at(data: Any, key: list[str | int]) -> Any:

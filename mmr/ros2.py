@@ -1,11 +1,14 @@
 """ROS 2 messages in CDR, as zenoh-bridge-ros2dds publishes them on Zenoh, without a ROS install (PyPI
 `rosbags`' typestore). The adapters that turn them into mmr messages (the LIDAR's LaserScan input, the
-odometry adapter) decode through here."""
+odometry adapter, the RGB-D camera adapter) decode through here."""
 
 from __future__ import annotations
 
 import functools
+import math
 from typing import Any
+
+import numpy as np
 
 from mmr.messages import MessageError
 
@@ -38,3 +41,89 @@ def encode_cdr(message: Any, msgtype: str) -> bytes:
 def stamp_seconds(header: Any) -> float:
     """A std_msgs/Header's stamp in seconds (ROS 1 and ROS 2 stamps have the same fields in rosbags)."""
     return float(header.stamp.sec) + 1e-9 * float(header.stamp.nanosec)
+
+
+# --- images (sensor_msgs/msg/Image, sensor_msgs/msg/CameraInfo) -------------------------------------
+
+# REP 118 / sensor_msgs/image_encodings.hpp names -> (numpy dtype, channels). Colour is returned as RGB.
+IMAGE_ENCODINGS: dict[str, tuple[str, int]] = {
+    "rgb8": ("uint8", 3), "bgr8": ("uint8", 3), "rgba8": ("uint8", 4), "bgra8": ("uint8", 4),
+    "mono8": ("uint8", 1), "mono16": ("uint16", 1), "16UC1": ("uint16", 1), "32FC1": ("float32", 1),
+}
+COLOR_ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8", "mono8")
+DEPTH_ENCODINGS = ("16UC1", "mono16", "32FC1")
+
+
+class UnsupportedEncoding(MessageError):
+    """An image encoding this system does not read (Bayer, YUV, 16-bit colour, ...)."""
+
+
+def image_pixels(msg: Any, encodings: tuple[str, ...]) -> np.ndarray:
+    """A deserialised sensor_msgs/msg/Image's pixels as numpy: colour encodings as (h, w, 3) uint8 RGB,
+    depth encodings as (h, w) uint16 (units of the driver's depth scale; REP 118: millimetres) or float32
+    (metres). The row stride (`step`, which may pad rows) and `is_bigendian` are honoured; the array is a
+    copy, so the message may be dropped.
+
+    Raises:
+        UnsupportedEncoding: the encoding is not one of `encodings`.
+        MessageError: the sizes, the stride and the data's length disagree.
+    """
+    encoding = str(msg.encoding)
+    if encoding not in encodings:
+        raise UnsupportedEncoding(f"image encoding {encoding!r} is not one of {list(encodings)}")
+    dtype_name, channels = IMAGE_ENCODINGS[encoding]
+    height, width, step = int(msg.height), int(msg.width), int(msg.step)
+    if height <= 0 or width <= 0:
+        raise MessageError(f"image of {width} x {height} pixels: empty")
+    dtype = np.dtype(dtype_name).newbyteorder(">" if msg.is_bigendian else "<")
+    row = width * channels * dtype.itemsize
+    if step < row:
+        raise MessageError(f"image row step {step} bytes is shorter than {width} {encoding} pixels ({row})")
+    data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
+    if data.size < step * (height - 1) + row:
+        raise MessageError(f"image data of {data.size} bytes for {height} rows of step {step} (truncated)")
+    rows = np.lib.stride_tricks.as_strided(data, shape=(height, row), strides=(step, 1))
+    pixels = np.ascontiguousarray(rows).view(dtype).reshape(height, width, channels)
+    pixels = pixels.astype(dtype.newbyteorder("="), copy=False)
+    if channels == 1:
+        return pixels[:, :, 0] if encoding in DEPTH_ENCODINGS else np.repeat(pixels, 3, axis=2)
+    if encoding in ("bgr8", "bgra8"):
+        return np.ascontiguousarray(pixels[:, :, 2::-1])
+    return np.ascontiguousarray(pixels[:, :, :3])
+
+
+def camera_intrinsics(info: Any) -> tuple[float, float, float, float, int, int]:
+    """A deserialised sensor_msgs/msg/CameraInfo's pinhole (fx, fy, cx, cy) from K, with its image size
+    (width, height; 0 when the driver leaves it unset).
+
+    Raises:
+        MessageError: K is not 9 numbers, or fx, fy are not finite and positive, or cx, cy not finite.
+    """
+    k = np.asarray(info.k, dtype=float).reshape(-1)
+    if k.size != 9:
+        raise MessageError(f"CameraInfo K has {k.size} values, expected 9")
+    fx, fy, cx, cy = (float(k[0]), float(k[4]), float(k[2]), float(k[5]))
+    if not (math.isfinite(fx) and math.isfinite(fy) and fx > 0 and fy > 0):
+        raise MessageError(f"CameraInfo focal lengths fx={fx}, fy={fy}: not finite and positive "
+                           "(an uncalibrated camera publishes zeros)")
+    if not (math.isfinite(cx) and math.isfinite(cy)):
+        raise MessageError(f"CameraInfo principal point cx={cx}, cy={cy}: not finite")
+    return fx, fy, cx, cy, int(info.width), int(info.height)
+
+
+def compressed_pixels(msg: Any) -> np.ndarray:
+    """A deserialised sensor_msgs/msg/CompressedImage (image_transport's `compressed`: JPEG or PNG) as
+    (h, w, 3) uint8 RGB.
+
+    Raises:
+        MessageError: the data is not an image Pillow can decode.
+    """
+    import io
+
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(io.BytesIO(bytes(np.asarray(msg.data, dtype=np.uint8)))) as image:
+            return np.asarray(image.convert("RGB"))
+    except (UnidentifiedImageError, OSError, ValueError) as err:
+        raise MessageError(f"compressed image ({msg.format!r}) does not decode: {err}") from err

@@ -10,9 +10,8 @@ from pathlib import Path
 import pytest
 
 from mmr.cli import main
-from mmr.config import ConfigError, merged
+from mmr.config import ConfigError, key_values, merged
 from mmr.experiment.inprocess import run_in_process
-from mmr.experiment.offline import key_values
 from mmr.experiment.runner import ExperimentOptions
 
 DURATION = 8.0

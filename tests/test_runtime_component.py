@@ -106,6 +106,25 @@ def test_component_config_error_exits_2_naming_the_key(tmp_path: Path, runtime_p
     assert f"{path}:8: key 'relay.outptu': unknown key" in out, out
 
 
+def test_set_replaces_settings_of_the_file_and_a_bad_one_is_named(
+        tmp_path: Path, runtime_port: int, capfd: pytest.CaptureFixture[str]) -> None:
+    from mmr.component import load_config
+    from mmr.relay import Relay, RelayConfig
+
+    path = relay_config(tmp_path, runtime_port)
+    cfg = load_config(path, RelayConfig, settings=['relay.output="mine/objects"', "component.queue_size=7"])
+    assert (cfg.relay.output, cfg.component.queue_size) == ("mine/objects", 7)
+    assert Relay.main([str(path), "--set", 'relay.output="mine/objects"', "--check"]) == 0
+    capfd.readouterr()
+    for setting, says in (("relay.outptu=1", "(with --set relay.outptu=1)"),
+                          ('relay.output="a//b"', "empty chunk"),
+                          ("relay.output=mine", "'mine' is not a TOML value"),
+                          ("output", "expected KEY=VALUE")):
+        assert Relay.main([str(path), "--set", setting, "--check"]) == 2, setting
+        err = capfd.readouterr().err
+        assert says in err and ("outptu" not in setting or "key 'relay.outptu': unknown key" in err), err
+
+
 @pytest.mark.parametrize(("module", "config", "line", "bad", "named"), [
     ("mmr.sim", "sim.toml", 'scenario = "away"', 'scenario = "awya"', "scenario awya"),
     ("components.lidar_legs_cpp", "lidar_legs.toml", 'model = ""', 'model = "nope.yml.gz"',

@@ -159,9 +159,9 @@ def _launched(args: argparse.Namespace, err: Console) -> ExperimentResult | None
 
 def _in_process(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
     """The whole experiment in this process (mmr.experiment.inprocess), with a progress bar."""
-    from mmr.config import ConfigError
+    from mmr.config import ConfigError, key_values
     from mmr.experiment.inprocess import run_in_process
-    from mmr.experiment.offline import fusion_overrides, key_values
+    from mmr.experiment.offline import fusion_overrides
     from mmr.experiment.progress import progress_bar
     from mmr.sim.scenario import ScenarioError
     from mpi import InvalidSettings

@@ -13,10 +13,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import msgspec
-import tomllib
 
 from mmr import messages as m
-from mmr.config import load
+from mmr.config import key_values, load
 from mmr.experiment.recording import Record
 
 if TYPE_CHECKING:
@@ -39,28 +38,6 @@ def events_of(records: Iterable[Record]) -> list[tuple]:
         if r.key.endswith("/mpi/events"):
             out += [event_signature(e) for e in m.decode(r.payload, m.FusedEvents).events]
     return out
-
-
-def key_values(settings: Iterable[str], option: str, example: str) -> dict[str, Any]:
-    """``KEY=VALUE`` strings (TOML values; a dotted KEY names a nested table: ``detector.jitter=0.2``)
-    as a table; a malformed one is a ValueError naming `option`."""
-    table: dict[str, Any] = {}
-    for item in settings:
-        key, sep, value = item.partition("=")
-        parts = [k.strip() for k in key.split(".")]
-        if not sep or not all(parts):
-            raise ValueError(f"{option} {item!r}: expected KEY=VALUE, e.g. {example}")
-        try:
-            parsed = tomllib.loads(f"v = {value.strip()}")["v"]
-        except tomllib.TOMLDecodeError as err:
-            raise ValueError(f"{option} {item!r}: {value!r} is not a TOML value ({err})") from err
-        where = table
-        for k in parts[:-1]:
-            where = where.setdefault(k, {})
-            if not isinstance(where, dict):
-                raise ValueError(f"{option} {item!r}: {k} is both a value and a table")
-        where[parts[-1]] = parsed
-    return table
 
 
 def fusion_overrides(settings: Iterable[str]) -> dict[str, Any]:

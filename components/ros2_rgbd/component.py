@@ -1,0 +1,272 @@
+"""The ROS 2 RGB-D camera adapter: a camera driver's colour image, depth image registered to it, and
+camera info, in CDR as zenoh-bridge-ros2dds publishes them, paired by stamp into mmr `RGBDFrame`s on
+`<robot>/sensors/rgbd/<camera>`, what the vision component's `[camera] frames` input detects on.
+
+    python -m components.ros2_rgbd etc/ros2_rgbd.toml
+
+Colour: sensor_msgs/msg/Image in rgb8, bgr8, rgba8, bgra8 or mono8, or sensor_msgs/msg/CompressedImage
+(JPEG, PNG) with `[input] color_format = "compressed"`. Depth: sensor_msgs/msg/Image in 16UC1 / mono16
+(units of `[input] depth_scale` per metre; REP 118 says millimetres) or 32FC1 (metres, NaN = no return),
+the same size as the colour image (a driver's depth aligned to colour, e.g. realsense-ros'
+`aligned_depth_to_color`). Intrinsics: the latest sensor_msgs/msg/CameraInfo on `[input] info_key`, or
+`[input] intrinsics` when there is none.
+
+Pairing is by stamp: a colour and a depth image at most `[input] max_skew` apart make a frame, stamped
+with the colour image's time (the robot's ROS clock, the one its odometry carries); images that find no
+partner are dropped and counted (`unpaired_color`, `unpaired_depth`). Frames closer than 1 / `[output]
+max_rate` to the previous one are skipped (`throttled`): the detector takes ~40 ms a frame, and a 30 Hz
+camera would only fill the vision component's queue.
+
+Rejected and counted by reason: `malformed_ros2` (a payload that is not the configured message type),
+`unsupported_encoding`, `bad_image` (sizes, stride and data length disagree), `bad_camera_info` (zero or
+non-finite focal lengths: an uncalibrated camera), `wrong_frame` (a header frame other than `[input]
+frame_id`), `bad_stamp`, `no_camera_info` (a frame before any camera info), `size_mismatch` (depth not
+registered to colour, or camera info for another size).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Annotated, Any, Literal
+
+import msgspec
+import numpy as np
+
+from mmr.component import Component, Rejected
+from mmr.config import ComponentConfig, KeyExpr, KeySegment, NonNegative, OptionalKeyExpr, Positive
+from mmr.messages import Array, CameraIntrinsics, Header, MessageError, RGBDFrame
+from mmr.ros2 import (
+    COLOR_ENCODINGS,
+    DEPTH_ENCODINGS,
+    UnsupportedEncoding,
+    camera_intrinsics,
+    compressed_pixels,
+    decode_cdr,
+    image_pixels,
+    stamp_seconds,
+)
+
+
+class InputSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    """`[input]`: where the camera's ROS 2 topics arrive (absolute Zenoh keys, as zenoh-bridge-ros2dds
+    names them: the topic without its leading slash, e.g. /camera/color/image_raw -> camera/color/image_raw;
+    a namespace or the bridge's prefix comes first)."""
+
+    color_key: KeyExpr = "camera/color/image_raw"
+    """The colour image topic's key."""
+    color_format: Literal["raw", "compressed"] = "raw"
+    """"raw": sensor_msgs/msg/Image; "compressed": sensor_msgs/msg/CompressedImage (image_transport's
+    `.../compressed` topic: JPEG or PNG)."""
+    depth_key: KeyExpr = "camera/aligned_depth_to_color/image_raw"
+    """The depth image topic's key: depth registered to the colour image (same size, same pixels)."""
+    info_key: OptionalKeyExpr = "camera/color/camera_info"
+    """The colour camera's sensor_msgs/msg/CameraInfo key; "" = use `intrinsics` instead."""
+    intrinsics: list[Positive] = msgspec.field(default_factory=list)
+    """[fx, fy, cx, cy] in pixels, used when `info_key` is "" (a camera without camera info)."""
+    depth_scale: Positive = 1000.0
+    """Units per metre of integer depth images (16UC1, mono16): 1000 for millimetres (REP 118, RealSense,
+    Kinect drivers); float depth (32FC1) is in metres."""
+    frame_id: str = ""
+    """The header frame the images must be in ("" = any): another one is rejected as `wrong_frame`."""
+    max_skew: NonNegative = 0.02
+    """s: the largest stamp difference between a colour image and the depth image paired with it."""
+    pending: Annotated[int, msgspec.Meta(ge=1, le=100)] = 4
+    """Images of each stream kept while waiting for a partner; the oldest beyond this is dropped."""
+    queue_size: Annotated[int, msgspec.Meta(ge=1, le=1000)] = 4
+    """Inbound queue bound per topic (images are large; a full queue drops and counts in `dropped`)."""
+
+    def __post_init__(self) -> None:
+        if not self.info_key and len(self.intrinsics) != 4:
+            raise ValueError("with no info_key, intrinsics = [fx, fy, cx, cy] is needed "
+                             f"(got {len(self.intrinsics)} values)")
+        if self.intrinsics and len(self.intrinsics) != 4:
+            raise ValueError(f"intrinsics is [fx, fy, cx, cy], got {len(self.intrinsics)} values")
+
+
+class OutputSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    """`[output]`: the frames published."""
+
+    camera: KeySegment = "front"
+    """Published on `<robot>/sensors/rgbd/<camera>`: the vision component's `[camera] name`."""
+    frame_id: str = ""
+    """The frames' header frame_id ("" = the ROS images' own)."""
+    max_rate: NonNegative = 10.0
+    """Hz of stamp time: at most this many frames a second are published (0 = every pair)."""
+
+
+class Ros2RgbdConfig(ComponentConfig):
+    input: InputSection = msgspec.field(default_factory=InputSection)
+    output: OutputSection = msgspec.field(default_factory=OutputSection)
+
+
+class _Image(msgspec.Struct):
+    stamp: float
+    frame_id: str
+    pixels: np.ndarray
+
+
+class CameraAdapter:
+    """The adapter's work without its transport: `on_color`, `on_depth` take CDR payloads and return the
+    RGBDFrame a new pair makes (or None); `on_info` keeps the intrinsics. Bad input raises `Rejected`;
+    what happened is counted in `counts`."""
+
+    def __init__(self, config: Ros2RgbdConfig) -> None:
+        self.config = config
+        self.counts: dict[str, int] = {}
+        inp = config.input
+        self.intrinsics: tuple[float, float, float, float, int, int] | None = (
+            (*inp.intrinsics, 0, 0) if inp.intrinsics else None  # type: ignore[assignment]
+        )
+        self._waiting: dict[str, deque[_Image]] = {"color": deque(), "depth": deque()}
+        self._last_published: float | None = None
+        self._seq = 0
+
+    def count(self, name: str, n: int = 1) -> None:
+        self.counts[name] = self.counts.get(name, 0) + n
+
+    # --- inputs ---------------------------------------------------------------------------------------
+
+    def on_info(self, payload: bytes) -> None:
+        info = _decode(payload, "sensor_msgs/msg/CameraInfo")
+        try:
+            self.intrinsics = camera_intrinsics(info)
+        except MessageError as err:
+            raise Rejected("bad_camera_info", str(err)) from err
+        self.count("camera_infos")
+
+    def on_color(self, payload: bytes) -> RGBDFrame | None:
+        if self.config.input.color_format == "compressed":
+            msg = _decode(payload, "sensor_msgs/msg/CompressedImage")
+            image = self._image(msg, lambda m: _pixels(compressed_pixels, m))
+        else:
+            msg = _decode(payload, "sensor_msgs/msg/Image")
+            image = self._image(msg, lambda m: _pixels(image_pixels, m, COLOR_ENCODINGS))
+        self.count("color_images")
+        return self._arrived("color", image)
+
+    def on_depth(self, payload: bytes) -> RGBDFrame | None:
+        msg = _decode(payload, "sensor_msgs/msg/Image")
+        image = self._image(msg, lambda m: _pixels(image_pixels, m, DEPTH_ENCODINGS))
+        self.count("depth_images")
+        return self._arrived("depth", image)
+
+    def _image(self, msg: Any, pixels: Any) -> _Image:
+        want = self.config.input.frame_id
+        if want and msg.header.frame_id != want:
+            raise Rejected("wrong_frame", f"image in frame {msg.header.frame_id!r}, expected {want!r}")
+        t = stamp_seconds(msg.header)
+        if not math.isfinite(t):
+            raise Rejected("bad_stamp", f"image stamp {t}")
+        return _Image(t, str(msg.header.frame_id), pixels(msg))
+
+    # --- pairing --------------------------------------------------------------------------------------
+
+    def _arrived(self, stream: str, image: _Image) -> RGBDFrame | None:
+        """Keeps `image` until a partner of the other stream within `max_skew` is there; the pair's
+        older images of both streams can no longer pair better and are dropped, counted."""
+        other = "depth" if stream == "color" else "color"
+        mine, theirs = self._waiting[stream], self._waiting[other]
+        partner = min(theirs, key=lambda o: abs(o.stamp - image.stamp), default=None)
+        if partner is None or abs(partner.stamp - image.stamp) > self.config.input.max_skew:
+            mine.append(image)
+            while len(mine) > self.config.input.pending:
+                mine.popleft()
+                self.count(f"unpaired_{stream}")
+            return None
+        self._drop_until(other, partner)
+        self._drop_older(stream, image.stamp)
+        color, depth = (image, partner) if stream == "color" else (partner, image)
+        return self._frame(color, depth)
+
+    def _drop_until(self, stream: str, partner: _Image) -> None:
+        queue = self._waiting[stream]
+        while queue:
+            head = queue.popleft()
+            if head is partner:
+                return
+            self.count(f"unpaired_{stream}")
+
+    def _drop_older(self, stream: str, stamp: float) -> None:
+        queue = self._waiting[stream]
+        kept = [o for o in queue if o.stamp > stamp]
+        if len(kept) < len(queue):
+            self.count(f"unpaired_{stream}", len(queue) - len(kept))
+        queue.clear()
+        queue.extend(kept)
+
+    def _frame(self, color: _Image, depth: _Image) -> RGBDFrame | None:
+        if color.pixels.shape[:2] != depth.pixels.shape:
+            raise Rejected("size_mismatch", f"colour {color.pixels.shape[1]} x {color.pixels.shape[0]}, "
+                           f"depth {depth.pixels.shape[1]} x {depth.pixels.shape[0]}: the depth must be "
+                           "registered to the colour image (e.g. realsense-ros' aligned_depth_to_color)")
+        if self.intrinsics is None:
+            raise Rejected("no_camera_info", f"a frame at t={color.stamp} before any CameraInfo on "
+                           f"{self.config.input.info_key!r}")
+        fx, fy, cx, cy, width, height = self.intrinsics
+        if width and height and (width, height) != (color.pixels.shape[1], color.pixels.shape[0]):
+            raise Rejected("size_mismatch", f"camera info for {width} x {height}, images of "
+                           f"{color.pixels.shape[1]} x {color.pixels.shape[0]}")
+        out = self.config.output
+        if out.max_rate > 0 and self._last_published is not None:
+            since = color.stamp - self._last_published
+            if 0 <= since < 1.0 / out.max_rate:
+                self.count("throttled")
+                return None
+        self._last_published = color.stamp
+        self._seq += 1
+        self.count("frames")
+        return RGBDFrame(
+            header=Header(stamp=color.stamp, frame_id=out.frame_id or color.frame_id, seq=self._seq),
+            intrinsics=CameraIntrinsics(fx=fx, fy=fy, cx=cx, cy=cy),
+            depth=Array.from_numpy(depth.pixels),
+            depth_scale=self.config.input.depth_scale,
+            color=Array.from_numpy(color.pixels),
+        )
+
+
+def _decode(payload: bytes, msgtype: str) -> Any:
+    try:
+        return decode_cdr(payload, msgtype)
+    except MessageError as err:
+        raise Rejected("malformed_ros2", str(err)) from err
+
+
+def _pixels(convert: Any, msg: Any, *args: Any) -> np.ndarray:
+    try:
+        return convert(msg, *args)
+    except UnsupportedEncoding as err:
+        raise Rejected("unsupported_encoding", str(err)) from err
+    except MessageError as err:
+        raise Rejected("bad_image", str(err)) from err
+
+
+class Ros2Rgbd(Component[Ros2RgbdConfig]):
+    """ROS 2 colour + depth + camera info (CDR, from zenoh-bridge-ros2dds) -> mmr RGBDFrame on
+    `<robot>/sensors/rgbd/<camera>`. The work is `CameraAdapter`'s."""
+
+    config_type = Ros2RgbdConfig
+
+    def prepare(self) -> None:
+        self.adapter = CameraAdapter(self.config)
+
+    def setup(self) -> None:
+        inp = self.config.input
+        # Frames are a sensor stream: under load the newest matters, so the publisher drops, not blocks.
+        self.out = self.publisher(self.key("sensors", "rgbd", self.config.output.camera), block=False)
+        self.subscribe_raw(inp.color_key, self._publishing(self.adapter.on_color), queue_size=inp.queue_size)
+        self.subscribe_raw(inp.depth_key, self._publishing(self.adapter.on_depth), queue_size=inp.queue_size)
+        if inp.info_key:
+            self.subscribe_raw(inp.info_key, lambda payload, _key: self.adapter.on_info(payload))
+
+    def _publishing(self, handle: Any) -> Any:
+        def on_payload(payload: bytes, _key: str) -> None:
+            frame = handle(payload)
+            if frame is not None:
+                self.out.put(frame)
+
+        return on_payload
+
+    def extra_counters(self) -> dict[str, int]:
+        adapter = getattr(self, "adapter", None)
+        return dict(adapter.counts) if adapter is not None else {}
