@@ -57,7 +57,7 @@ class Array(msgspec.Struct, kw_only=True):
         a = np.ascontiguousarray(array)
         if a.dtype.name not in _DTYPES:
             raise MessageError(f"Array: dtype {a.dtype.name} is not one of {sorted(_DTYPES)}")
-        data = a.astype(a.dtype.newbyteorder("<")).tobytes()
+        data = a.astype(a.dtype.newbyteorder("<"), copy=False).tobytes()  # one copy, not two
         return cls(dtype=a.dtype.name, shape=tuple(int(s) for s in a.shape), data=data)
 
     def to_numpy(self) -> np.ndarray:

@@ -61,8 +61,8 @@ class UnsupportedEncoding(MessageError):
 def image_pixels(msg: Any, encodings: tuple[str, ...]) -> np.ndarray:
     """A deserialised sensor_msgs/msg/Image's pixels as numpy: colour encodings as (h, w, 3) uint8 RGB,
     depth encodings as (h, w) uint16 (units of the driver's depth scale; REP 118: millimetres) or float32
-    (metres). The row stride (`step`, which may pad rows) and `is_bigendian` are honoured; the array is a
-    copy, so the message may be dropped.
+    (metres). The row stride (`step`, which may pad rows) and `is_bigendian` are honoured. The array may
+    be a read-only view of the message's data (an unpadded native-order depth image is not copied).
 
     Raises:
         UnsupportedEncoding: the encoding is not one of `encodings`.
@@ -88,7 +88,10 @@ def image_pixels(msg: Any, encodings: tuple[str, ...]) -> np.ndarray:
     if channels == 1:
         return pixels[:, :, 0] if encoding in DEPTH_ENCODINGS else np.repeat(pixels, 3, axis=2)
     if encoding in ("bgr8", "bgra8"):
-        return np.ascontiguousarray(pixels[:, :, 2::-1])
+        rgb = np.empty((height, width, 3), np.uint8)
+        for to, source in enumerate((2, 1, 0)):  # per channel: 4x faster than copying a reversed view
+            rgb[:, :, to] = pixels[:, :, source]
+        return rgb
     return np.ascontiguousarray(pixels[:, :, :3])
 
 

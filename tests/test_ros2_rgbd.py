@@ -155,18 +155,22 @@ def test_colour_and_depth_pair_by_stamp_into_frames_at_the_configured_rate() -> 
     assert (frame.intrinsics.fx, frame.intrinsics.cx) == (10.0, 3.5)
     np.testing.assert_array_equal(frame.depth.to_numpy(), DEPTH)
     assert frame.color.to_numpy().shape == (6, 8, 3)
-    # the depth arrives first this time; the colour 0.1 s later is within 1 / 5 Hz of the last frame
+    # 0.1 s after the last frame is within 1 / 5 Hz: both images are skipped before any conversion
     assert cam.on_depth(ros2_image(DEPTH, "16UC1", 1.100)) is None
-    assert cam.on_color(ros2_image(COLOR, "rgb8", 1.105)) is None and cam.counts["throttled"] == 1
+    assert cam.on_color(ros2_image(COLOR, "rgb8", 1.105)) is None and cam.counts["throttled"] == 2
+    assert cam.on_color(ros2_image(COLOR[:1], "rgb8", 1.150)) is None  # not converted: not rejected either
     # a colour image whose depth never comes is dropped when a later pair is made
     assert cam.on_color(ros2_image(COLOR, "bgr8", 1.300)) is None
     assert cam.on_color(ros2_image(COLOR, "rgb8", 1.400)) is None
     later = cam.on_depth(ros2_image(DEPTH, "16UC1", 1.401))
     assert later is not None and later.header.stamp == pytest.approx(1.4)
-    assert cam.counts["unpaired_color"] == 1 and cam.counts["frames"] == 2
+    assert cam.counts["unpaired_color"] == 1 and cam.counts["frames"] == 2 and cam.counts["throttled"] == 3
+    # a bag played again: stamps go back, and the rate starts anew
+    cam.on_color(ros2_image(COLOR, "rgb8", 1.000))
+    assert cam.on_depth(ros2_image(DEPTH, "16UC1", 1.001)) is not None
     # more than `pending` lonely images: the oldest go, counted
     for i in range(6):
-        cam.on_depth(ros2_image(DEPTH, "16UC1", 2.0 + 0.1 * i))
+        cam.on_depth(ros2_image(DEPTH, "16UC1", 2.0 + 0.2 * i))
     assert cam.counts["unpaired_depth"] == 2
 
 

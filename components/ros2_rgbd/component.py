@@ -13,9 +13,9 @@ the same size as the colour image (a driver's depth aligned to colour, e.g. real
 
 Pairing is by stamp: a colour and a depth image at most `[input] max_skew` apart make a frame, stamped
 with the colour image's time (the robot's ROS clock, the one its odometry carries); images that find no
-partner are dropped and counted (`unpaired_color`, `unpaired_depth`). Frames closer than 1 / `[output]
-max_rate` to the previous one are skipped (`throttled`): the detector takes ~40 ms a frame, and a 30 Hz
-camera would only fill the vision component's queue.
+partner are dropped and counted (`unpaired_color`, `unpaired_depth`). Images closer than 1 / `[output]
+max_rate` to the previous frame are skipped before their pixels are converted (`throttled`): the
+detector takes ~40 ms a frame, and a 30 Hz camera would only fill the vision component's queue.
 
 Rejected and counted by reason: `malformed_ros2` (a payload that is not the configured message type),
 `unsupported_encoding`, `bad_image` (sizes, stride and data length disagree), `bad_camera_info` (zero or
@@ -138,31 +138,39 @@ class CameraAdapter:
     def on_color(self, payload: bytes) -> RGBDFrame | None:
         if self.config.input.color_format == "compressed":
             msg = _decode(payload, "sensor_msgs/msg/CompressedImage")
-            image = self._image(msg, lambda m: _pixels(compressed_pixels, m))
-        else:
-            msg = _decode(payload, "sensor_msgs/msg/Image")
-            image = self._image(msg, lambda m: _pixels(image_pixels, m, COLOR_ENCODINGS))
-        self.count("color_images")
-        return self._arrived("color", image)
+            return self._arrived("color", msg, lambda m: _pixels(compressed_pixels, m))
+        msg = _decode(payload, "sensor_msgs/msg/Image")
+        return self._arrived("color", msg, lambda m: _pixels(image_pixels, m, COLOR_ENCODINGS))
 
     def on_depth(self, payload: bytes) -> RGBDFrame | None:
         msg = _decode(payload, "sensor_msgs/msg/Image")
-        image = self._image(msg, lambda m: _pixels(image_pixels, m, DEPTH_ENCODINGS))
-        self.count("depth_images")
-        return self._arrived("depth", image)
+        return self._arrived("depth", msg, lambda m: _pixels(image_pixels, m, DEPTH_ENCODINGS))
 
-    def _image(self, msg: Any, pixels: Any) -> _Image:
+    def _arrived(self, stream: str, msg: Any, pixels: Any) -> RGBDFrame | None:
+        self.count(f"{stream}_images")
         want = self.config.input.frame_id
         if want and msg.header.frame_id != want:
             raise Rejected("wrong_frame", f"image in frame {msg.header.frame_id!r}, expected {want!r}")
         t = stamp_seconds(msg.header)
         if not math.isfinite(t):
             raise Rejected("bad_stamp", f"image stamp {t}")
-        return _Image(t, str(msg.header.frame_id), pixels(msg))
+        if self._too_soon(t):  # before its pixels are converted: most of a fast camera's images end here
+            self.count("throttled")
+            return None
+        return self._pair(stream, _Image(t, str(msg.header.frame_id), pixels(msg)))
+
+    def _too_soon(self, t: float) -> bool:
+        """Whether an image at `t` cannot belong to the next frame `max_rate` allows: it is less than the
+        rate's period, less `max_skew` (so that both images of a pair fall on the same side), after the
+        last frame. Stamps going back (a bag played again) start the rate anew."""
+        rate, last = self.config.output.max_rate, self._last_published
+        if rate <= 0 or last is None:
+            return False
+        return 0 <= t - last < 1.0 / rate - self.config.input.max_skew
 
     # --- pairing --------------------------------------------------------------------------------------
 
-    def _arrived(self, stream: str, image: _Image) -> RGBDFrame | None:
+    def _pair(self, stream: str, image: _Image) -> RGBDFrame | None:
         """Keeps `image` until a partner of the other stream within `max_skew` is there; the pair's
         older images of both streams can no longer pair better and are dropped, counted."""
         other = "depth" if stream == "color" else "color"
@@ -195,7 +203,7 @@ class CameraAdapter:
         queue.clear()
         queue.extend(kept)
 
-    def _frame(self, color: _Image, depth: _Image) -> RGBDFrame | None:
+    def _frame(self, color: _Image, depth: _Image) -> RGBDFrame:
         if color.pixels.shape[:2] != depth.pixels.shape:
             raise Rejected("size_mismatch", f"colour {color.pixels.shape[1]} x {color.pixels.shape[0]}, "
                            f"depth {depth.pixels.shape[1]} x {depth.pixels.shape[0]}: the depth must be "
@@ -208,11 +216,6 @@ class CameraAdapter:
             raise Rejected("size_mismatch", f"camera info for {width} x {height}, images of "
                            f"{color.pixels.shape[1]} x {color.pixels.shape[0]}")
         out = self.config.output
-        if out.max_rate > 0 and self._last_published is not None:
-            since = color.stamp - self._last_published
-            if 0 <= since < 1.0 / out.max_rate:
-                self.count("throttled")
-                return None
         self._last_published = color.stamp
         self._seq += 1
         self.count("frames")

@@ -1,0 +1,111 @@
+"""Benchmark of the ROS 2 RGB-D camera adapter (components/ros2_rgbd): what one colour + depth pair costs
+from the bridge's CDR payloads to the encoded RGBDFrame the vision component receives.
+
+Baseline, measured in the same run on the same images: the mmr path a native driver takes, encoding the
+same RGBDFrame and decoding it as the vision component does, which the system pays with or without the
+adapter. For scale, the SSD detector's time on one 640x480 frame (what the frame is for) is printed too.
+
+    .venv/bin/python -m benchmarks ros2
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import msgspec
+import numpy as np
+
+from components.ros2_rgbd.component import CameraAdapter, Ros2RgbdConfig
+from mmr import messages
+from mmr.config import load
+from mmr.messages import Array, CameraIntrinsics, Header, RGBDFrame
+from mmr.ros2 import encode_cdr, typestore
+
+ROOT = Path(__file__).resolve().parents[1]
+SIZES = ((640, 480), (1280, 720))
+
+
+def _cdr_image(pixels: np.ndarray, encoding: str, t: float) -> bytes:
+    T = typestore().types
+    sec = int(t)
+    header = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](
+        sec=sec, nanosec=round((t - sec) * 1e9)), frame_id="camera_color_optical_frame")
+    rows = np.ascontiguousarray(pixels).reshape(pixels.shape[0], -1).view(np.uint8)
+    msg = T["sensor_msgs/msg/Image"](header=header, height=pixels.shape[0], width=pixels.shape[1],
+                                     encoding=encoding, is_bigendian=0, step=rows.shape[1],
+                                     data=rows.reshape(-1))
+    return encode_cdr(msg, "sensor_msgs/msg/Image")
+
+
+def _ms_per_call(fn: Callable[[int], object], n: int) -> float:
+    fn(0)  # warm-up
+    t0 = time.perf_counter()
+    for i in range(n):
+        fn(i)
+    return (time.perf_counter() - t0) / n * 1e3
+
+
+def _pair_costs(base: Ros2RgbdConfig, width: int, height: int,
+                rng: np.random.Generator) -> tuple[float, float]:
+    """ms per pair through the adapter (to the vision's decoded frame) and for the native baseline."""
+    cfg = msgspec.structs.replace(base, input=msgspec.structs.replace(
+        base.input, info_key="", intrinsics=[525.0, 525.0, width / 2, height / 2]),
+        output=msgspec.structs.replace(base.output, max_rate=0.0))
+    bgr = rng.integers(0, 255, (height, width, 3), dtype=np.uint8)
+    depth = rng.integers(300, 6000, (height, width), dtype=np.uint16)
+    n = 40
+    colors = [_cdr_image(bgr, "bgr8", 1.0 + i / 30) for i in range(n)]
+    depths = [_cdr_image(depth, "16UC1", 1.0 + i / 30 + 0.002) for i in range(n)]
+    frame = RGBDFrame(header=Header(stamp=1.0, frame_id="camera"),
+                      intrinsics=CameraIntrinsics(fx=525.0, fy=525.0, cx=width / 2, cy=height / 2),
+                      depth=Array.from_numpy(depth), color=Array.from_numpy(bgr[:, :, ::-1]))
+
+    def native(_i: int) -> None:
+        got = messages.decode(messages.encode(frame), RGBDFrame)
+        got.color.to_numpy(), got.depth.to_numpy()
+
+    adapter_ms, native_ms = [], []
+    for _ in range(3):  # alternated, so that load on the machine hits both alike
+        adapter = CameraAdapter(cfg)  # fresh stamps for the pairing
+
+        def through_adapter(i: int, adapter: CameraAdapter = adapter) -> None:
+            adapter.on_color(colors[i % n])
+            made = adapter.on_depth(depths[i % n])
+            assert made is not None
+            got = messages.decode(messages.encode(made), RGBDFrame)
+            got.color.to_numpy(), got.depth.to_numpy()
+
+        adapter_ms.append(_ms_per_call(through_adapter, n - 1))
+        native_ms.append(_ms_per_call(native, n))
+    return min(adapter_ms), min(native_ms)
+
+
+def main() -> None:
+    base = load(ROOT / "etc" / "ros2_rgbd.toml", Ros2RgbdConfig)
+    rng = np.random.default_rng(0)
+    for width, height in SIZES:
+        a, b = _pair_costs(base, width, height, rng)
+        print(f"{width}x{height} bgr8 + 16UC1 pair:")
+        print(f"  ROS 2 CDR -> adapter -> RGBDFrame -> vision  {a:7.2f} ms   ({1e3 / a:6.0f} pairs/s)")
+        print(f"  native RGBDFrame encode + decode             {b:7.2f} ms   (baseline)")
+        print(f"  ratio                                        {a / b:7.2f} x")
+
+    model = ROOT / "models" / "ssd_mobilenetv2_oidv4.onnx"
+    if not model.is_file():
+        print("detector: skipped (no model; make setup)")
+        return
+    from components.vision.pipeline import ObjectPipeline
+    from components.vision.settings import VisionConfig
+
+    pipeline = ObjectPipeline(load(ROOT / "etc" / "vision.toml", VisionConfig), with_detector=True)
+    image = rng.integers(0, 255, (480, 640, 3), dtype=np.uint8)
+    depth = np.full((480, 640), 2000, np.uint16)
+    k = (525.0, 525.0, 320.0, 240.0)
+    detect = _ms_per_call(lambda _i: pipeline.detect_and_locate(image, depth, 1000.0, k), 5)
+    print(f"for scale: the SSD detector on one 640x480 frame  {detect:7.1f} ms")
+
+
+if __name__ == "__main__":
+    main()
