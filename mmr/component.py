@@ -81,7 +81,7 @@ from mmr import messages
 from mmr.commands import port_number
 from mmr.config import ComponentConfig, ConfigError, flatten, key_values, load
 from mmr.messages import ComponentStatus, Header, MessageError
-from mmr.transport import Transport, transport_from_env, with_overrides
+from mmr.transport import ENV_VAR, Transport, transport_from_env, with_overrides
 
 M = TypeVar("M")
 C = TypeVar("C", bound=ComponentConfig)
@@ -660,7 +660,12 @@ def load_config(path: str | Path, schema: type[C], *, environ: dict[str, str] | 
     """
     overrides = key_values(settings, "--set", "input.ros2_key=\"scan\"")
     config = load(path, schema, overrides, why=" ".join(f"--set {s}" for s in settings))
-    transport = with_overrides(transport_from_env(environ) or config.transport, port=port,
+    from_env = transport_from_env(environ)
+    if from_env is not None and "transport" in overrides:
+        raise ValueError(f"--set transport...: {ENV_VAR} (the launcher's deployment-wide [transport]) "
+                         "replaces [transport]; use the deployment's [transport], or --port, --listen, "
+                         "--connect")
+    transport = with_overrides(from_env or config.transport, port=port,
                                listen=list(listen) if listen else None,
                                connect=list(connect) if connect else None)
     return msgspec.structs.replace(config, transport=transport)

@@ -22,7 +22,7 @@ from pathlib import Path
 import msgspec
 import tomllib
 
-from mmr.config import ComponentSection, ConfigError, Positive, find_line, load
+from mmr.config import ComponentSection, ConfigError, Positive, find_line, key_values, load, merged
 from mmr.transport import TransportConfig
 
 __all__ = ["ComponentEntry", "Deployment", "DeploymentSection", "load_deployment"]
@@ -113,10 +113,17 @@ def load_deployment(path: str | Path) -> tuple[Deployment, dict[str, tuple[Path,
             raise ConfigError(str(path), f"component.{i}.config", find_line(text, ["component", i, "config"]),
                               f"config {entry.config!r} of {entry.name!r} does not exist")
         try:
-            raw = tomllib.loads(config.read_text(encoding="utf-8"))
+            overrides = key_values(settings_in(entry.args), "--set", 'component.name="x"')
+        except ValueError as err:
+            raise ConfigError(str(path), f"component.{i}.args", find_line(text, ["component", i, "args"]),
+                              str(err)) from err
+        # the entry's --set of [component] decides its status key as much as the file does
+        own = {"component": overrides["component"]} if "component" in overrides else {}
+        try:
+            raw = merged(tomllib.loads(config.read_text(encoding="utf-8")), own)
             section = msgspec.convert(raw, _ComponentOnly).component
         except (tomllib.TOMLDecodeError, msgspec.ValidationError, UnicodeDecodeError, OSError):
-            load(config, _ComponentOnly)  # raises the precise ConfigError of that file
+            load(config, _ComponentOnly, own, why="the entry's --set")  # the precise ConfigError
             raise
         key = f"{section.robot}/status/{section.name}"
         if key in keys:
@@ -126,3 +133,14 @@ def load_deployment(path: str | Path) -> tuple[Deployment, dict[str, tuple[Path,
         keys[key] = entry.name
         where[entry.name] = (config, section)
     return dep, where
+
+
+def settings_in(args: list[str]) -> list[str]:
+    """The `--set` values among a component's command-line arguments (`--set X` and `--set=X`)."""
+    found = []
+    for i, arg in enumerate(args):
+        if arg == "--set" and i + 1 < len(args):
+            found.append(args[i + 1])
+        elif arg.startswith("--set="):
+            found.append(arg.removeprefix("--set="))
+    return found

@@ -48,8 +48,9 @@ def test_a_ros2_robots_topics_through_the_ros2_deployment(tmp_path: Path, runtim
         tr.subscriber("robot/mpi/objects", lambda s: sets.append(messages.decode(s.payload.to_bytes(),
                                                                                  FusedSet)))
         pubs = {name: tr.publisher(key) for name, key in (
-            ("odom", "odom"), ("scan", "scan"), ("info", "camera/color/camera_info"),
-            ("color", "camera/color/image_raw"), ("depth", "camera/aligned_depth_to_color/image_raw"))}
+            ("odom", "odom"), ("scan", "scan"), ("info", "camera/camera/color/camera_info"),
+            ("color", "camera/camera/color/image_raw"),
+            ("depth", "camera/camera/aligned_depth_to_color/image_raw"))}
         wait_for(lambda: all(p.matching_status.matching for p in pubs.values()), 10, "the bridge's keys")
         pubs["info"].put(ros2_info(525.0, 525.0, 319.5, 239.5, 640, 480))
         t0 = 1_700_000_000.0  # a ROS clock: seconds since 1970, as a robot's stamps are

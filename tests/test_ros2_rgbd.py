@@ -185,12 +185,16 @@ def test_bad_camera_input_is_rejected_by_reason_and_later_frames_still_pair() ->
     cam.on_color(ros2_image(COLOR, "rgb8", 1.0))
     assert reason(cam.on_depth, ros2_image(DEPTH, "16UC1", 1.0)) == "no_camera_info"
     assert reason(cam.on_info, ros2_info(0, 0, 0, 0, 8, 6)) == "bad_camera_info"
+    cam.on_color(ros2_image(COLOR, "rgb8", 1.5))
+    with pytest.raises(Rejected, match="the last was refused: CameraInfo focal lengths"):
+        cam.on_depth(ros2_image(DEPTH, "16UC1", 1.5))
     assert reason(cam.on_info, b"\x00\x01\x00\x00 not a camera info") == "malformed_ros2"
     cam.on_info(ros2_info(10.0, 10.0, 3.5, 2.5, 8, 6))
     assert reason(cam.on_color, b"\x00\x01\x00\x00\x05") == "malformed_ros2"
     assert reason(cam.on_color, ros2_image(COLOR[:, :, 0], "bayer_rggb8", 2.0)) == "unsupported_encoding"
     assert reason(cam.on_depth, ros2_image(COLOR, "rgb8", 2.0)) == "unsupported_encoding"
     assert reason(cam.on_color, ros2_image(COLOR, "rgb8", 2.0, frame="map")) == "wrong_frame"
+    assert reason(cam.on_color, ros2_image(COLOR, "rgb8", 0.0)) == "bad_stamp"  # a driver that never stamps
     cam.on_color(ros2_image(COLOR, "rgb8", 3.0))
     assert reason(cam.on_depth, ros2_image(DEPTH[:3], "16UC1", 3.0)) == "size_mismatch"  # not registered
     cam.on_color(ros2_image(COLOR, "rgb8", 4.0))
@@ -219,12 +223,16 @@ def test_compressed_colour_and_fixed_intrinsics() -> None:
 def test_configs_that_cannot_work_are_refused_at_load(tmp_path: Path) -> None:
     text = (ROOT / "etc" / "ros2_rgbd.toml").read_text()
     for old, new, says in (
-        ('info_key = "camera/color/camera_info"', 'info_key = ""', "intrinsics = \\[fx, fy, cx, cy\\]"),
-        ('color_key = "camera/color/image_raw"', 'color_key = "/camera/color/image_raw"', "the ROS topic"),
+        ('info_key = "camera/camera/color/camera_info"', 'info_key = ""',
+         "intrinsics = \\[fx, fy, cx, cy\\]"),
+        ('color_key = "camera/camera/color/image_raw"', 'color_key = "/camera/color/image_raw"',
+         "the ROS topic"),
         ('max_skew = 0.02', 'max_skew = -1', "max_skew"),
         ('camera = "front"', 'camera = "front/left"', "key segment"),
         ('depth_scale = 1000.0', 'depth_scal = 1000.0', "depth_scal"),
+        ('max_rate = 10.0', 'max_rate = 60.0', "max_skew = 0.02 s is not below 1 / output.max_rate"),
     ):
+        assert old in text, old
         path = tmp_path / "bad.toml"
         path.write_text(text.replace(old, new))
         with pytest.raises(ConfigError, match=says):

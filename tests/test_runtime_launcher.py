@@ -163,6 +163,31 @@ def test_deployment_errors_name_key_and_line(tmp_path: Path, runtime_port: int) 
         load_deployment(dep)
 
 
+def test_an_entrys_set_of_component_decides_its_status_key(tmp_path: Path, runtime_port: int) -> None:
+    from mmr.component import load_config
+    from mmr.relay import RelayConfig
+    from mmr.transport import TransportConfig, transport_to_env
+
+    dep = write_deployment(tmp_path, runtime_port)
+    text = dep.read_text()
+    # two entries of one config, told apart by their args, as etc/ros2_robot.toml's entries are
+    one = text.replace('config = "relay_b.toml"',
+                       'config = "relay_a.toml"\nargs = ["--set", \'component.name="b2"\']')
+    dep.write_text(one)
+    _, where = load_deployment(dep)
+    assert (where["a"][1].name, where["b"][1].name) == ("relay_a", "b2")
+    dep.write_text(one.replace('"--set", \'component.name="b2"\'', '"--set=component.name=b2"'))
+    with pytest.raises(ConfigError, match=r"component\.1\.args.*'b2' is not a TOML value"):
+        load_deployment(dep)
+    dep.write_text(one.replace('component.name="b2"', 'component.nam="b2"'))
+    with pytest.raises(ConfigError, match=r"with the entry's --set.*component\.nam"):
+        load_deployment(dep)
+    # under the launcher, MMR_TRANSPORT is [transport]: a --set of it would be silently lost
+    env = {"MMR_TRANSPORT": transport_to_env(TransportConfig(port=runtime_port))}
+    with pytest.raises(ValueError, match="MMR_TRANSPORT"):
+        load_config(tmp_path / "relay_a.toml", RelayConfig, environ=env, settings=["transport.port=17999"])
+
+
 def test_mmr_launch_and_status_commands(tmp_path: Path, runtime_port: int) -> None:
     dep = write_deployment(tmp_path, runtime_port + 0)
     mmr = [sys.executable, "-m", "mmr"]

@@ -1,4 +1,5 @@
-"""Laser scans (and leg labels) out of ROS1 and ROS2 bags, through PyPI `rosbags` (no ROS install)."""
+"""Laser scans (and leg labels) out of ROS1 and ROS2 bags, through PyPI `rosbags` (no ROS install; opening
+and topics: `mmr.bags`)."""
 
 from __future__ import annotations
 
@@ -8,12 +9,12 @@ from pathlib import Path
 
 import numpy as np
 
+from mmr.bags import BagError, open_bag, topics
 from mmr.messages import Array, Header, LaserScan
 from mmr.ros2 import stamp_seconds
 
-
-class BagError(RuntimeError):
-    """A bag that cannot be read as asked: missing, unreadable, or without the topic."""
+__all__ = ["BagError", "ScanRecord", "iter_scans", "iter_scans_and_labels", "laser_topics", "scan_from_ros",
+           "topics"]
 
 
 @dataclass(frozen=True)
@@ -57,31 +58,9 @@ def scan_from_ros(msg: object, bag_time_ns: int | None = None) -> ScanRecord:
     )
 
 
-def _open(path: Path):
-    from rosbags.highlevel import AnyReader
-
-    if not path.exists():
-        raise BagError(f"bag {path}: not found")
-    try:
-        reader = AnyReader([path])
-        reader.open()
-    except Exception as err:  # rosbags raises several types; name the file whatever it was
-        raise BagError(f"bag {path}: cannot read ({err})") from err
-    return reader
-
-
 def laser_topics(path: Path) -> list[str]:
     """The LaserScan topics of a bag."""
     return sorted(t for t, kind in topics(path).items() if kind.endswith("LaserScan"))
-
-
-def topics(path: Path) -> dict[str, str]:
-    """Topic -> message type of a bag."""
-    reader = _open(Path(path))
-    try:
-        return {c.topic: c.msgtype for c in reader.connections}
-    finally:
-        reader.close()
 
 
 def iter_scans(path: Path, topic: str) -> Iterator[ScanRecord]:
@@ -100,7 +79,7 @@ def iter_scans_and_labels(
     the scan.
     """
     path = Path(path)
-    reader = _open(path)
+    reader = open_bag(path)
     try:
         by_topic = {c.topic: c for c in reader.connections}
         if topic not in by_topic:

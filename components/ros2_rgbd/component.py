@@ -8,8 +8,10 @@ Colour: sensor_msgs/msg/Image in rgb8, bgr8, rgba8, bgra8 or mono8, or sensor_ms
 (JPEG, PNG) with `[input] color_format = "compressed"`. Depth: sensor_msgs/msg/Image in 16UC1 / mono16
 (units of `[input] depth_scale` per metre; REP 118 says millimetres) or 32FC1 (metres, NaN = no return),
 the same size as the colour image (a driver's depth aligned to colour, e.g. realsense-ros'
-`aligned_depth_to_color`). Intrinsics: the latest sensor_msgs/msg/CameraInfo on `[input] info_key`, or
-`[input] intrinsics` when there is none.
+`aligned_depth_to_color` with `align_depth.enable:=true`). Intrinsics: the latest valid
+sensor_msgs/msg/CameraInfo on `[input] info_key`, else `[input] intrinsics`. The default keys are
+realsense-ros 4.x's (`/camera/camera/...`: namespace and name both `camera`); 3.x and other drivers
+publish `/camera/color/image_raw` and the like.
 
 Pairing is by stamp: a colour and a depth image at most `[input] max_skew` apart make a frame, stamped
 with the colour image's time (the robot's ROS clock, the one its odometry carries); images that find no
@@ -20,13 +22,12 @@ detector takes ~40 ms a frame, and a 30 Hz camera would only fill the vision com
 Rejected and counted by reason: `malformed_ros2` (a payload that is not the configured message type),
 `unsupported_encoding`, `bad_image` (sizes, stride and data length disagree), `bad_camera_info` (zero or
 non-finite focal lengths: an uncalibrated camera), `wrong_frame` (a header frame other than `[input]
-frame_id`), `bad_stamp`, `no_camera_info` (a frame before any camera info), `size_mismatch` (depth not
-registered to colour, or camera info for another size).
+frame_id`), `bad_stamp` (a zero stamp), `no_camera_info` (a frame before a valid camera info),
+`size_mismatch` (depth not registered to colour, or camera info for another size, e.g. binned).
 """
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from typing import Annotated, Any, Literal
 
@@ -53,17 +54,18 @@ class InputSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     names them: the topic without its leading slash, e.g. /camera/color/image_raw -> camera/color/image_raw;
     a namespace or the bridge's prefix comes first)."""
 
-    color_key: KeyExpr = "camera/color/image_raw"
+    color_key: KeyExpr = "camera/camera/color/image_raw"
     """The colour image topic's key."""
     color_format: Literal["raw", "compressed"] = "raw"
     """"raw": sensor_msgs/msg/Image; "compressed": sensor_msgs/msg/CompressedImage (image_transport's
     `.../compressed` topic: JPEG or PNG)."""
-    depth_key: KeyExpr = "camera/aligned_depth_to_color/image_raw"
+    depth_key: KeyExpr = "camera/camera/aligned_depth_to_color/image_raw"
     """The depth image topic's key: depth registered to the colour image (same size, same pixels)."""
-    info_key: OptionalKeyExpr = "camera/color/camera_info"
-    """The colour camera's sensor_msgs/msg/CameraInfo key; "" = use `intrinsics` instead."""
+    info_key: OptionalKeyExpr = "camera/camera/color/camera_info"
+    """The colour camera's sensor_msgs/msg/CameraInfo key; "" = use `intrinsics` only."""
     intrinsics: list[Positive] = msgspec.field(default_factory=list)
-    """[fx, fy, cx, cy] in pixels, used when `info_key` is "" (a camera without camera info)."""
+    """[fx, fy, cx, cy] in pixels: needed when `info_key` is "" (a camera without camera info); with an
+    `info_key`, used until the first valid CameraInfo arrives."""
     depth_scale: Positive = 1000.0
     """Units per metre of integer depth images (16UC1, mono16): 1000 for millimetres (REP 118, RealSense,
     Kinect drivers); float depth (32FC1) is in metres."""
@@ -99,6 +101,12 @@ class Ros2RgbdConfig(ComponentConfig):
     input: InputSection = msgspec.field(default_factory=InputSection)
     output: OutputSection = msgspec.field(default_factory=OutputSection)
 
+    def __post_init__(self) -> None:
+        rate, skew = self.output.max_rate, self.input.max_skew
+        if rate > 0 and skew >= 1.0 / rate:
+            raise ValueError(f"input.max_skew = {skew} s is not below 1 / output.max_rate = {1.0 / rate:.3f} "
+                             "s: images of consecutive frames would pair, and the rate would not hold")
+
 
 class _Image(msgspec.Struct):
     stamp: float
@@ -120,6 +128,7 @@ class CameraAdapter:
         )
         self._waiting: dict[str, deque[_Image]] = {"color": deque(), "depth": deque()}
         self._last_published: float | None = None
+        self._info_problem = ""  # why the last CameraInfo was refused
         self._seq = 0
 
     def count(self, name: str, n: int = 1) -> None:
@@ -132,6 +141,7 @@ class CameraAdapter:
         try:
             self.intrinsics = camera_intrinsics(info)
         except MessageError as err:
+            self._info_problem = str(err)
             raise Rejected("bad_camera_info", str(err)) from err
         self.count("camera_infos")
 
@@ -152,8 +162,8 @@ class CameraAdapter:
         if want and msg.header.frame_id != want:
             raise Rejected("wrong_frame", f"image in frame {msg.header.frame_id!r}, expected {want!r}")
         t = stamp_seconds(msg.header)
-        if not math.isfinite(t):
-            raise Rejected("bad_stamp", f"image stamp {t}")
+        if t <= 0:  # a driver that does not stamp (or a simulated camera before /clock)
+            raise Rejected("bad_stamp", f"image stamp {t}: images need their capture time")
         if self._too_soon(t):  # before its pixels are converted: most of a fast camera's images end here
             self.count("throttled")
             return None
@@ -209,8 +219,9 @@ class CameraAdapter:
                            f"depth {depth.pixels.shape[1]} x {depth.pixels.shape[0]}: the depth must be "
                            "registered to the colour image (e.g. realsense-ros' aligned_depth_to_color)")
         if self.intrinsics is None:
-            raise Rejected("no_camera_info", f"a frame at t={color.stamp} before any CameraInfo on "
-                           f"{self.config.input.info_key!r}")
+            last = f" (the last was refused: {self._info_problem})" if self._info_problem else ""
+            raise Rejected("no_camera_info", f"a frame at t={color.stamp} before a valid CameraInfo on "
+                           f"{self.config.input.info_key!r}{last}")
         fx, fy, cx, cy, width, height = self.intrinsics
         if width and height and (width, height) != (color.pixels.shape[1], color.pixels.shape[0]):
             raise Rejected("size_mismatch", f"camera info for {width} x {height}, images of "

@@ -1,6 +1,7 @@
 """`mmr replay FILE`: publishes a recording again over Zenoh, in its recorded order and pace: an MCAP
-recording of this project, or the laser scans of a ROS 1 or ROS 2 bag (`--laser-topic`), so the running
-components work on recorded data as on a robot."""
+recording of this project, the laser scans of a ROS 1 or ROS 2 bag (`--laser-topic`), or a ROS 2 bag's
+topics as zenoh-bridge-ros2dds publishes them (`--bridge`), so the running components work on recorded
+data as on a robot."""
 
 from __future__ import annotations
 
@@ -26,7 +27,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "generators' objects, so only the MPI recomputes (the same inputs in the same order "
                     "give the same fused output: the MPI runs on perception time); all replays everything. "
                     "With --laser-topic the file is a ROS 1 .bag or a ROS 2 bag folder: its LaserScans are "
-                    "published as the laser driver would, paced by their stamps.")
+                    "published as the laser driver would, paced by their stamps. With --bridge the file is a "
+                    "ROS 2 bag: its topics are published as zenoh-bridge-ros2dds would (CDR on the topic's "
+                    "name without the leading '/'), for the ROS 2 adapters of etc/ros2_robot.toml.")
     p.add_argument("file", type=Path,
                    help="an MCAP file from `mmr record`, `mmr experiment --record` or the demo; or a ROS bag")
     p.add_argument("--streams", choices=["raw", "objects", "all"], default=None,
@@ -48,7 +51,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     bag.add_argument("--fixed-odom", metavar="KEY", nargs="?", const="robot/odom", type=key_expression,
                      help="also publish, before each scan, odometry of a robot standing at the origin of "
                           "`world` (bags of a sensor that did not move carry none; default key robot/odom)")
+    bridge = p.add_argument_group("ROS 2 bags as zenoh-bridge-ros2dds publishes them")
+    bridge.add_argument("--bridge", action="store_true",
+                        help="publish the bag's topics in CDR on their bridge keys (/scan -> scan), paced by "
+                             "the bag's record times; a ROS 1 bag: convert it with rosbags-convert first")
+    bridge.add_argument("--topic", action="append", default=[], dest="topics", metavar="TOPIC",
+                        help="only this topic (repeatable; default every topic of the bag)")
+    bridge.add_argument("--key-prefix", default="", type=_prefix,
+                        help="put each key under this prefix (a bridge run with a namespace or scope)")
     p.set_defaults(handler=run)
+
+
+def _prefix(text: str) -> str:
+    return key_expression(text) if text else ""
 
 
 def run(args: argparse.Namespace) -> int:
@@ -58,7 +73,17 @@ def run(args: argparse.Namespace) -> int:
     try:
         if args.laser_topic and args.streams:
             raise ValueError("--streams is for MCAP recordings; a bag's --laser-topic is its one stream")
-        if args.laser_topic:
+        if args.bridge and (args.laser_topic or args.streams):
+            raise ValueError("--bridge publishes a ROS 2 bag's own topics; --laser-topic and --streams "
+                             "are other modes")
+        if (args.topics or args.key_prefix) and not args.bridge:
+            raise ValueError("--topic and --key-prefix go with --bridge")
+        if args.bridge:
+            from mmr.bags import bridge_records
+
+            keys, records = bridge_records(args.file, args.topics, args.key_prefix)
+            what = ", ".join(f"{t} as {k}" for t, k in keys.items())
+        elif args.laser_topic:
             records, frames = bag_records(args.file, args.laser_topic, args.laser_key, args.frame_id,
                                           args.fixed_odom)
             what = f"{args.laser_topic} in frame {', '.join(frames)} as {args.laser_key}"
@@ -74,15 +99,21 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     with Transport(TransportConfig(port=args.port), role="spoke") as tr:
         # declared first, and matched, so that the first messages are not published into the void
-        pubs = {key: tr.publisher(key, block=True) for key in dict.fromkeys(r.key for r in records)}
+        wanted = keys.values() if args.bridge else (r.key for r in records)
+        pubs = {key: tr.publisher(key, block=True) for key in dict.fromkeys(wanted)}
         alone = wait_for_subscribers(pubs, args.wait, stop=stop)
         if alone:
             print(f"no subscriber for {', '.join(alone)}; sent anyway", file=sys.stderr)
-        print(f"replaying {len(records)} messages ({what}) from {args.file} at speed {args.speed}")
-        n = replay(records, lambda key, payload: pubs[key].put(payload), speed=args.speed, stop=stop)
+        count = "" if args.bridge else f"{len(records)} "
+        print(f"replaying {count}messages ({what}) from {args.file} at speed {args.speed}")
+        try:
+            n = replay(records, lambda key, payload: pubs[key].put(payload), speed=args.speed, stop=stop)
+        except RuntimeError as err:  # BagError: a bag damaged in the middle
+            print(f"mmr replay: {err}", file=sys.stderr)
+            return 1
         tr.close(linger=0.2)  # the last messages leave before the session closes
     print(f"published {n} messages")
-    return 0 if n == len(records) else 130
+    return 130 if stop.is_set() else 0
 
 
 def bag_records(path: Path, topic: str, key: str, frame_id: str | None,

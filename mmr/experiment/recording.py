@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sized
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -156,23 +156,26 @@ def select(records: Iterable[Record], mode: str) -> list[Record]:
     return out
 
 
-def replay(records: list[Record], publish: Callable[[str, bytes], None], *, speed: float = 1.0,
+def replay(records: Iterable[Record], publish: Callable[[str, bytes], None], *, speed: float = 1.0,
            stop: threading.Event | None = None, progress: Callable[[int, int], None] | None = None) -> int:
     """Publishes records in their recorded order, paced by their arrival times (`speed` x; 0 = at once).
-    Returns how many were published."""
+    `records` may be a stream (a bag read as it is played); `progress(i, n)` gets n = 0 then. Returns
+    how many were published."""
     stop = stop or threading.Event()
-    if not records:
-        return 0
-    t0 = records[0].log_ns
+    total = len(records) if isinstance(records, Sized) else 0
+    t0: int | None = None
     start = time.monotonic()
-    for i, r in enumerate(records):
+    published = 0
+    for r in records:
         if stop.is_set():
-            return i
+            return published
+        t0 = r.log_ns if t0 is None else t0
         if speed > 0:
             wait = start + (r.log_ns - t0) / 1e9 / speed - time.monotonic()
             if wait > 0 and stop.wait(wait):
-                return i
+                return published
         publish(r.key, r.payload)
+        published += 1
         if progress is not None:
-            progress(i + 1, len(records))
-    return len(records)
+            progress(published, total)
+    return published
