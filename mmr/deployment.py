@@ -18,6 +18,7 @@ Relative `config` paths are taken from the deployment file's folder, or else fro
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import msgspec
 import tomllib
@@ -113,7 +114,7 @@ def load_deployment(path: str | Path) -> tuple[Deployment, dict[str, tuple[Path,
             raise ConfigError(str(path), f"component.{i}.config", find_line(text, ["component", i, "config"]),
                               f"config {entry.config!r} of {entry.name!r} does not exist")
         try:
-            overrides = key_values(settings_in(entry.args), "--set", 'component.name="x"')
+            overrides = entry_settings(entry)
         except ValueError as err:
             raise ConfigError(str(path), f"component.{i}.args", find_line(text, ["component", i, "args"]),
                               str(err)) from err
@@ -144,3 +145,10 @@ def settings_in(args: list[str]) -> list[str]:
         elif arg.startswith("--set="):
             found.append(arg.removeprefix("--set="))
     return found
+
+
+def entry_settings(entry: ComponentEntry) -> dict[str, Any]:
+    """The settings an entry's `args` replace in its config (`--set`), as nested tables; a malformed one
+    is a ValueError naming it. The in-process experiment lays them over the configs as the component
+    does."""
+    return key_values(settings_in(entry.args), f"{entry.name}: --set", 'component.name="x"')

@@ -59,6 +59,21 @@ def test_a_component_override_reaches_that_worker_only(default_run) -> None:
                        components={"vision": {"box": {"shrink": 0.1}}})
 
 
+def test_a_deployment_entrys_set_args_apply_in_process_as_in_its_process(default_run, tmp_path) -> None:
+    # the same deployment with the RFID entry's window set by its args, as a process would be started
+    root = Path(__file__).resolve().parents[1]
+    text = (root / "etc" / "paper.toml").read_text()
+    entry = 'config = "rfid_locator.toml"'
+    assert entry in text
+    text = text.replace(entry, f'{entry}\nargs = ["--set", "window.window_s=0.25"]')
+    text = text.replace('config = "', f'config = "{root}/etc/')
+    (tmp_path / "paper.toml").write_text(text)
+    faster = run_in_process(ExperimentOptions(scenario="away", duration=DURATION,
+                                              deployment=tmp_path / "paper.toml"))
+    assert _person(faster)["RFID"]["type_count"] > 1.5 * _person(default_run)["RFID"]["type_count"] > 0
+    assert _person(faster)["LIDAR"] == _person(default_run)["LIDAR"]
+
+
 def test_workers_get_what_their_components_subscribe_to(default_run) -> None:
     # the laser renamed: its scans go to sensors/laser/rear, which the LIDAR component does not read
     renamed = run_in_process(ExperimentOptions(scenario="away", duration=DURATION),

@@ -26,6 +26,7 @@ import msgspec
 from mmr import messages as m
 from mmr.component import Rejected, outputs
 from mmr.config import load, merged
+from mmr.deployment import entry_settings
 from mmr.experiment.offline import load_mpi_config, refuse
 from mmr.experiment.recording import Record
 from mmr.experiment.runner import (
@@ -138,9 +139,13 @@ def run_in_process(opts: ExperimentOptions, *, sim: Mapping[str, Any] | None = N
         raise ValueError(f"--set {unused[0]}.*: no sensor entry {unused[0]!r} runs here (running: "
                          f"{', '.join(entries) or 'none'}; the simulator's settings are --sim, the MPI's "
                          "--fusion)")
+    # each entry's config as its component loads it: the file, then the entry's --set args, then ours
+    given = {e.name: entry_settings(e) for e in dep.component}
     # the simulator's config first: a typo there is named before any model loads
-    simulator = Simulator(load_sim_config(where["sim"][0], opts.scenario, duration, sim))
-    sensors = [_sensor(name, where[name][0], robot, components.get(name)) for name in entries]
+    simulator = Simulator(load_sim_config(where["sim"][0], opts.scenario, duration,
+                                          merged(given.get("sim", {}), sim or {})))
+    sensors = [_sensor(name, where[name][0], robot, merged(given[name], components.get(name) or {}))
+               for name in entries]
     routes: dict[str, list[tuple[_Sensor, Callable[[Any], Any]]]] = {}
     for s in sensors:
         for key, handler in s.handlers.items():
@@ -176,7 +181,8 @@ def run_in_process(opts: ExperimentOptions, *, sim: Mapping[str, Any] | None = N
         if s.flush is not None:
             for objects in outputs(s.flush()):
                 record(s.key, objects, duration)
-    cfg = load_mpi_config(mpi_config or where["mpi"][0], fusion)
+    cfg = load_mpi_config(mpi_config or where["mpi"][0], fusion,
+                          settings=None if mpi_config else given.get("mpi"))
     records = refuse(records, cfg)
     ev = evaluate_records(records, opts.scenario, duration, gate=opts.gate, mot_period=opts.mot_period,
                           left_out=left_out)

@@ -45,13 +45,14 @@ def fusion_overrides(settings: Iterable[str]) -> dict[str, Any]:
     return key_values(settings, "--fusion", "confirm_inputs=3")
 
 
-def load_mpi_config(mpi_config: str | Path, overrides: Mapping[str, Any] | None = None) -> MpiConfig:
-    """An MPI config file with some [fusion] settings replaced; unknown or bad settings raise
-    `mpi.InvalidSettings` naming them."""
+def load_mpi_config(mpi_config: str | Path, overrides: Mapping[str, Any] | None = None, *,
+                    settings: Mapping[str, Any] | None = None) -> MpiConfig:
+    """An MPI config file (with `settings` laid over it: a deployment entry's --set) with some [fusion]
+    settings replaced; unknown or bad settings raise `mpi.InvalidSettings` naming them."""
     from mpi.component import MpiConfig
     from mpi.settings import settings_from_mapping
 
-    cfg = load(mpi_config, MpiConfig)
+    cfg = load(mpi_config, MpiConfig, settings, why="the deployment entry's --set")
     if overrides:
         table = {**msgspec.structs.asdict(cfg.fusion), **overrides}
         fusion = settings_from_mapping(table, where=f"--fusion (over the [fusion] of {mpi_config})")
