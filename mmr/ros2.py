@@ -130,3 +130,14 @@ def compressed_pixels(msg: Any) -> np.ndarray:
             return np.asarray(image.convert("RGB"))
     except (UnidentifiedImageError, OSError, ValueError) as err:
         raise MessageError(f"compressed image ({msg.format!r}) does not decode: {err}") from err
+
+
+def ros_header(stamp: float, frame_id: str) -> Any:
+    """A std_msgs/msg/Header at `stamp` seconds (the nanoseconds rounded, carried into the seconds)."""
+    T = typestore().types
+    sec = math.floor(stamp)
+    nanosec = round((stamp - sec) * 1e9)
+    if nanosec >= 1_000_000_000:
+        sec, nanosec = sec + 1, nanosec - 1_000_000_000
+    return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),
+                                    frame_id=frame_id)

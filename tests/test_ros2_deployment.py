@@ -1,8 +1,8 @@
 """`etc/ros2_robot.toml` as a ROS 2 robot runs it: the launcher starts the adapters and the real components
 as processes (their shared configs adjusted by the entries' `--set` args), a ROS 2 bag of a robot's topics
 (/scan, /odom, the camera's colour, aligned depth and info: a real Kinect frame) is replayed in CDR on the
-keys zenoh-bridge-ros2dds gives them (`mmr replay --bridge`), and the MPI fuses the laser's person and the
-camera's chairs in the world."""
+keys zenoh-bridge-ros2dds gives them (`mmr replay --bridge`), the MPI fuses the laser's person and the
+camera's chairs in the world, and the person comes back as a ROS 2 PoseArray."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from mmr.bags import BagError, bridge_records
 from mmr.deployment import load_deployment
 from mmr.launcher import Launcher
 from mmr.messages import FusedSet
-from mmr.ros2 import typestore
+from mmr.ros2 import decode_cdr, typestore
 from mmr.transport import TransportConfig
 from tests.test_lidar_worker import person_scan, ros2_scan_cdr
 from tests.test_ros2_odometry import ros2_odometry
@@ -86,6 +86,9 @@ def test_a_ros2_robots_topics_through_the_ros2_deployment(tmp_path: Path, runtim
         sets: list[FusedSet] = []
         tr.subscriber("robot/mpi/objects", lambda s: sets.append(messages.decode(s.payload.to_bytes(),
                                                                                  FusedSet)))
+        ros_persons: list = []  # what a ROS 2 node subscribed to /mmr/persons would get through the bridge
+        tr.subscriber("mmr/persons", lambda s: ros_persons.append(
+            decode_cdr(s.payload.to_bytes(), "geometry_msgs/msg/PoseArray")))
         t0 = 1_700_000_000.0  # a ROS clock: seconds since 1970, as a robot's stamps are
         bag = write_bag(tmp_path / "robot_bag", [
             ("/camera/camera/color/camera_info", t0, ros2_info(525.0, 525.0, 319.5, 239.5, 640, 480)),
@@ -112,6 +115,11 @@ def test_a_ros2_robots_topics_through_the_ros2_deployment(tmp_path: Path, runtim
         wait_for(lambda: counted("ros2_rgbd", "frames") == 6, 5, "every camera pair made a frame")
         assert not launcher.book.view("robot/status/ros2_rgbd").rejected_by
         wait_for(lambda: counted("vision", "frames") == 6, 5, "every frame through the detector")
+        # and back into ROS 2: the person, in the odometry's frame, on the robot's clock
+        wait_for(lambda: ros_persons and ros_persons[-1].poses, 5, "the person on /mmr/persons")
+        (back,) = ros_persons[-1].poses
+        assert math.hypot(back.position.x - 0.3, back.position.y - 2.5) < 0.15
+        assert ros_persons[-1].header.frame_id == "odom" and ros_persons[-1].header.stamp.sec >= 1_700_000_000
 
 
 def test_bridge_records_are_a_ros2_bags_cdr_on_the_bridges_keys(tmp_path: Path) -> None:
