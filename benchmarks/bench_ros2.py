@@ -21,7 +21,7 @@ from components.ros2_rgbd.component import CameraAdapter, Ros2RgbdConfig
 from mmr import messages
 from mmr.config import load
 from mmr.messages import Array, CameraIntrinsics, Header, RGBDFrame
-from mmr.ros2 import encode_cdr, typestore
+from mmr.ros2 import encode_cdr, ros_header, typestore
 
 ROOT = Path(__file__).resolve().parents[1]
 SIZES = ((640, 480), (1280, 720))
@@ -29,9 +29,7 @@ SIZES = ((640, 480), (1280, 720))
 
 def _cdr_image(pixels: np.ndarray, encoding: str, t: float) -> bytes:
     T = typestore().types
-    sec = int(t)
-    header = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](
-        sec=sec, nanosec=round((t - sec) * 1e9)), frame_id="camera_color_optical_frame")
+    header = ros_header(t, "camera_color_optical_frame")
     rows = np.ascontiguousarray(pixels).reshape(pixels.shape[0], -1).view(np.uint8)
     msg = T["sensor_msgs/msg/Image"](header=header, height=pixels.shape[0], width=pixels.shape[1],
                                      encoding=encoding, is_bigendian=0, step=rows.shape[1],

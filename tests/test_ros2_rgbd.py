@@ -27,6 +27,7 @@ from mmr.ros2 import (
     decode_cdr,
     encode_cdr,
     image_pixels,
+    ros_header,
     typestore,
 )
 from mmr.transport import Transport, TransportConfig
@@ -38,9 +39,7 @@ T = typestore().types
 
 
 def header(t: float, frame: str = "camera_color_optical_frame"):
-    sec = math.floor(t)
-    return T["std_msgs/msg/Header"](
-        stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=round((t - sec) * 1e9)), frame_id=frame)
+    return ros_header(t, frame)
 
 
 def ros2_image(pixels: np.ndarray, encoding: str, t: float, *, pad: int = 0, bigendian: bool = False,
