@@ -66,7 +66,7 @@ def test_a_tag_in_front_becomes_an_identified_person_in_the_world_frame() -> Non
     covered = [abs(o.pose[0] - tag[0]) <= o.pose_err[0] and abs(o.pose[1] - tag[1]) <= o.pose_err[1]
                for o in objects]
     assert np.mean(errs) < 0.8 and np.mean(covered) >= 0.85  # a wrong frame would be metres off
-    assert worker.counters["located"] == len(objects)
+    assert worker.counts["located"] == len(objects)
     assert set(worker.rejected) <= {"too_few_reads"}  # a window with a single read is not located
 
 
@@ -105,7 +105,7 @@ def test_malformed_reads_are_rejected_and_counted_while_good_ones_flow() -> None
     [msg] = out
     [obj] = msg.objects  # the window [0, 0.5) of the four good reads
     assert obj.id == "Ale" and obj.t == 0.25 and all(math.isfinite(v) for v in obj.pose + obj.pose_err)
-    assert worker.counters["reads_accepted"] == 5 and worker.counters["located"] == 1
+    assert worker.counts["reads_accepted"] == 5 and worker.counts["located"] == 1
 
 
 def test_without_odometry_windows_are_dropped_and_counted() -> None:
@@ -145,7 +145,7 @@ def test_one_far_future_stamp_does_not_lock_out_the_reads_or_the_odometry() -> N
     worker.on_reads(reads(-0.5, two))  # near: still out of order
     [msg] = worker.on_odometry(odom(1.6, (0.0, 0.0, 0.0)))
     assert msg.objects[0].id == "Ale" and msg.objects[0].t == pytest.approx(0.0)
-    assert worker.counters["clock_resets"] == 1 and worker.counters["odom_clock_resets"] == 1
+    assert worker.counts["clock_resets"] == 1 and worker.counts["odom_clock_resets"] == 1
     assert dict(worker.rejected) == {"time_backwards": 1}
 
 
@@ -153,7 +153,7 @@ def test_a_window_with_too_few_reads_is_counted_not_located() -> None:
     worker = RfidWorker(config(require_odometry=False))
     worker.on_reads(reads(0.0, [RfidRead(epc=EPC, antenna=1, rssi_dbm=-60.0, t=0.0)]))
     assert worker.flush() == []
-    assert worker.rejected["too_few_reads"] == 1 and worker.counters["windows"] == 1
+    assert worker.rejected["too_few_reads"] == 1 and worker.counts["windows"] == 1
 
 
 @pytest.mark.parametrize(("raw", "norm"), [("e280-1160 6000", "E28011606000"), ("AB:cd", "ABCD")])
@@ -180,8 +180,8 @@ def test_any_stream_of_reads_never_crashes_and_every_output_is_valid(stream) -> 
     out += worker.flush()
     # every read is either used or rejected under exactly one reason; whole messages are counted apart
     per_read = sum(v for k, v in worker.rejected.items() if k in _READ_REASONS)
-    per_read -= worker.counters["messages_rejected"]
-    assert worker.counters["reads_accepted"] + per_read == worker.counters["reads"]
+    per_read -= worker.counts["messages_rejected"]
+    assert worker.counts["reads_accepted"] + per_read == worker.counts["reads"]
     for msg in out:
         for o in msg.objects:
             assert o.id == "Ale" and 0.0 <= o.c_id <= 1.0 and 0.0 <= o.c_type <= 1.0

@@ -26,7 +26,7 @@ class RfidLocator(WorkerComponent[RfidLocatorConfig]):
     period = 0.25  # seconds between checks for windows left open by a silent stream (idle_flush_s)
 
     def make_worker(self) -> RfidWorker:
-        return RfidWorker(self.config, on_reject=self._on_reject, on_count=self.count)
+        return RfidWorker(self.config, on_reject=self._on_reject)
 
     def setup(self) -> None:
         self._last_input = time.monotonic()
@@ -46,9 +46,6 @@ class RfidLocator(WorkerComponent[RfidLocatorConfig]):
                 self.log.warning("unknown EPC %s on %s: not in [people], counted under rejected "
                                  "'unknown_epc'", epc, key)
         return fed
-
-    def extra_counters(self) -> dict[str, int]:
-        return {}  # the worker counts into the component's own counters (on_count)
 
     def step(self) -> None:
         if time.monotonic() - self._last_input >= self.config.window.idle_flush_s:

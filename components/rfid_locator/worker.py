@@ -47,18 +47,18 @@ class RfidWorker:
     """Validates reads, windows them per EPC, locates, identifies; counts everything it drops."""
 
     def __init__(self, config: RfidLocatorConfig, *,
-                 on_reject: Callable[[str, str], None] | None = None,
-                 on_count: Callable[[str, int], None] | None = None) -> None:
+                 on_reject: Callable[[str, str], None] | None = None) -> None:
         """Args:
             config: the validated config.
-            on_reject: called with (reason, detail) for each rejected input (the component's counter).
-            on_count: called with (name, n) for each counted event (the component's counters).
+            on_reject: called with (reason, detail) for each rejected input (the component's counter):
+                a message of several reads may be rejected in part, so rejections are reported, not
+                raised. What else happened is counted in `counts`, as in the other workers.
         """
         self.config = config
-        self._on_reject, self._on_count = on_reject, on_count
+        self._on_reject = on_reject
         self.model = ReaderModel(config.reader.antennas, config.path_loss)
         self.locator = GridLocator(self.model, config.grid)
-        self.counters: Counter[str] = Counter()
+        self.counts: Counter[str] = Counter()
         self.poses = PoseHistory(config.output.frame, config.output.odom_max_age_s,
                                  on_reset=lambda: self._count("odom_clock_resets"))
         self.people = {normalise_epc(epc): pid for epc, pid in config.people.items()}
@@ -170,9 +170,7 @@ class RfidWorker:
             self._on_reject(reason, message)
 
     def _count(self, name: str, n: int = 1) -> None:
-        self.counters[name] += n
-        if self._on_count is not None:
-            self._on_count(name, n)
+        self.counts[name] += n
 
     def _check(self, read: RfidRead, stamp: float) -> str | None:
         """The read's normalised EPC, or None after counting why it is rejected."""

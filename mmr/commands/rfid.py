@@ -168,7 +168,7 @@ def locate(args: argparse.Namespace) -> int:
     out = [m for msg in source.reads() for m in worker.on_reads(msg)] + worker.flush()
     rows = [{"t": o.t, "id": o.id, "x": o.pose[0], "y": o.pose[1], "x_err": o.pose_err[0],
              "y_err": o.pose_err[1]} for m in out for o in m.objects]
-    report = {"estimates": rows, "counters": dict(worker.counters), "rejected": dict(worker.rejected),
+    report = {"estimates": rows, "counters": dict(worker.counts), "rejected": dict(worker.rejected),
               "unknown_epcs": worker.unknown_epcs}
     if args.json == "-":
         print(json.dumps(report, indent=2))
@@ -176,7 +176,7 @@ def locate(args: argparse.Namespace) -> int:
     print(f"{'t (s)':>9} {'id':<12} {'x (m)':>7} {'y (m)':>7} {'+-x':>6} {'+-y':>6}   (robot frame)")
     for r in rows:
         print(f"{r['t']:9.2f} {r['id']:<12} {r['x']:7.2f} {r['y']:7.2f} {r['x_err']:6.2f} {r['y_err']:6.2f}")
-    print(f"{worker.counters['reads_accepted']} of {worker.counters['reads']} reads used, "
+    print(f"{worker.counts['reads_accepted']} of {worker.counts['reads']} reads used, "
           f"{len(rows)} estimates; rejected: {dict(worker.rejected) or 'none'}")
     if worker.unknown_epcs:
         print("unknown EPCs (not in [people]): " + ", ".join(sorted(worker.unknown_epcs)))
