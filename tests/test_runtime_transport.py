@@ -195,6 +195,45 @@ def test_mmr_echo_prints_each_message_and_names_what_it_cannot_read(
     assert [(r["key"], r["kind"], r["x"]) for r in rows] == [("r9/odom", "odometry", 0.5)] * 2
 
 
+def test_mmr_echo_reads_the_ros2_side_of_the_bridge(runtime_port: int, capsys: pytest.CaptureFixture) -> None:
+    import json
+
+    from mmr.cli import main
+    from mmr.ros2 import encode_cdr, ros_header, typestore
+
+    T = typestore().types
+    point = T["geometry_msgs/msg/Point"](x=1.0, y=2.0, z=0.0)
+    level = T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)
+    pose = T["geometry_msgs/msg/Pose"](position=point, orientation=level)
+    persons = encode_cdr(T["geometry_msgs/msg/PoseArray"](header=ros_header(12.5, "odom"), poses=[pose]),
+                         "geometry_msgs/msg/PoseArray")
+
+    def publish() -> None:
+        with Transport(TransportConfig(port=runtime_port)) as tr:
+            pub = tr.publisher("mmr/persons")
+            time.sleep(0.8)  # the echo's subscription reaches this session
+            for _ in range(2):
+                pub.put(persons)
+                time.sleep(0.1)
+
+    for argv, check in (
+        ([], lambda out, err: "a ROS 2 message (CDR), not an mmr message: give its type with --ros2" in err),
+        (["--ros2", "geometry_msgs/msg/PoseArray"],
+         lambda out, err: out.count("mmr/persons  geometry_msgs/msg/PoseArray t=12.500 odom poses: 1") == 2),
+        (["--ros2", "geometry_msgs/msg/PoseArray", "--json"],
+         lambda out, err: json.loads(out.splitlines()[0])["poses"][0]["position"]["y"] == 2.0),
+    ):
+        sender = threading.Thread(target=publish)
+        sender.start()
+        assert main(["echo", "mmr/persons", "--port", str(runtime_port), "--duration", "2", *argv]) == 0
+        sender.join()
+        out, err = capsys.readouterr()
+        assert check(out, err), (argv, out, err)
+    with pytest.raises(SystemExit):
+        main(["echo", "--ros2", "PoseArray"])
+    assert "did you mean geometry_msgs/msg/PoseArray" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(("argv", "bad", "needle"), [
     (["echo", "--duration"], "nan", "nan is not a finite number >= 0"),  # once: an echo that ended at once
     (["replay", "x.mcap", "--speed"], "-1", "-1 is not a finite number >= 0"),  # once: as fast as possible

@@ -1,5 +1,7 @@
 """`mmr echo [KEY]`: the mmr messages on a key expression as they arrive, one line each (or JSON), as
-`ros2 topic echo` does for a topic: what a new sensor publishes, what the MPI makes of it."""
+`ros2 topic echo` does for a topic: what a new sensor publishes, what the MPI makes of it. With `--ros2
+TYPE`, the ROS 2 messages (CDR) on keys of zenoh-bridge-ros2dds instead: what the ROS 2 adapters read and
+what components.ros2_markers sends back."""
 
 from __future__ import annotations
 
@@ -18,8 +20,10 @@ from mmr.commands import count_number, key_expression, non_negative_number, port
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("echo", help="print the messages on a key expression as they arrive",
-                              description=__doc__.splitlines()[0] + " Undecodable payloads are named on "
-                              "stderr and counted, never a crash.")
+                              description="Prints the mmr messages on a key expression as they arrive, "
+                              "one line each (or JSON), as `ros2 topic echo` does; with --ros2 TYPE, ROS 2 "
+                              "messages in CDR (the keys of zenoh-bridge-ros2dds). Undecodable payloads "
+                              "are named on stderr and counted, never a crash.")
     p.add_argument("key", nargs="?", default="robot/mpi/objects", type=key_expression,
                    help="Zenoh key expression (default robot/mpi/objects, the fused set; e.g. "
                         "'robot/objects/*', 'robot/status/*')")
@@ -33,7 +37,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="stop after this many seconds (0: Ctrl-C)")
     p.add_argument("--json", action="store_true",
                    help="one JSON object per message (arrays as dtype and shape)")
+    p.add_argument("--ros2", metavar="TYPE", type=_ros2_type,
+                   help="decode the payloads as this ROS 2 message type in CDR, e.g. "
+                        "geometry_msgs/msg/PoseArray on mmr/persons, sensor_msgs/msg/LaserScan on scan")
     p.set_defaults(handler=run)
+
+
+def _ros2_type(text: str) -> str:
+    from mmr.ros2 import typestore
+
+    if text not in typestore().types:
+        kind = text.rsplit("/", 1)[-1]
+        near = sorted(t for t in typestore().types if t.endswith(f"/{kind}"))
+        hint = f"; did you mean {', '.join(near)}?" if near else " (e.g. sensor_msgs/msg/LaserScan)"
+        raise argparse.ArgumentTypeError(f"{text!r} is not a ROS 2 message type{hint}")
+    return text
+
+
+CDR_HEADERS = (b"\x00\x01\x00\x00", b"\x00\x00\x00\x00")
+"""The encapsulation a CDR payload starts with (little- and big-endian plain CDR): what a ROS 2 message
+on a bridge key looks like to a reader of mmr messages."""
 
 
 def run(args: argparse.Namespace) -> int:
@@ -54,10 +77,26 @@ def run(args: argparse.Namespace) -> int:
     seen = {"messages": 0, "undecodable": 0}
     named: set[str] = set()  # keys whose undecodable payloads were said (once each: 'dsr/**' floods)
 
+    def line_of(key: str, payload: bytes) -> str:
+        """The line printed for a payload; MessageError when it is not what is expected."""
+        if args.ros2:
+            from mmr.ros2 import decode_cdr
+
+            msg = decode_cdr(payload, args.ros2)
+            return json.dumps({"key": key, **plain(msg)}) if args.json else f"{key}  {ros_summary(msg)}"
+        try:
+            msg = messages.decode_any(payload)
+        except MessageError as err:
+            if payload[:4] in CDR_HEADERS:
+                raise MessageError("a ROS 2 message (CDR), not an mmr message: give its type with --ros2 "
+                                   "TYPE, e.g. --ros2 geometry_msgs/msg/PoseArray") from err
+            raise
+        return json.dumps({"key": key, **plain(msg)}) if args.json else f"{key}  {summary(msg)}"
+
     def on_sample(sample: Any) -> None:
         key = str(sample.key_expr)
         try:
-            msg = messages.decode_any(sample.payload.to_bytes())
+            line = line_of(key, sample.payload.to_bytes())
         except MessageError as err:
             with lock:
                 seen["undecodable"] += 1
@@ -66,7 +105,6 @@ def run(args: argparse.Namespace) -> int:
             if first:
                 print(f"{key}: {err} (said once per key; counted)", file=sys.stderr, flush=True)
             return
-        line = json.dumps({"key": key, **plain(msg)}) if args.json else f"{key}  {summary(msg)}"
         with lock:
             if stop.is_set():
                 return
@@ -118,6 +156,31 @@ def summary(msg: Any) -> str:
     return head
 
 
+def ros_summary(msg: Any) -> str:
+    """One line of a ROS 2 message: its type, stamp and frame, then each field: a value, or the length of
+    a sequence (a MarkerArray's markers, a scan's ranges)."""
+    import dataclasses
+
+    import numpy as np
+
+    from mmr.ros2 import stamp_seconds
+
+    parts = [str(msg.__msgtype__)]
+    header = getattr(msg, "header", None)
+    if header is not None:
+        parts.append(f"t={stamp_seconds(header):.3f} {header.frame_id}")
+    for field in dataclasses.fields(msg):
+        if field.name in ("header", "__msgtype__"):
+            continue
+        value = getattr(msg, field.name)
+        if isinstance(value, (list, tuple, np.ndarray)):
+            parts.append(f"{field.name}: {len(value)}")
+        elif isinstance(value, (int, float, str, bool)):
+            shown = f"{value:.3f}" if isinstance(value, float) else repr(value)
+            parts.append(f"{field.name}={shown}")
+    return " ".join(parts)
+
+
 def _object(o: Any) -> str:
     uid = f"#{o.uid} " if hasattr(o, "uid") else ""
     return f"{uid}{o.type} {o.id} ({o.pose[0]:.2f}, {o.pose[1]:.2f}) c_type {o.c_type:.2f}"
@@ -126,7 +189,10 @@ def _object(o: Any) -> str:
 def plain(value: Any) -> Any:
     """`value` as JSON-ready builtins, with each Array's bytes summarised by their count and non-finite
     numbers as the strings "nan", "inf", "-inf" (strict JSON has none; a bad value is what one looks for)."""
+    import dataclasses
+
     import msgspec
+    import numpy as np
 
     from mmr.messages import Array
 
@@ -136,6 +202,10 @@ def plain(value: Any) -> Any:
         out = {f: plain(getattr(value, f)) for f in value.__struct_fields__}
         tag = value.__struct_config__.tag
         return {"kind": tag, **out} if isinstance(tag, str) else out
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):  # a ROS 2 message (rosbags)
+        return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, np.ndarray):  # a ROS 2 message's array: its numbers, unless it is large
+        return value.tolist() if value.size <= 64 else {"dtype": str(value.dtype), "shape": list(value.shape)}
     if isinstance(value, (list, tuple)):
         return [plain(v) for v in value]
     if isinstance(value, dict):
