@@ -172,7 +172,9 @@ def key_values(settings: Iterable[str], option: str, example: str) -> dict[str, 
         try:
             parsed = tomllib.loads(f"v = {value.strip()}")["v"]
         except tomllib.TOMLDecodeError as err:
-            raise ValueError(f"{option} {item!r}: {value!r} is not a TOML value ({err})") from err
+            bare = value.strip()
+            hint = f"; a string is quoted: {key}=\"{bare}\"" if bare and bare[0] not in "\"'[{" else ""
+            raise ValueError(f"{option} {item!r}: {value!r} is not a TOML value ({err}){hint}") from err
         where = table
         for k in parts[:-1]:
             where = where.setdefault(k, {})
@@ -196,6 +198,8 @@ def load_data(data: dict[str, Any], schema: type[T], *, file: str = "<config>", 
         if "matching regex" in reason and (_names(KEY_EXPR, reason) or _names(SEGMENT, reason)):
             value = _value_at(data, key)
             reason = key_problem(str(value)) if _names(KEY_EXPR, reason) else segment_problem(str(value))
+        if reason.startswith("unknown key") and (near := _nearest_key(schema, key)):
+            reason = f"unknown key (not declared in the schema; did you mean '{near}'?)"
         if reason.startswith("Invalid enum value"):
             allowed = _literal_values(schema, key)
             if allowed:
@@ -218,8 +222,8 @@ def _value_at(data: Any, key: list[str | int]) -> Any:
     return data
 
 
-def _literal_values(schema: type, key: list[str | int]) -> tuple[Any, ...]:
-    """The values a Literal field at `key` (a path into `schema`) allows; () when it is not one."""
+def _type_at(schema: type, key: list[str | int]) -> Any:
+    """msgspec's type info of the value at `key` (a path into `schema`), None when there is none."""
     import msgspec.inspect as mi
 
     t: Any = mi.type_info(schema)
@@ -233,10 +237,33 @@ def _literal_values(schema: type, key: list[str | int]) -> tuple[Any, ...]:
         elif isinstance(t, (mi.ListType, mi.TupleType)) and isinstance(part, int):
             t = t.item_type if isinstance(t, mi.ListType) else t.item_types[part]
         else:
-            return ()
+            return None
+    return t
+
+
+def _literal_values(schema: type, key: list[str | int]) -> tuple[Any, ...]:
+    """The values a Literal field at `key` (a path into `schema`) allows; () when it is not one."""
+    import msgspec.inspect as mi
+
+    t = _type_at(schema, key)
     if isinstance(t, mi.UnionType):
         t = next((u for u in t.types if isinstance(u, mi.LiteralType)), t)
     return tuple(t.values) if isinstance(t, mi.LiteralType) else ()
+
+
+def _nearest_key(schema: type, key: list[str | int]) -> str:
+    """The declared key of the table at `key[:-1]` closest to the unknown `key[-1]` ("" when none is)."""
+    import difflib
+
+    import msgspec.inspect as mi
+
+    t = _type_at(schema, key[:-1])
+    if isinstance(t, mi.UnionType):
+        t = next((u for u in t.types if isinstance(u, mi.StructType)), t)
+    if not isinstance(t, mi.StructType):
+        return ""
+    close = difflib.get_close_matches(str(key[-1]), [f.encode_name for f in t.fields], n=1, cutoff=0.7)
+    return close[0] if close else ""
 
 
 def _nan_key(value: Any, path: tuple[str | int, ...] = ()) -> list[str | int] | None:

@@ -111,8 +111,12 @@ def load_deployment(path: str | Path) -> tuple[Deployment, dict[str, tuple[Path,
                               f"name {entry.name!r} is used twice")
         config = config_path(entry.config, path)
         if not config.is_file():
+            tried = (f"looked for {path.parent / entry.config} and {Path.cwd() / entry.config}; a copied "
+                     "deployment file can name the configs of the clone by absolute path"
+                     if not Path(entry.config).is_absolute() else "")
             raise ConfigError(str(path), f"component.{i}.config", find_line(text, ["component", i, "config"]),
-                              f"config {entry.config!r} of {entry.name!r} does not exist")
+                              f"config {entry.config!r} of {entry.name!r} does not exist" +
+                              (f" ({tried})" if tried else ""))
         try:
             overrides = entry_settings(entry)
         except ValueError as err:

@@ -99,7 +99,7 @@ def test_key_values_nest_dotted_keys_and_name_bad_ones() -> None:
         "detector": {"jitter": 0.2}, "laser": {"range_noise": 0.02}, "seed": 3}
     with pytest.raises(ValueError, match=r"--sim 'detector\.jitter'"):
         key_values(["detector.jitter"], "--sim", "x=1")
-    with pytest.raises(ValueError, match="not a TOML value"):
+    with pytest.raises(ValueError, match=r"not a TOML value.*a string is quoted: detector\.jitter=\"abc\""):
         key_values(["detector.jitter=abc"], "--sim", "x=1")
     assert merged({"a": {"b": 1, "c": 2}}, {"a": {"b": 3}}) == {"a": {"b": 3, "c": 2}}
 

@@ -77,13 +77,14 @@ def line_of(text: str, needle: str) -> int:
 @pytest.mark.parametrize(
     ("old", "new", "key", "needle", "reason"),
     [
-        ('robot = "shelly"', 'robto = "shelly"', "component.robto", "robto", "unknown key"),
+        ('robot = "shelly"', 'robto = "shelly"', "component.robto", "robto", "did you mean 'robot'?"),
         ("jump = 0.2", 'jump = "far"', "legs.jump", 'jump = "far"', "expected `float`, got `str`"),
-        ('name = "back"', 'nmae = "back"', "sensor.1.nmae", "nmae", "unknown key"),
+        ('name = "back"', 'nmae = "back"', "sensor.1.nmae", "nmae", "did you mean 'name'?"),
         ("rate = 5\n", 'rate = "5"\n', "sensor.1.rate", 'rate = "5"', "expected `float`"),
         ('name = "legs"\n', "", "component.name", "[component]", "missing required key"),
         ("port = 17111", "port = 0", "transport.port", "port = 0", ">= 1"),
-        ("port = 17111", "port = 17111\ntsl = 1", "transport.tsl", "tsl = 1", "unknown key"),
+        ("port = 17111", "port = 17111\ntsl = 1", "transport.tsl", "tsl = 1",
+         "unknown key (not declared in the schema; a typo?)"),  # nothing near enough to suggest
         ("[legs]", "[legz]", "legz", "[legz]", "unknown key"),
         ('robot = "shelly"', 'robot = "a/b"', "component.robot", 'robot = "a/b"', "key segment"),
     ],

@@ -138,7 +138,8 @@ def test_deployment_errors_name_key_and_line(tmp_path: Path, runtime_port: int) 
     dep = write_deployment(tmp_path, runtime_port)
     text = dep.read_text()
     dep.write_text(text.replace('config = "relay_b.toml"', 'config = "missing.toml"'))
-    with pytest.raises(ConfigError, match=r"deployment.toml:15: key 'component.1.config': .*does not exist"):
+    with pytest.raises(ConfigError, match=r"deployment.toml:15: key 'component.1.config': .*does not exist "
+                                          rf"\(looked for {tmp_path}/missing.toml and "):
         load_deployment(dep)
     typo = 'modul = "mmr.relay"\nconfig = "relay_b'
     dep.write_text(text.replace('module = "mmr.relay"\nconfig = "relay_b', typo))
