@@ -140,13 +140,15 @@ class _Raw:
 
 
 class _Subscription(Generic[M]):
-    __slots__ = ("handler", "key", "overflow", "queue_size", "queued", "type", "zsub")
+    __slots__ = ("expected", "handler", "heard", "key", "overflow", "queue_size", "queued", "said_silent",
+                 "type", "zsub")
 
     def __init__(self, key: str, kind: type[M], handler: Callable[[M, str], Any],
-                 overflow: Overflow, queue_size: int) -> None:
+                 overflow: Overflow, queue_size: int, expected: bool = False) -> None:
         self.key, self.type, self.handler = key, kind, handler
         self.overflow, self.queue_size = overflow, queue_size
         self.queued = 0
+        self.expected, self.heard, self.said_silent = expected, False, False
         self.zsub: zenoh.Subscriber | None = None
 
 
@@ -225,23 +227,27 @@ class Component(Generic[C]):
         return "/".join((self.robot, *parts))
 
     def subscribe(self, key: str, message_type: type[M], handler: Callable[[M, str], Any], *,
-                  overflow: Overflow = "drop", queue_size: int | None = None) -> None:
+                  overflow: Overflow = "drop", queue_size: int | None = None, expected: bool = False) -> None:
         """Subscribes to `key`: payloads are decoded as `message_type` and passed to
-        `handler(message, key)` on the worker thread. See the module docstring for `overflow`."""
+        `handler(message, key)` on the worker thread. See the module docstring for `overflow`. An
+        `expected` input (a sensor stream that always flows) that has sent nothing `[component]
+        silent_after` seconds after the start is said in the log, once, naming the key, and counted in
+        `silent_inputs`: the usual sign of a wrong key or a publisher that is not running."""
         if overflow not in ("drop", "block"):
             raise ValueError(f"overflow {overflow!r} is not 'drop' or 'block'")
         sub = _Subscription(key, message_type, handler, overflow,
-                            queue_size or self.config.component.queue_size)
+                            queue_size or self.config.component.queue_size, expected)
         self._subs.append(sub)
         sub.zsub = self._transport().subscriber(key, lambda sample: self._enqueue(sub, sample))
 
     def subscribe_raw(self, key: str, handler: Callable[[bytes, str], Any], *, overflow: Overflow = "drop",
-                      queue_size: int | None = None) -> None:
+                      queue_size: int | None = None, expected: bool = False) -> None:
         """Subscribes to `key` for payloads that are not mmr messages (ROS 2 CDR from a bridge, a vendor's
         format): `handler(payload, key)` gets the bytes on the worker thread, with the same queue,
         overflow, counters and rejection handling as `subscribe`; decoding is the handler's job (raise
         `Rejected` for a payload it cannot read)."""
-        self.subscribe(key, _Raw, handler, overflow=overflow, queue_size=queue_size)  # type: ignore[arg-type]
+        self.subscribe(key, _Raw, handler, overflow=overflow, queue_size=queue_size,  # type: ignore[arg-type]
+                       expected=expected)
 
     def publisher(self, key: str, *, block: bool = True) -> Publisher:
         """A publisher on `key`; `block=True` (BLOCK congestion control) for object streams."""
@@ -282,6 +288,9 @@ class Component(Generic[C]):
         """The current `ComponentStatus` (what the heartbeat publishes)."""
         counts = dict(self._counts)
         counts["queued"] = len(self._items) + self._batch_left
+        silent = sum(sub.said_silent and not sub.heard for sub in self._subs)
+        if silent:
+            counts["silent_inputs"] = silent
         try:
             counts.update(self.extra_counters())
         except Exception as err:  # a status must never fail because of a counter
@@ -308,6 +317,7 @@ class Component(Generic[C]):
     # --- the inbound queue and the worker -----------------------------------------------------
 
     def _enqueue(self, sub: _Subscription[Any], sample: zenoh.Sample) -> None:
+        sub.heard = True
         item = (sub, str(sample.key_expr), sample.payload.to_bytes())
         with self._cond:
             if sub.queued >= sub.queue_size:
@@ -450,7 +460,9 @@ class Component(Generic[C]):
         self._worker.start()
         self._heartbeat()
         self._started.set()
+        running_since = time.monotonic()
         while not self._stop.wait(self.config.component.heartbeat_period):
+            self._say_silent_inputs(time.monotonic() - running_since)
             self._heartbeat()
             if launcher and os.getppid() != launcher:
                 self.log.warning("the launcher (pid %d) is gone: stopping", launcher)
@@ -477,6 +489,16 @@ class Component(Generic[C]):
                       self._counts["received"], self._counts["published"], self._counts["dropped"],
                       self._rejected or 0)
         return 1 if failed else 0
+
+    def _say_silent_inputs(self, running_for: float) -> None:
+        after = self.config.component.silent_after
+        if not after or running_for < after:
+            return
+        for sub in self._subs:
+            if sub.expected and not sub.heard and not sub.said_silent:
+                sub.said_silent = True
+                self.log.warning("nothing on %s in %.0f s since the start: is its publisher running, and "
+                                 "is the key right? (counted in silent_inputs)", sub.key, running_for)
 
     def _close(self, linger: float = 0.0) -> None:
         if self._own_transport and self.transport is not None:

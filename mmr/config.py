@@ -97,6 +97,9 @@ class ComponentSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True)
     """Bound of each subscription's inbound queue (messages); overflow is counted (see mmr.component)."""
     log_level: str = "INFO"
     """Python logging level name: DEBUG, INFO, WARNING, ERROR."""
+    silent_after: Annotated[float, msgspec.Meta(ge=0.0, le=3600.0)] = 10.0
+    """Seconds after the start at which an input the component expects to hear from (a sensor stream:
+    a wrong key, or no publisher) is said in the log, once, and counted in `silent_inputs` (0: never)."""
 
     def __post_init__(self) -> None:
         for field in ("name", "robot"):

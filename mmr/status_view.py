@@ -118,8 +118,11 @@ def render_table(rows: list[ComponentView], title: str = "") -> object:
                          if k.startswith(REJECTED_FROM) and v)
         if senders:  # the MPI's per-generator count: whose objects they were
             rejected += " from " + ", ".join(f"{k} {v}" for k, v in senders)
+        silent = r.counters.get("silent_inputs", 0)
+        state = f"[{style}]{r.state}[/]" + (f" [yellow]({silent} input{'s' * (silent > 1)} silent)[/]"
+                                             if silent else "")
         table.add_row(
-            r.name, f"[{style}]{r.state}[/]", str(r.pid or r.status_pid or "-"),
+            r.name, state, str(r.pid or r.status_pid or "-"),
             "-" if r.age is None else f"{r.age:.1f}s", f"{r.rate_in:.0f}", f"{r.rate_out:.0f}",
             str(r.received), str(r.published), f"[red]{r.dropped}[/]" if r.dropped else "0", Text(rejected),
             str(r.restarts), Text(r.last_exit),  # reasons and exits are the components' words, not markup

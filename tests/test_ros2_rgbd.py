@@ -281,3 +281,31 @@ def test_a_ros2_cameras_topics_reach_the_detector_through_the_adapter(runtime_po
         assert msg.header.stamp == pytest.approx(30.0)
         status = adapter.status()
         assert status.rejected == {"malformed_ros2": 1} and status.counters["frames"] == 1
+
+
+def test_a_camera_key_that_stays_silent_is_said_and_counted(runtime_port: int,
+                                                            caplog: pytest.LogCaptureFixture) -> None:
+    # realsense-ros 3.x publishes /camera/color/image_raw: with 4.x's keys the adapter hears nothing
+    from rich.console import Console
+
+    from mmr.status_view import StatusBook, render_table
+
+    cfg = config()
+    cfg = msgspec.structs.replace(
+        cfg, component=msgspec.structs.replace(cfg.component, robot="r9", heartbeat_period=0.1,
+                                               silent_after=0.3),
+        transport=TransportConfig(port=runtime_port))
+    with caplog.at_level("WARNING"), Transport(TransportConfig(port=runtime_port), role="spoke") as tr, \
+            Ros2Rgbd(cfg) as adapter:
+        wait_for(lambda: adapter.status().counters.get("silent_inputs") == 3, 5, "three silent keys")
+        color = tr.publisher("camera/camera/color/image_raw")
+        wait_for(lambda: color.matching_status.matching, 5, "the adapter's subscription")
+        color.put(ros2_image(COLOR, "rgb8", 1.0))
+        wait_for(lambda: adapter.status().counters.get("silent_inputs") == 2, 5, "the colour heard")
+        book = StatusBook()
+        book.update("r9/status/ros2_rgbd", adapter.status())
+        console = Console(width=200, record=True)
+        console.print(render_table([book.view("r9/status/ros2_rgbd")]))
+        assert "running (2 inputs silent)" in console.export_text()
+    said = [r.getMessage() for r in caplog.records if "since the start" in r.getMessage()]
+    assert len(said) == 3 and any("camera/camera/aligned_depth_to_color/image_raw" in m for m in said)

@@ -30,7 +30,8 @@ class LidarLegs(WorkerComponent[LidarLegsConfig]):
         super().setup()  # laser scans and odometry: LidarWorker.inputs
         cfg = self.config
         if cfg.input.ros2_key:  # an absolute key: what zenoh-bridge-ros2dds publishes
-            self.subscribe_raw(cfg.input.ros2_key, self.on_ros2_scan, queue_size=cfg.input.queue_size)
+            self.subscribe_raw(cfg.input.ros2_key, self.on_ros2_scan, queue_size=cfg.input.queue_size,
+                               expected=True)  # configured, so a robot's laser should be there
 
     def on_ros2_scan(self, payload: bytes, key: str) -> None:
         self.count("received_ros2")

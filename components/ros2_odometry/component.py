@@ -71,7 +71,7 @@ class Ros2Odometry(Component[Ros2OdometryConfig]):
     def setup(self) -> None:
         cfg = self.config
         self.out = self.publisher(self.key(cfg.output.key), block=False)  # a state stream: latest wins
-        self.subscribe_raw(cfg.input.key, self.on_odometry, queue_size=100)
+        self.subscribe_raw(cfg.input.key, self.on_odometry, queue_size=100, expected=True)
         self._seq = 0
 
     def on_odometry(self, payload: bytes, key: str) -> None:

@@ -268,10 +268,14 @@ class Ros2Rgbd(Component[Ros2RgbdConfig]):
         inp = self.config.input
         # Frames are a sensor stream: under load the newest matters, so the publisher drops, not blocks.
         self.out = self.publisher(self.key("sensors", "rgbd", self.config.output.camera), block=False)
-        self.subscribe_raw(inp.color_key, self._publishing(self.adapter.on_color), queue_size=inp.queue_size)
-        self.subscribe_raw(inp.depth_key, self._publishing(self.adapter.on_depth), queue_size=inp.queue_size)
+        # a camera publishes many times a second: silence on a key means a wrong key or no driver
+        self.subscribe_raw(inp.color_key, self._publishing(self.adapter.on_color), queue_size=inp.queue_size,
+                           expected=True)
+        self.subscribe_raw(inp.depth_key, self._publishing(self.adapter.on_depth), queue_size=inp.queue_size,
+                           expected=True)
         if inp.info_key:
-            self.subscribe_raw(inp.info_key, lambda payload, _key: self.adapter.on_info(payload))
+            self.subscribe_raw(inp.info_key, lambda payload, _key: self.adapter.on_info(payload),
+                               expected=True)
 
     def _publishing(self, handle: Any) -> Any:
         def on_payload(payload: bytes, _key: str) -> None:
