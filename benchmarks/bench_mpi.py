@@ -27,7 +27,8 @@ class ReferenceMPI:
     def __init__(self, theta: float = 2.0, match: str = "first", growth_position: float = 2.0,
                  growth_angle: float = TWO_PI, growth_per_type: dict[str, tuple[float, float]] | None = None,
                  require_position: bool = True, merge_duplicates: bool = False, min_pose_err: float = 0.0,
-                 min_angle_err: float = 0.0, max_distance: float = math.inf) -> None:
+                 min_angle_err: float = 0.0, max_distance: float = math.inf,
+                 distinct_per_perception: bool = False) -> None:
         self.theta = theta
         self.match = match
         self.default_rates = (growth_position, growth_angle)
@@ -37,6 +38,10 @@ class ReferenceMPI:
         self.merge_duplicates = merge_duplicates
         self.floor = [min_pose_err] * 3 + [min_angle_err] * 3
         self.max_distance = max_distance
+        self.distinct = distinct_per_perception
+        self.perception: tuple[str, float] | None = None
+        self.perceived: dict[int, dict[str, Any]] = {}  # uid -> the input of this perception it took
+        self.apart: dict[int, set[int]] = {}  # uid -> uids never to merge with
         self.objects: list[dict[str, Any]] = []  # the fused set, in order
         self.next_uid = 1
         self.events: list[tuple] = []
@@ -180,11 +185,20 @@ class ReferenceMPI:
         for o in self.objects:
             if o["t"] < r["t"] and self.f_u_forget(o["type"], r["t"] - o["t"]) > self.theta:
                 self.events.append(("removed", o["uid"]))
+                self.gone(o["uid"], None)
             else:
                 kept.append(o)
         self.objects = kept
+        # distinct_per_perception: earlier inputs of this (source, t) whose boxes do not overlap this one
+        apart_now: set[int] | None = None
+        if self.distinct and r["source"]:
+            if self.perception != (r["source"], r["t"]):
+                self.perception, self.perceived = (r["source"], r["t"]), {}
+            apart_now = {u for u, q in self.perceived.items()
+                         if self.fuse_pose(q["pose"], q["pose_err"], r["pose"], r["pose_err"]) is None}
         # 3-5. sort, fuse or append
-        chosen = self.choose(self.f_sort(self.objects, r), r)
+        pool = [o for o in self.objects if not apart_now or o["uid"] not in apart_now]
+        chosen = self.choose(self.f_sort(pool, r), r)
         if chosen is None:
             r["uid"] = self.next_uid
             self.next_uid += 1
@@ -192,12 +206,15 @@ class ReferenceMPI:
                                                                             strict=True)]
             self.objects.append(r)
             self.events.append(("created", r["uid"]))
+            self.took(r["uid"], r, apart_now)
             return self.objects
         candidate, fused = chosen
         self.objects[self.objects.index(candidate)] = fused
         self.events.append(("updated", fused["uid"]))
+        self.took(fused["uid"], r, apart_now)
         while self.merge_duplicates:
-            others = [o for o in self.objects if o["uid"] != fused["uid"]]
+            never = self.apart.get(fused["uid"], set())
+            others = [o for o in self.objects if o["uid"] != fused["uid"] and o["uid"] not in never]
             chosen = self.choose(self.f_sort(others, fused), fused)
             if chosen is None:
                 break
@@ -210,8 +227,29 @@ class ReferenceMPI:
             self.objects[self.objects.index(survivor)] = merged
             self.events.append(("removed", gone["uid"]))
             self.events.append(("updated", merged["uid"]))
+            self.gone(gone["uid"], survivor["uid"])
             fused = merged
         return self.objects
+
+    def took(self, uid: int, r: dict[str, Any], apart_now: set[int] | None) -> None:
+        if apart_now is None:
+            return
+        self.perceived[uid] = r
+        for u in apart_now - {uid}:
+            self.apart.setdefault(u, set()).add(uid)
+            self.apart.setdefault(uid, set()).add(u)
+
+    def gone(self, uid: int, into: int | None) -> None:
+        """`uid` left the set (merged `into` another, or forgotten): its survivor takes over what it held."""
+        if uid in self.perceived:
+            q = self.perceived.pop(uid)
+            if into is not None and into not in self.perceived:
+                self.perceived[into] = q
+        for u in self.apart.pop(uid, set()):
+            self.apart[u].discard(uid)
+            if into is not None and u != into:
+                self.apart[u].add(into)
+                self.apart.setdefault(into, set()).add(u)
 
     def tick(self, now: float) -> list[dict[str, Any]]:
         self.events = []
@@ -219,6 +257,7 @@ class ReferenceMPI:
         for o in self.objects:
             if o["t"] < now and self.f_u_forget(o["type"], now - o["t"]) > self.theta:
                 self.events.append(("removed", o["uid"]))
+                self.gone(o["uid"], None)
             else:
                 kept.append(o)
         self.objects = kept
@@ -348,7 +387,8 @@ def main() -> None:
 
     from mpi import DetectedObject, Integrator
 
-    remedies = {"merge_duplicates": True, "min_pose_err": 0.05, "match": "best"}
+    remedies = {"merge_duplicates": True, "min_pose_err": 0.05, "match": "best",
+                "distinct_per_perception": True}
     sample = make_stream(50, 2000)
     build_us = math.inf
     for _ in range(3):

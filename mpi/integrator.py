@@ -12,6 +12,7 @@ from mpi.growth import GrowthModel, LinearGrowth
 from mpi.index import GridIndex
 from mpi.matching import MATCHERS, Matcher
 from mpi.objects import DetectedObject, FusedObject, as_detected, make_fused
+from mpi.pose import fuse_pose
 from mpi.settings import FusionSettings, settings_from_mapping
 from mpi.sorting import NineSubsetSorter, Sorter
 
@@ -81,6 +82,10 @@ class Integrator:
         self.rules = FusionRules(self.growth, s.require_position, s.min_pose_err, s.min_angle_err,
                                  None if math.isinf(s.max_distance) else s.max_distance)
         self.merge_duplicates = s.merge_duplicates
+        self.distinct_per_perception = s.distinct_per_perception
+        self._perception: tuple[str, float] | None = None  # (source, t) of the latest input
+        self._perceived: dict[int, DetectedObject] = {}  # uid -> the input of that perception it took
+        self._apart: dict[int, set[int]] = {}  # uid -> uids seen apart in one perception: never merged
         self.confirm_below = float(s.confirm_below)
         self.confirm_inputs = int(s.confirm_inputs)
         self.max_future = float(s.max_future)
@@ -169,6 +174,9 @@ class Integrator:
             self._bound(r.type)
         attempt = self.rules.attempt
         candidates = index.candidates(r, self._growth_bound)
+        apart = self._seen_apart(r) if self.distinct_per_perception else None
+        if apart:
+            candidates = [c for c in candidates if c.uid not in apart]
         fusion = self.matcher.match(self.sorter.groups(r, candidates), lambda c: attempt(c, r))
         # 5. replace or append
         if fusion is not None:
@@ -177,6 +185,8 @@ class Integrator:
             counters["fused"] += 1
             self._updated(fused, events, r)
             self._note(fused)
+            if apart is not None:
+                self._perceive(r, fused.uid, apart)
             if self.merge_duplicates:
                 self._merge(fused, events)
         else:
@@ -188,6 +198,8 @@ class Integrator:
             new = make_fused(r.id, r.c_id, r.type, r.c_type, r.pose, err, t, r.source, uid,
                              (r.source,) if r.source else ())
             index.add(new)
+            if apart is not None:
+                self._perceive(r, uid, apart)
             if not self._trusted(r):
                 self._tentative[uid] = 1
                 counters["tentative"] += 1
@@ -196,6 +208,30 @@ class Integrator:
                 events.append(Event("created", uid, new))
             self._note(new)
         return self._fused_set()
+
+    def _seen_apart(self, r: DetectedObject) -> set[int] | None:
+        """distinct_per_perception: the uids that earlier inputs of the perception of `r` (its source and
+        stamp) created or updated and whose input does not overlap `r` (two objects, not one seen twice,
+        as a detector's duplicate box is); a new perception starts afresh. None for an input without a
+        source."""
+        if not r.source:
+            return None
+        key = (r.source, r.t)
+        if key != self._perception:
+            self._perception, self._perceived = key, {}
+            return set()
+        rp = self.rules.require_position
+        return {uid for uid, other in self._perceived.items()
+                if fuse_pose(other.pose, other.pose_err, r.pose, r.pose_err, rp) is None}
+
+    def _perceive(self, r: DetectedObject, uid: int, apart: set[int]) -> None:
+        """`r` of the current perception went into `uid`, which is kept apart from `apart` for good."""
+        self._perceived[uid] = r
+        links = self._apart
+        for other in apart:
+            if other != uid:
+                links.setdefault(other, set()).add(uid)
+                links.setdefault(uid, set()).add(other)
 
     def tick(self, now: float) -> list[FusedObject]:
         """Forgetting without input (MPI.md section 2 [decision]): removes every object E with
@@ -305,6 +341,18 @@ class Integrator:
 
     def _removed(self, o: FusedObject, events: list[Event], reason: str, into: int | None = None) -> None:
         """An object left the set: "removed", or nothing for a tentative object nobody saw."""
+        perceived = self._perceived
+        if perceived and o.uid in perceived:  # the perception's input lives on in the survivor
+            taken = perceived.pop(o.uid)
+            if into is not None:
+                perceived.setdefault(into, taken)
+        apart = self._apart
+        if apart and o.uid in apart:  # what it was kept apart from, its survivor is kept apart from
+            for other in apart.pop(o.uid):
+                apart[other].discard(o.uid)
+                if into is not None and other != into:
+                    apart[other].add(into)
+                    apart.setdefault(into, set()).add(other)
         tentative = self._tentative
         if tentative and o.uid in tentative:
             del tentative[o.uid]
@@ -314,12 +362,16 @@ class Integrator:
             events.append(Event("removed", o.uid, o, reason, into))
 
     def _merge(self, u: FusedObject, events: list[Event]) -> None:
-        """merge_duplicates: fuses `u` with every other object it has become fusable with."""
+        """merge_duplicates: fuses `u` with every other object it has become fusable with, except those
+        once seen apart from it in one perception (distinct_per_perception)."""
         attempt = self.rules.attempt
         index = self._index
         while True:
             current = u
             candidates = index.candidates(current, self._growth_bound)
+            apart = self._apart.get(current.uid)
+            if apart:
+                candidates = [c for c in candidates if c.uid not in apart]
             found = self.matcher.match(self.sorter.groups(current, candidates), _excluding(attempt, current))
             if found is None:
                 return

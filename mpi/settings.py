@@ -70,6 +70,11 @@ class FusionSettings(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """Remedy (MPI.md 5). After an update, the updated object is tested against the other objects with
     the same rules (f_sort order, the matcher); fusable pairs merge, the older uid survives and the other
     gets a "removed" event. Repeats until no pair fuses. Stops twins starving the identified object."""
+    distinct_per_perception: bool = False
+    """Remedy. The objects of one perception (one source, one stamp: the persons of one scan, the boxes of
+    one frame) are distinct: an object that an input of the perception created or updated is no candidate
+    for its other inputs, nor merged with another such object. Without it, two chairs 1 m apart seen in
+    one frame fuse into one fused chair as soon as their grown errors overlap."""
 
     min_pose_err: FiniteNonNegative = 0.0
     """m. Remedy (MPI.md 5): floor under the known x, y, z errors of every object entering the fused set

@@ -53,6 +53,7 @@ def streams(draw):
 integrator_settings = st.fixed_dictionaries({
     "match": st.sampled_from(["first", "best"]),
     "merge_duplicates": st.booleans(),
+    "distinct_per_perception": st.booleans(),
     "min_pose_err": st.sampled_from([0.0, 0.05]),
     "min_angle_err": st.sampled_from([0.0, 0.1]),
     "require_position": st.booleans(),

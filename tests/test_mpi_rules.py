@@ -401,6 +401,54 @@ def test_merge_duplicates_merges_objects_that_have_become_fusable():
     assert m.events[1].into == 1 and m.counters["merged"] == 1
 
 
+def two_chairs_in_frames(frames: int = 4, dt: float = 0.5) -> list[DetectedObject]:
+    """A camera's frames, each with two chairs 1.2 m apart (errors 0.35 m), and in the first frame a
+    duplicate box of the first chair, as a detector's NMS sometimes lets through."""
+    out = []
+    for k in range(frames):
+        t = dt * k
+        out.append(obj(x=2.0, y=0.6, err=0.35, t=t, type="chair", c_type=0.9, source="vision"))
+        if k == 0:
+            out.append(obj(x=2.02, y=0.62, err=0.35, t=t, type="chair", c_type=0.9, source="vision"))
+        out.append(obj(x=2.0, y=-0.6, err=0.35, t=t, type="chair", c_type=0.9, source="vision"))
+    return out
+
+
+def test_distinct_per_perception_keeps_one_frames_objects_apart_and_fuses_its_duplicates():
+    # the paper's rules (with merge_duplicates): a frame's chair fuses with whichever grown chair comes
+    # first, and twins merge: the chairs' positions blend
+    merged = Integrator(merge_duplicates=True)
+    for o in two_chairs_in_frames():
+        merged.process(o)
+    assert any(abs(abs(o.pose[1]) - 0.6) > 0.2 for o in merged.objects)
+    m = Integrator(merge_duplicates=True, distinct_per_perception=True)
+    for o in two_chairs_in_frames():
+        m.process(o)
+    ys = sorted(round(o.pose[1], 2) for o in m.objects)
+    assert len(m.objects) == 2 and ys == pytest.approx([-0.6, 0.6], abs=0.05)
+    assert m.counters["created"] == 2  # the duplicate box went into the first chair, not a third
+    # objects seen apart stay apart when merging, even once a later frame's boxes overlap
+    (a, b) = m.objects
+    assert m._apart == {a.uid: {b.uid}, b.uid: {a.uid}}
+    # an input without a source has no perception: the paper's rules
+    anonymous = Integrator(merge_duplicates=True, distinct_per_perception=True)
+    for o in two_chairs_in_frames():
+        anonymous.process(DetectedObject(o.id, o.c_id, o.type, o.c_type, o.pose, o.pose_err, o.t, ""))
+    assert [o.pose for o in anonymous.objects] == [o.pose for o in merged.objects]
+
+
+def test_what_a_merged_object_was_kept_apart_from_its_survivor_is_kept_apart_from():
+    m = Integrator(merge_duplicates=True, distinct_per_perception=True)
+    m.process(obj(x=0.5, err=0.1, t=0.0, source="lidar"))       # 1
+    m.process(obj(x=0.0, err=0.1, t=0.0, source="cam"))         # 2
+    m.process(obj(x=3.0, err=0.1, t=0.0, source="cam"))         # 3, seen apart from 2
+    assert m._apart == {2: {3}, 3: {2}}
+    m.process(obj(x=0.25, err=0.3, t=0.1, source="lidar"))      # fuses with 1, then 2 merges into 1
+    assert [(e.kind, e.uid, e.into) for e in m.events] == [("updated", 1, None), ("removed", 2, 1),
+                                                            ("updated", 1, None)]
+    assert m._apart == {1: {3}, 3: {1}}  # 1 now holds 2's view, which was not 3
+
+
 def test_min_pose_err_floors_fused_errors():
     m = Integrator()
     m.process(obj(x=0.0, err=0.5))
@@ -446,8 +494,9 @@ def test_invalid_input_is_counted_per_source_and_leaves_the_set_unchanged():
 def test_settings_defaults_are_the_paper():
     s = FusionSettings()
     assert (s.theta, s.match, s.growth_position, s.growth_angle) == (2.0, "first", 2.0, 2 * math.pi)
-    remedies = (s.merge_duplicates, s.min_pose_err, s.min_angle_err, s.max_distance)
-    assert remedies == (False, 0.0, 0.0, math.inf)
+    remedies = (s.merge_duplicates, s.min_pose_err, s.min_angle_err, s.max_distance,
+                s.distinct_per_perception)
+    assert remedies == (False, 0.0, 0.0, math.inf, False)
     assert s.require_position is True
 
 

@@ -106,7 +106,10 @@ def test_a_ros2_robots_topics_through_the_ros2_deployment(tmp_path: Path, runtim
                  f"a fused person and chair; last set: {sets[-1] if sets else None}")
         (person,) = fused("person")
         assert math.hypot(person.pose[0] - 0.3, person.pose[1] - 2.5) < 0.15  # where the laser saw him
-        assert all(1.0 < c.pose[0] < 4.0 and abs(c.pose[1]) < 1.0 for c in fused("chair"))  # the Kinect's
+        wait_for(lambda: len(fused("chair")) == 2, 5, f"both chairs of the frame; last set: {sets[-1]}")
+        # the Kinect's two chairs, 1.2 m apart, stay two (etc/mpi.toml distinct_per_perception)
+        assert sorted(round(c.pose[1], 1) for c in fused("chair")) == [-0.5, 0.6]
+        assert all(1.5 < c.pose[0] < 2.5 for c in fused("chair"))
 
         def counted(component: str, counter: str) -> int:
             return launcher.book.view(f"robot/status/{component}").counters.get(counter, 0)
