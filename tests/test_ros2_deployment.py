@@ -32,6 +32,9 @@ TUM = ROOT.parent / "shared" / "data" / "rgbd" / "tum_rgbd_desk_chairs"
 MODEL = ROOT / "models" / "ssd_mobilenetv2_oidv4.onnx"
 
 
+# Far from the Kinect frame's chairs and table (1.9-2.6 m ahead): the paper's fusion grows a late input's
+# box by 2 m/s, so a camera frame that a loaded machine delays by 0.5 s could otherwise fuse into him.
+PERSON = (-1.5, 3.0)
 TOPICS = {"/odom": "nav_msgs/msg/Odometry", "/scan": "sensor_msgs/msg/LaserScan",
           "/camera/camera/color/camera_info": "sensor_msgs/msg/CameraInfo",
           "/camera/camera/color/image_raw": "sensor_msgs/msg/Image",
@@ -39,13 +42,13 @@ TOPICS = {"/odom": "nav_msgs/msg/Odometry", "/scan": "sensor_msgs/msg/LaserScan"
 
 
 def robot_messages(t0: float, rgb: np.ndarray, metres: np.ndarray) -> list[tuple[str, float, bytes]]:
-    """3 s of a standing robot: odometry and scans (a person 2.5 m to its left) at 20 Hz, the camera's
-    colour and 32FC1 depth at 2 Hz; (topic, time, CDR payload)."""
+    """3 s of a standing robot: odometry and scans (a person behind its left, at PERSON) at 20 Hz, the
+    camera's colour and 32FC1 depth at 2 Hz; (topic, time, CDR payload)."""
     out = []
     for i in range(60):
         t = t0 + 0.05 * i
         out.append(("/odom", t, ros2_odometry(t, 0.0, 0.0, 0.0)))
-        out.append(("/scan", t + 0.01, ros2_scan_cdr(person_scan(0.3, 2.5, t=t + 0.01, frame="base_scan"))))
+        out.append(("/scan", t + 0.01, ros2_scan_cdr(person_scan(*PERSON, t=t + 0.01, frame="base_scan"))))
         if i % 10 == 5:
             out.append(("/camera/camera/color/image_raw", t + 0.01, ros2_image(rgb, "rgb8", t + 0.01)))
             out.append(("/camera/camera/aligned_depth_to_color/image_raw", t + 0.015,
@@ -105,7 +108,7 @@ def test_a_ros2_robots_topics_through_the_ros2_deployment(tmp_path: Path, runtim
         wait_for(lambda: fused("person") and fused("chair"), 20,
                  f"a fused person and chair; last set: {sets[-1] if sets else None}")
         (person,) = fused("person")
-        assert math.hypot(person.pose[0] - 0.3, person.pose[1] - 2.5) < 0.15  # where the laser saw him
+        assert math.hypot(person.pose[0] - PERSON[0], person.pose[1] - PERSON[1]) < 0.15  # as the laser saw
         wait_for(lambda: len(fused("chair")) == 2, 5, f"both chairs of the frame; last set: {sets[-1]}")
         # the Kinect's two chairs, 1.2 m apart, stay two (etc/mpi.toml distinct_per_perception)
         assert sorted(round(c.pose[1], 1) for c in fused("chair")) == [-0.5, 0.6]
@@ -121,7 +124,7 @@ def test_a_ros2_robots_topics_through_the_ros2_deployment(tmp_path: Path, runtim
         # and back into ROS 2: the person, in the odometry's frame, on the robot's clock
         wait_for(lambda: ros_persons and ros_persons[-1].poses, 5, "the person on /mmr/persons")
         (back,) = ros_persons[-1].poses
-        assert math.hypot(back.position.x - 0.3, back.position.y - 2.5) < 0.15
+        assert math.hypot(back.position.x - PERSON[0], back.position.y - PERSON[1]) < 0.15
         assert ros_persons[-1].header.frame_id == "odom" and ros_persons[-1].header.stamp.sec >= 1_700_000_000
 
 
