@@ -40,7 +40,7 @@ class ReferenceMPI:
         self.max_distance = max_distance
         self.distinct = distinct_per_perception
         self.perception: tuple[str, float] | None = None
-        self.perceived: dict[int, dict[str, Any]] = {}  # uid -> the input of this perception it took
+        self.perceived: dict[int, list[dict[str, Any]]] = {}  # uid -> the inputs of this perception
         self.apart: dict[int, set[int]] = {}  # uid -> uids never to merge with
         self.objects: list[dict[str, Any]] = []  # the fused set, in order
         self.next_uid = 1
@@ -194,19 +194,23 @@ class ReferenceMPI:
         if self.distinct and r["source"]:
             if self.perception != (r["source"], r["t"]):
                 self.perception, self.perceived = (r["source"], r["t"]), {}
-            apart_now = {u for u, q in self.perceived.items()
-                         if self.fuse_pose(q["pose"], q["pose_err"], r["pose"], r["pose_err"]) is None}
+            apart_now = set()
+            for u, inputs in self.perceived.items():
+                for q in inputs:
+                    if self.fuse_pose(q["pose"], q["pose_err"], r["pose"], r["pose_err"]) is None:
+                        apart_now.add(u)
         # 3-5. sort, fuse or append
         pool = [o for o in self.objects if not apart_now or o["uid"] not in apart_now]
         chosen = self.choose(self.f_sort(pool, r), r)
         if chosen is None:
+            as_seen = dict(r)  # the distinctness test compares inputs as the sensor gave them
             r["uid"] = self.next_uid
             self.next_uid += 1
             r["pose_err"] = [e if e < 0.0 or e >= f else f for e, f in zip(r["pose_err"], self.floor,
                                                                             strict=True)]
             self.objects.append(r)
             self.events.append(("created", r["uid"]))
-            self.took(r["uid"], r, apart_now)
+            self.took(r["uid"], as_seen, apart_now)
             return self.objects
         candidate, fused = chosen
         self.objects[self.objects.index(candidate)] = fused
@@ -234,7 +238,7 @@ class ReferenceMPI:
     def took(self, uid: int, r: dict[str, Any], apart_now: set[int] | None) -> None:
         if apart_now is None:
             return
-        self.perceived[uid] = r
+        self.perceived.setdefault(uid, []).append(r)
         for u in apart_now - {uid}:
             self.apart.setdefault(u, set()).add(uid)
             self.apart.setdefault(uid, set()).add(u)
@@ -242,9 +246,9 @@ class ReferenceMPI:
     def gone(self, uid: int, into: int | None) -> None:
         """`uid` left the set (merged `into` another, or forgotten): its survivor takes over what it held."""
         if uid in self.perceived:
-            q = self.perceived.pop(uid)
-            if into is not None and into not in self.perceived:
-                self.perceived[into] = q
+            inputs = self.perceived.pop(uid)
+            if into is not None:
+                self.perceived.setdefault(into, []).extend(inputs)
         for u in self.apart.pop(uid, set()):
             self.apart[u].discard(uid)
             if into is not None and u != into:
@@ -278,6 +282,25 @@ def as_tuple(o: Any) -> tuple:
 SIZES = (10, 50, 200, 1000)
 RATE_PER_OBJECT = 10.0  # Hz: every live object is seen ten times a second on average
 SPACING = 5.0  # m between the objects' places: no two of them can fuse
+
+
+def framed_stream(per_frame: int, n_objects: int = 20, n_inputs: int = 20000, seed: int = 9) -> list:
+    """A camera's frames, 10 a second, each with `per_frame` of `n_objects` chairs on a 10 m square (5 cm
+    noise, 0.3 m errors): inputs that share source and stamp, what distinct_per_perception works on."""
+    import random
+
+    from mpi import UNKNOWN, DetectedObject
+
+    rng = random.Random(seed)
+    places = [(rng.uniform(0, 10), rng.uniform(0, 10)) for _ in range(n_objects)]
+    out = []
+    for f in range(n_inputs // per_frame):
+        for j in rng.sample(range(n_objects), per_frame):
+            x, y = places[j]
+            pose = (x + rng.gauss(0, 0.05), y + rng.gauss(0, 0.05), 0.5, 0.0, 0.0, 0.0)
+            out.append(DetectedObject(UNKNOWN, 0.0, "chair", 0.9, pose, (0.3, 0.3, 0.4, -1, -1, -1),
+                                      100.0 + 0.1 * f, "vision"))
+    return out
 
 
 def make_stream(n_live: int, n_inputs: int, seed: int = 9) -> list:
@@ -415,6 +438,16 @@ def main() -> None:
             results[(name, n)] = (rate, p50, p99)
             print(f"{name:9} {live:5.0f} {rate:10.0f} {wall:8.0f} {p50:7.1f} {p99:7.1f} {ref_rate:12.0f} "
                   f"{rate / ref_rate:6.1f}x  identical on {checked} inputs", flush=True)
+    framed = framed_stream(per_frame=5)
+    rates: dict[bool, list[float]] = {False: [], True: []}
+    for _ in range(3):  # alternated, so that load on the machine hits both alike
+        for distinct in (False, True):
+            without = {k: v for k, v in remedies.items() if k != "distinct_per_perception"}
+            rates[distinct].append(_throughput(lambda d=distinct, w=without: Integrator(
+                **w, distinct_per_perception=d), framed)[0])
+    with_it, without_it = max(rates[True]), max(rates[False])
+    print(f"remedies on frames of 5 boxes (20 chairs, 10 frames/s): {without_it:.0f}/s, with "
+          f"distinct_per_perception {with_it:.0f}/s ({with_it / without_it:.2f}x)")
     r50, _, p99_50 = results[("literal", 50)]
     r1000 = results[("literal", 1000)][0]
     print(f"goals: >= 50000/s at 50 live: {r50:.0f} ({'met' if r50 >= 50000 else 'NOT met'}); "

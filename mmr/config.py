@@ -176,7 +176,8 @@ def key_values(settings: Iterable[str], option: str, example: str) -> dict[str, 
             parsed = tomllib.loads(f"v = {value.strip()}")["v"]
         except tomllib.TOMLDecodeError as err:
             bare = value.strip()
-            hint = f"; a string is quoted: {key}=\"{bare}\"" if bare and bare[0] not in "\"'[{" else ""
+            hint = (f"; a string is quoted, and the quotes kept from the shell: '{key}=\"{bare}\"'"
+                    if bare and bare[0] not in "\"'[{" else "")
             raise ValueError(f"{option} {item!r}: {value!r} is not a TOML value ({err}){hint}") from err
         where = table
         for k in parts[:-1]:

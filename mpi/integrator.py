@@ -84,7 +84,7 @@ class Integrator:
         self.merge_duplicates = s.merge_duplicates
         self.distinct_per_perception = s.distinct_per_perception
         self._perception: tuple[str, float] | None = None  # (source, t) of the latest input
-        self._perceived: dict[int, DetectedObject] = {}  # uid -> the input of that perception it took
+        self._perceived: dict[int, list[DetectedObject]] = {}  # uid -> the inputs of the perception it took
         self._apart: dict[int, set[int]] = {}  # uid -> uids seen apart in one perception: never merged
         self.confirm_below = float(s.confirm_below)
         self.confirm_inputs = int(s.confirm_inputs)
@@ -211,9 +211,9 @@ class Integrator:
 
     def _seen_apart(self, r: DetectedObject) -> set[int] | None:
         """distinct_per_perception: the uids that earlier inputs of the perception of `r` (its source and
-        stamp) created or updated and whose input does not overlap `r` (two objects, not one seen twice,
-        as a detector's duplicate box is); a new perception starts afresh. None for an input without a
-        source."""
+        stamp) created or updated, one of whose inputs does not overlap `r` as the sensor gave them (two
+        objects, not one seen twice, as a detector's duplicate box is); a new perception starts afresh.
+        None for an input without a source."""
         if not r.source:
             return None
         key = (r.source, r.t)
@@ -221,12 +221,12 @@ class Integrator:
             self._perception, self._perceived = key, {}
             return set()
         rp = self.rules.require_position
-        return {uid for uid, other in self._perceived.items()
-                if fuse_pose(other.pose, other.pose_err, r.pose, r.pose_err, rp) is None}
+        return {uid for uid, taken in self._perceived.items()
+                if any(fuse_pose(q.pose, q.pose_err, r.pose, r.pose_err, rp) is None for q in taken)}
 
     def _perceive(self, r: DetectedObject, uid: int, apart: set[int]) -> None:
         """`r` of the current perception went into `uid`, which is kept apart from `apart` for good."""
-        self._perceived[uid] = r
+        self._perceived.setdefault(uid, []).append(r)
         links = self._apart
         for other in apart:
             if other != uid:
@@ -342,10 +342,10 @@ class Integrator:
     def _removed(self, o: FusedObject, events: list[Event], reason: str, into: int | None = None) -> None:
         """An object left the set: "removed", or nothing for a tentative object nobody saw."""
         perceived = self._perceived
-        if perceived and o.uid in perceived:  # the perception's input lives on in the survivor
+        if perceived and o.uid in perceived:  # the perception's inputs live on in the survivor
             taken = perceived.pop(o.uid)
             if into is not None:
-                perceived.setdefault(into, taken)
+                perceived.setdefault(into, []).extend(taken)
         apart = self._apart
         if apart and o.uid in apart:  # what it was kept apart from, its survivor is kept apart from
             for other in apart.pop(o.uid):

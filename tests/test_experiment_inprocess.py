@@ -66,6 +66,9 @@ def test_a_deployment_entrys_set_args_apply_in_process_as_in_its_process(default
     entry = 'config = "rfid_locator.toml"'
     assert entry in text
     text = text.replace(entry, f'{entry}\nargs = ["--set", "window.window_s=0.25"]')
+    # the simulator entry's own speed is the process's business: in process the run replaces it
+    assert 'config = "sim.toml"\n' in text
+    text = text.replace('config = "sim.toml"\n', 'config = "sim.toml"\nargs = ["--set", "sim.speed=2.0"]\n')
     text = text.replace('config = "', f'config = "{root}/etc/')
     (tmp_path / "paper.toml").write_text(text)
     faster = run_in_process(ExperimentOptions(scenario="away", duration=DURATION,
@@ -99,7 +102,7 @@ def test_key_values_nest_dotted_keys_and_name_bad_ones() -> None:
         "detector": {"jitter": 0.2}, "laser": {"range_noise": 0.02}, "seed": 3}
     with pytest.raises(ValueError, match=r"--sim 'detector\.jitter'"):
         key_values(["detector.jitter"], "--sim", "x=1")
-    with pytest.raises(ValueError, match=r"not a TOML value.*a string is quoted: detector\.jitter=\"abc\""):
+    with pytest.raises(ValueError, match=r"not a TOML value.*quoted.*: 'detector\.jitter=\"abc\"'"):
         key_values(["detector.jitter=abc"], "--sim", "x=1")
     assert merged({"a": {"b": 1, "c": 2}}, {"a": {"b": 3}}) == {"a": {"b": 3, "c": 2}}
 

@@ -46,7 +46,13 @@ def streams(draw):
             out.append(("tick", t))
         else:
             late = draw(st.sampled_from([0.0, 0.0, 0.0, 0.1, 1.5]))
-            out.append(("obj", draw(objects(t=t - late))))
+            o = draw(objects(t=t - late))
+            out.append(("obj", o))
+            if draw(st.integers(0, 3)) == 0:  # a near-duplicate in the same perception (a second box)
+                shift = draw(st.sampled_from([0.0, 0.02, 0.04, 0.06, 0.5]))
+                pose = [o.pose[0] + shift, *o.pose[1:]]
+                out.append(("obj", DetectedObject(o.id, o.c_id, o.type, o.c_type, pose, o.pose_err, o.t,
+                                                  o.source)))
     return out
 
 

@@ -205,7 +205,9 @@ def plain(value: Any) -> Any:
     if dataclasses.is_dataclass(value) and not isinstance(value, type):  # a ROS 2 message (rosbags)
         return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
     if isinstance(value, np.ndarray):  # a ROS 2 message's array: its numbers, unless it is large
-        return value.tolist() if value.size <= 64 else {"dtype": str(value.dtype), "shape": list(value.shape)}
+        if value.size > 64:
+            return {"dtype": str(value.dtype), "shape": list(value.shape)}
+        return [plain(v) for v in value.tolist()]  # nested lists for 2D; non-finite numbers as strings
     if isinstance(value, (list, tuple)):
         return [plain(v) for v in value]
     if isinstance(value, dict):

@@ -57,10 +57,12 @@ class _Sensor:
         self.rejected[reason] += 1
 
 
-def _sensor(name: str, config: Path, robot: str, overrides: Mapping[str, Any] | None = None) -> _Sensor:
+def _sensor(name: str, config: Path, robot: str, overrides: Mapping[str, Any] | None = None, *,
+            from_entry: bool = False) -> _Sensor:
     """The worker of deployment entry `name` (one of SENSOR_ENTRIES) with its config (`overrides` laid
-    over it), fed the keys its component subscribes (the worker's own `inputs()`)."""
-    why = f"--set {name}.* overrides"
+    over it: the entry's --set args, if `from_entry`, then the command's), fed the keys its component
+    subscribes (the worker's own `inputs()`)."""
+    why = f"the entry's --set and --set {name}.* overrides" if from_entry else f"--set {name}.* overrides"
     s = _Sensor(name, key="")  # its key once the config is known
     worker: Any
     if name == "lidar":
@@ -96,9 +98,12 @@ def _sensor(name: str, config: Path, robot: str, overrides: Mapping[str, Any] | 
 
 
 def load_sim_config(path: Path, scenario: str, duration: float,
-                    overrides: Mapping[str, Any] | None = None) -> SimConfig:
-    """The simulator's config file with `overrides` (nested tables, e.g. {"detector": {"jitter": 0.2}})
-    laid over it, validated as the simulator validates its file: an unknown key is an error naming it."""
+                    overrides: Mapping[str, Any] | None = None, *,
+                    entry: Mapping[str, Any] | None = None) -> SimConfig:
+    """The simulator's config file with `entry` (its deployment entry's --set args) and then `overrides`
+    (--sim: nested tables, e.g. {"detector": {"jitter": 0.2}}) laid over it, validated as the simulator
+    validates its file: an unknown key is an error naming it. The run's scenario, duration and speed
+    replace the entry's; --sim may not give them."""
     from mmr.sim.config import SimConfig
 
     sim_table = (overrides or {}).get("sim", {})
@@ -110,7 +115,9 @@ def load_sim_config(path: Path, scenario: str, duration: float,
                          "--scenario and --duration, and an in-process run has no speed (it runs as fast "
                          "as it can)")
     run = {"sim": {"scenario": scenario, "duration": duration, "speed": 0.0}}
-    return load(path, SimConfig, merged(overrides or {}, run), why="--sim overrides" if overrides else "")
+    why = " and ".join(w for w, given in (("the entry's --set", entry), ("--sim overrides", overrides))
+                       if given)
+    return load(path, SimConfig, merged(merged(entry or {}, overrides or {}), run), why=why)
 
 
 def run_in_process(opts: ExperimentOptions, *, sim: Mapping[str, Any] | None = None,
@@ -142,9 +149,10 @@ def run_in_process(opts: ExperimentOptions, *, sim: Mapping[str, Any] | None = N
     # each entry's config as its component loads it: the file, then the entry's --set args, then ours
     given = {e.name: entry_settings(e) for e in dep.component}
     # the simulator's config first: a typo there is named before any model loads
-    simulator = Simulator(load_sim_config(where["sim"][0], opts.scenario, duration,
-                                          merged(given.get("sim", {}), sim or {})))
-    sensors = [_sensor(name, where[name][0], robot, merged(given[name], components.get(name) or {}))
+    simulator = Simulator(load_sim_config(where["sim"][0], opts.scenario, duration, sim,
+                                          entry=given.get("sim")))
+    sensors = [_sensor(name, where[name][0], robot, merged(given[name], components.get(name) or {}),
+                       from_entry=bool(given[name]))
                for name in entries]
     routes: dict[str, list[tuple[_Sensor, Callable[[Any], Any]]]] = {}
     for s in sensors:
