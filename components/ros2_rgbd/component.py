@@ -142,7 +142,8 @@ class CameraAdapter:
             self.intrinsics = camera_intrinsics(info)
         except MessageError as err:
             self._info_problem = str(err)
-            raise Rejected("bad_camera_info", str(err)) from err
+            kept = "; frames go on with the last valid one" if self.intrinsics is not None else ""
+            raise Rejected("bad_camera_info", f"{err}{kept}") from err
         self.count("camera_infos")
 
     def on_color(self, payload: bytes) -> RGBDFrame | None:
