@@ -218,7 +218,9 @@ class Integrator:
             return None
         key = (r.source, r.t)
         if key != self._perception:
-            self._perception, self._perceived = key, {}
+            self._perception = key
+            if self._perceived:
+                self._perceived = {}
             return set()
         rp = self.rules.require_position
         return {uid for uid, taken in self._perceived.items()
