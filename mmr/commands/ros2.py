@@ -1,0 +1,120 @@
+"""`mmr ros2 mounts`: a ROS 2 robot's transforms (/tf_static, /tf) as the sensor mounts of this system's
+configs, from a ROS 2 bag or live over zenoh-bridge-ros2dds, printed as the `--set` args of
+etc/ros2_robot.toml's entries (the components have no TF listener: a mount is configuration)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from mmr.commands import non_negative_number, port_number
+
+TF_TOPICS = ("/tf_static", "/tf")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("ros2", help="tools for a ROS 2 robot (mounts from its TF)",
+                              description="Tools for running this system on a ROS 2 robot.")
+    sub = p.add_subparsers(dest="ros2_command", metavar="TOOL")
+    m = sub.add_parser(
+        "mounts", help="the laser's and camera's mounts from the robot's /tf_static and /tf",
+        description="Reads the robot's transforms (tf2_msgs/msg/TFMessage on /tf_static and /tf) from a "
+                    "ROS 2 bag, or live from zenoh-bridge-ros2dds, and prints the mounts of the laser and "
+                    "the camera on the base frame as the --set args of etc/ros2_robot.toml's lidar and "
+                    "vision entries. A camera's optical frame (z forward) is turned to its body axes.")
+    m.add_argument("--bag", type=Path, help="a ROS 2 bag folder with /tf_static (default: live over Zenoh)")
+    m.add_argument("--port", type=port_number, default=7447, help="live: the deployment's hub port")
+    m.add_argument("--wait", type=non_negative_number, default=3.0,
+                   help="live: seconds to listen for transforms (default 3)")
+    m.add_argument("--base", default="base_link", help="the robot's base frame (default base_link)")
+    m.add_argument("--laser", default="", help="the laser's frame (e.g. base_scan, laser)")
+    m.add_argument("--camera", default="",
+                   help="the camera's frame (e.g. camera_link, or camera_color_optical_frame)")
+    m.add_argument("--json", action="store_true", help="the mounts as one JSON object")
+    m.set_defaults(handler=run)
+    p.set_defaults(handler=lambda _args: (p.print_help(), 2)[1])
+
+
+def run(args: argparse.Namespace) -> int:
+    from mmr.bags import BagError
+    from mmr.messages import MessageError
+    from mmr.tf import TransformError, camera_body, mount_of, tree_of
+
+    try:
+        messages = _from_bag(args.bag) if args.bag else _live(args.port, args.wait)
+        tree = tree_of(messages)
+    except (BagError, MessageError, TransformError) as err:
+        print(f"mmr ros2 mounts: {err}", file=sys.stderr)
+        return 2
+    if not tree.frames:
+        where = args.bag or f"the keys tf_static and tf on port {args.port} in {args.wait:g} s"
+        print(f"mmr ros2 mounts: no transforms in {where}", file=sys.stderr)
+        return 1
+    if not (args.laser or args.camera):
+        print(f"frames: {', '.join(tree.frames)}\ngive --laser FRAME and/or --camera FRAME")
+        return 0
+    out: dict[str, Any] = {}
+    try:
+        if args.laser:
+            mount = mount_of(tree.between(args.base, args.laser))
+            out["laser"] = {"frame": args.laser, "mount": mount, "set": mount.laser_setting(),
+                            "tilted": max(abs(mount.pitch), abs(mount.roll)) > math.radians(2.0)}
+        if args.camera:
+            pose, optical = camera_body(tree.between(args.base, args.camera), args.camera)
+            mount = mount_of(pose)
+            out["camera"] = {"frame": args.camera, "mount": mount, "set": mount.camera_setting(),
+                             "from_optical": optical}
+    except TransformError as err:
+        print(f"mmr ros2 mounts: {err}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps({k: {**v, "mount": vars(v["mount"])} for k, v in out.items()}))
+        return 0
+    for name, entry in out.items():
+        print(f"{name:6} {args.base} -> {entry['frame']}: --set '{entry['set']}'")
+        if entry.get("tilted"):
+            m = entry["mount"]
+            tilt = f"pitch {math.degrees(m.pitch):.1f}, roll {math.degrees(m.roll):.1f} deg"
+            print(f"       the laser is tilted ({tilt}): the leg detector takes its scans as level",
+                  file=sys.stderr)
+        if entry.get("from_optical"):
+            print("       (turned from the optical frame to the camera body's axes)")
+    return 0
+
+
+def _from_bag(path: Path) -> list[Any]:
+    from mmr.bags import BagError, bridge_records, topics
+    from mmr.ros2 import decode_cdr
+
+    present = [t for t in TF_TOPICS if t in topics(path)]
+    if not present:
+        raise BagError(f"bag {path}: no /tf_static or /tf (topics: {', '.join(sorted(topics(path)))})")
+    _, records = bridge_records(path, present)
+    return [decode_cdr(r.payload, "tf2_msgs/msg/TFMessage") for r in records]
+
+
+def _live(port: int, wait: float) -> list[Any]:
+    """TFMessages heard on the bridge's keys for `wait` seconds, and what a query of `tf_static` answers
+    (the bridge caches a transient-local topic's samples for late joiners)."""
+    from mmr.messages import MessageError
+    from mmr.ros2 import decode_cdr
+    from mmr.transport import Transport, TransportConfig
+
+    payloads: list[bytes] = []
+    with Transport(TransportConfig(port=port), role="spoke") as tr:
+        for key in ("tf_static", "tf"):
+            tr.subscriber(key, lambda s: payloads.append(s.payload.to_bytes()))
+        payloads += [s.payload.to_bytes() for s in tr.get("tf_static", timeout=min(wait, 1.0) or 0.1)]
+        time.sleep(wait)
+    out = []
+    for payload in payloads:
+        try:
+            out.append(decode_cdr(payload, "tf2_msgs/msg/TFMessage"))
+        except MessageError as err:
+            raise MessageError(f"a payload on tf_static or tf is no TFMessage: {err}") from err
+    return out

@@ -1,0 +1,149 @@
+"""A robot's transforms, as ROS 2 publishes them on /tf_static and /tf (tf2_msgs/msg/TFMessage), turned into
+the sensor mounts this system's configs take: the laser's `[laser] mount = [x, y, z, yaw]` and the
+camera's `[camera] mount = {x, y, z, yaw, pitch, roll}`, both the sensor's pose on the robot's base frame
+with R = Rz(yaw) Ry(pitch) Rx(roll) (REP 103: a positive pitch looks down). There is no TF listener in
+the components: `mmr ros2 mounts` reads the transforms once and prints the settings."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+# A camera driver's optical frame (REP 103 suffix `_optical`: z forward, x right, y down) and the camera's
+# body frame (x forward, y left, z up): the columns are the body's axes in optical coordinates.
+OPTICAL_TO_BODY = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+
+
+class TransformError(ValueError):
+    """Two frames that the transforms do not connect, or a transform that is not a rigid motion."""
+
+
+@dataclass(frozen=True)
+class Mount:
+    """A sensor's pose on the base frame: metres and radians, R = Rz(yaw) Ry(pitch) Rx(roll)."""
+
+    x: float
+    y: float
+    z: float
+    yaw: float
+    pitch: float
+    roll: float
+
+    def laser_setting(self) -> str:
+        """The `--set` value of the LIDAR's `[laser] mount` (a planar laser: its pitch and roll dropped)."""
+        return f"laser.mount=[{_n(self.x)}, {_n(self.y)}, {_n(self.z)}, {_n(self.yaw)}]"
+
+    def camera_setting(self) -> str:
+        """The `--set` value of the vision's `[camera] mount`."""
+        return (f"camera.mount={{ x = {_n(self.x)}, y = {_n(self.y)}, z = {_n(self.z)}, "
+                f"yaw = {_n(self.yaw)}, pitch = {_n(self.pitch)}, roll = {_n(self.roll)} }}")
+
+
+def _n(v: float) -> str:
+    return f"{round(v, 4) + 0.0:g}"  # + 0.0: no "-0"
+
+
+def matrix(translation: tuple[float, float, float], quaternion: tuple[float, float, float, float]
+           ) -> np.ndarray:
+    """The 4 x 4 homogeneous transform of a translation and a unit quaternion (x, y, z, w)."""
+    x, y, z, w = quaternion
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if not all(math.isfinite(v) for v in (*translation, *quaternion)) or not 0.9 < norm < 1.1:
+        raise TransformError(f"translation {translation}, rotation {quaternion}: not a rigid motion "
+                             "(non-finite numbers, or a quaternion that is not of unit length)")
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    t = np.eye(4)
+    t[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                 [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                 [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
+    t[:3, 3] = translation
+    return t
+
+
+def mount_of(t: np.ndarray) -> Mount:
+    """A 4 x 4 transform as position and yaw, pitch, roll (Z-Y-X)."""
+    r = t[:3, :3]
+    pitch = math.asin(max(-1.0, min(1.0, -r[2, 0])))
+    yaw = math.atan2(r[1, 0], r[0, 0])
+    roll = math.atan2(r[2, 1], r[2, 2])
+    return Mount(float(t[0, 3]), float(t[1, 3]), float(t[2, 3]), yaw, pitch, roll)
+
+
+class TransformTree:
+    """Parent -> child transforms (each child has one parent, as in TF); `between(a, b)` composes the
+    chain from frame `a` to frame `b` through their common ancestor."""
+
+    def __init__(self) -> None:
+        self._parent: dict[str, tuple[str, np.ndarray]] = {}
+
+    def add(self, parent: str, child: str, t: np.ndarray) -> None:
+        self._parent[child.lstrip("/")] = (parent.lstrip("/"), t)
+
+    def add_message(self, msg: object) -> int:
+        """Adds the transforms of a deserialised tf2_msgs/msg/TFMessage; returns how many."""
+        n = 0
+        for ts in msg.transforms:  # type: ignore[attr-defined]
+            tr, q = ts.transform.translation, ts.transform.rotation
+            self.add(ts.header.frame_id, ts.child_frame_id, matrix((tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w)))
+            n += 1
+        return n
+
+    @property
+    def frames(self) -> list[str]:
+        names = set(self._parent)
+        names.update(p for p, _ in self._parent.values())
+        return sorted(names)
+
+    def _to_root(self, frame: str) -> list[tuple[str, np.ndarray]]:
+        chain, seen = [], {frame}
+        while frame in self._parent:
+            parent, t = self._parent[frame]
+            chain.append((parent, t))
+            if parent in seen:
+                raise TransformError(f"the transforms loop at {parent!r}")
+            seen.add(parent)
+            frame = parent
+        return chain
+
+    def _from_root(self, frame: str) -> tuple[str, np.ndarray]:
+        """The root of `frame`'s tree and the pose of `frame` in it."""
+        t = np.eye(4)
+        root = frame
+        for parent, step in self._to_root(frame):
+            t = step @ t
+            root = parent
+        return root, t
+
+    def between(self, base: str, frame: str) -> np.ndarray:
+        """The pose of `frame` in `base` (p_base = T p_frame)."""
+        for name in (base, frame):
+            if name not in self.frames:
+                raise TransformError(f"no frame {name!r} in the transforms "
+                                     f"(frames: {', '.join(self.frames)})")
+        root_b, t_b = self._from_root(base)
+        root_f, t_f = self._from_root(frame)
+        if root_b != root_f:
+            raise TransformError(f"{base!r} and {frame!r} are in two unconnected trees (roots {root_b!r} "
+                                 f"and {root_f!r})")
+        return np.linalg.inv(t_b) @ t_f
+
+
+def camera_body(t: np.ndarray, frame: str) -> tuple[np.ndarray, bool]:
+    """A camera frame's pose as the camera body's (x forward): an optical frame (`..._optical_frame` or
+    `..._optical`, z forward) is turned to the body axes; returns the pose and whether it was."""
+    if not frame.rstrip("/").endswith(("_optical_frame", "_optical")):
+        return t, False
+    body = t.copy()
+    body[:3, :3] = t[:3, :3] @ OPTICAL_TO_BODY
+    return body, True
+
+
+def tree_of(messages: Iterable[object]) -> TransformTree:
+    """A tree of every transform in deserialised TFMessages (a later one of a child replaces it)."""
+    tree = TransformTree()
+    for msg in messages:
+        tree.add_message(msg)
+    return tree
