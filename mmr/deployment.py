@@ -10,9 +10,10 @@
     [[component]]
     name = "mpi"           # the launcher's label; the status key comes from the config's [component]
     module = "mpi"         # run as: python -m mpi etc/mpi.toml
-    config = "mpi.toml"    # beside this file (else in the current directory)
+    config = "mpi.toml"    # beside this file (else in the current directory, else the project's etc/)
 
-Relative `config` paths are taken from the deployment file's folder, or else from the current directory.
+Relative `config` paths are taken from the deployment file's folder, else from the current directory, else
+from the project's `etc/` (`config_places`).
 """
 
 from __future__ import annotations
@@ -58,7 +59,8 @@ class ComponentEntry(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     module: str
     """The Python module run as `python -m <module> <config>`."""
     config: str
-    """Its TOML config (relative: to the deployment file's folder, else to the current directory)."""
+    """Its TOML config (relative: beside the deployment file, else in the current directory, else in the
+    project's etc/)."""
     args: list[str] = msgspec.field(default_factory=list)
     """Extra command-line arguments after the config path."""
     env: dict[str, str] = msgspec.field(default_factory=dict)
@@ -79,16 +81,28 @@ class _ComponentOnly(msgspec.Struct, kw_only=True):
     component: ComponentSection
 
 
+PROJECT_ETC = Path(__file__).resolve().parents[1] / "etc"
+"""The project's own configs: where a relative `config` found nowhere else is looked for, so that a
+deployment file copied elsewhere (to set a robot's mounts and keys) still finds them."""
+
+
+def config_places(config: str, deployment: Path) -> list[Path]:
+    """Where a `[[component]]`'s relative `config` is looked for, in order: the deployment file's folder,
+    the current directory, the project's `etc/`."""
+    p = Path(config)
+    return [deployment.parent / p, p, PROJECT_ETC / p]
+
+
 def config_path(config: str, deployment: Path) -> Path:
-    """Where a `[[component]]`'s `config` is: an absolute path as it is; a relative one in the
-    deployment file's folder, else in the current directory (so the shipped files run from anywhere,
-    and an older file naming `etc/x.toml` still runs from the project's root). The path returned may
-    not exist."""
+    """Where a `[[component]]`'s `config` is: an absolute path as it is; a relative one in the first of
+    `config_places` that has it (so the shipped files run from anywhere, an older file naming
+    `etc/x.toml` still runs from the project's root, and a copied deployment file finds the project's
+    configs). The path returned may not exist."""
     p = Path(config)
     if p.is_absolute():
         return p
-    beside = deployment.parent / p
-    return beside if beside.exists() or not p.exists() else p
+    places = config_places(config, deployment)
+    return next((c for c in places if c.exists()), places[0])
 
 
 def load_deployment(path: str | Path) -> tuple[Deployment, dict[str, tuple[Path, ComponentSection]]]:
@@ -111,8 +125,7 @@ def load_deployment(path: str | Path) -> tuple[Deployment, dict[str, tuple[Path,
                               f"name {entry.name!r} is used twice")
         config = config_path(entry.config, path)
         if not config.is_file():
-            tried = (f"looked for {path.parent / entry.config} and {Path.cwd() / entry.config}; a copied "
-                     "deployment file can name the configs of the clone by absolute path"
+            tried = ("looked for " + ", ".join(str(c.absolute()) for c in config_places(entry.config, path))
                      if not Path(entry.config).is_absolute() else "")
             raise ConfigError(str(path), f"component.{i}.config", find_line(text, ["component", i, "config"]),
                               f"config {entry.config!r} of {entry.name!r} does not exist" +

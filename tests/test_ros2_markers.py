@@ -73,7 +73,8 @@ def test_the_fused_set_is_drawn_for_rviz_and_its_persons_listed(runtime_port: in
         person_box = boxes[6]
         assert (person_box.pose.position.x, person_box.pose.position.y) == (1.0, 2.0)
         assert (person_box.scale.x, person_box.scale.y) == pytest.approx((0.2, 0.4))  # 2 x the pose error
-        assert person_box.scale.z == pytest.approx(0.05)  # height unknown: flat, on the floor
+        assert person_box.scale.z == pytest.approx(1.7)  # height unknown: a person's, from the floor
+        assert person_box.pose.position.z == pytest.approx(0.85)
         assert person_box.pose.orientation.w == pytest.approx(1.0)  # yaw unknown: not turned
         chair_box = boxes[10]
         assert chair_box.pose.position.z == pytest.approx(0.45) and chair_box.scale.z == pytest.approx(0.8)

@@ -132,6 +132,15 @@ def test_config_paths_are_found_beside_the_deployment_file_from_any_directory(
     old_style.parent.mkdir()
     old_style.write_text('[[component]]\nname = "mpi"\nmodule = "mpi"\nconfig = "etc/mpi.toml"\n')
     assert load_deployment(old_style)[1]["mpi"][0] == Path("etc/mpi.toml")
+    # a shipped deployment copied elsewhere (to set a robot's mounts) finds the project's configs
+    copied = tmp_path / "my_robot" / "ros2_robot.toml"
+    copied.parent.mkdir()
+    copied.write_text((ROOT / "etc" / "ros2_robot.toml").read_text())
+    _, where = load_deployment(copied)
+    assert where["lidar"][0] == ROOT / "etc" / "lidar_legs.toml"
+    beside = copied.parent / "lidar_legs.toml"  # one config of its own beside it wins
+    beside.write_text((ROOT / "etc" / "lidar_legs.toml").read_text())
+    assert load_deployment(copied)[1]["lidar"][0] == beside
 
 
 def test_deployment_errors_name_key_and_line(tmp_path: Path, runtime_port: int) -> None:
@@ -139,7 +148,8 @@ def test_deployment_errors_name_key_and_line(tmp_path: Path, runtime_port: int) 
     text = dep.read_text()
     dep.write_text(text.replace('config = "relay_b.toml"', 'config = "missing.toml"'))
     with pytest.raises(ConfigError, match=r"deployment.toml:15: key 'component.1.config': .*does not exist "
-                                          rf"\(looked for {tmp_path}/missing.toml and "):
+                                          rf"\(looked for {tmp_path}/missing.toml, .*, "
+                                          rf"{ROOT}/etc/missing.toml"):
         load_deployment(dep)
     typo = 'modul = "mmr.relay"\nconfig = "relay_b'
     dep.write_text(text.replace('module = "mmr.relay"\nconfig = "relay_b', typo))

@@ -219,7 +219,8 @@ def test_mmr_echo_reads_the_ros2_side_of_the_bridge(runtime_port: int, capsys: p
     for argv, check in (
         ([], lambda out, err: "a ROS 2 message (CDR), not an mmr message: give its type with --ros2" in err),
         (["--ros2", "geometry_msgs/msg/PoseArray"],
-         lambda out, err: out.count("mmr/persons  geometry_msgs/msg/PoseArray t=12.500 odom poses: 1") == 2),
+         lambda out, err: out.count("mmr/persons  geometry_msgs/msg/PoseArray t=12.500 odom poses: 1 "
+                                    "[(1.00, 2.00)]") == 2),
         (["--ros2", "geometry_msgs/msg/PoseArray", "--json"],
          lambda out, err: json.loads(out.splitlines()[0])["poses"][0]["position"]["y"] == 2.0),
     ):

@@ -7,7 +7,8 @@ forwards to the ROS 2 topics of the same name as soon as a ROS 2 node subscribes
 
 Each MarkerArray first deletes the previous markers (DELETEALL), so forgotten objects disappear; an
 object is a CUBE centred on its pose, as large as twice its pose error on each axis (at least
-`[markers] min_size`; an unknown z error gives a flat box on the floor), coloured by type, and a
+`[markers] min_size`; an unknown z error gives a box from the floor up to the type's `[markers] heights`,
+a person 1.7 m, or a flat one), coloured by type, and a
 TEXT_VIEW_FACING label above it ("person 99% Ale 100% #3": type and C_type, id and C_id when known,
 uid). Publications are limited to `[output] max_rate` per second of wall time (a viewer needs no more;
 `throttled` counts the sets skipped). Objects with non-finite numbers are left out and counted
@@ -67,6 +68,9 @@ class MarkerSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """Type -> (r, g, b, a) in [0, 1]."""
     default_color: Rgba = (0.7, 0.7, 0.7, 0.5)
     """The colour of the other types."""
+    heights: dict[str, Positive] = msgspec.field(default_factory=lambda: {"person": 1.7})
+    """m: the box's height for a type whose fused height is unknown (the LIDAR's persons: z error -1),
+    drawn from the floor up; other types are then a flat box of `min_size`."""
 
 
 class Ros2MarkersConfig(ComponentConfig):
@@ -130,8 +134,9 @@ def marker_array(fused: FusedSet, frame_id: str, style: MarkerSection) -> tuple[
         x, y, z, yaw = o.pose[0], o.pose[1], o.pose[2], o.pose[3]
         ex, ey, ez, eyaw = o.pose_err[0], o.pose_err[1], o.pose_err[2], o.pose_err[3]
         size_x, size_y = (max(2 * e, style.min_size) for e in (ex, ey))
-        if ez < 0:  # height unknown: a flat box on the floor
-            z, size_z = style.min_size / 2, style.min_size
+        if ez < 0:  # height unknown: the type's usual height from the floor, else a flat box
+            size_z = style.heights.get(o.type, style.min_size)
+            z = size_z / 2
         else:
             size_z = max(2 * ez, style.min_size)
         color = style.colors.get(o.type, style.default_color)

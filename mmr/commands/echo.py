@@ -174,11 +174,20 @@ def ros_summary(msg: Any) -> str:
             continue
         value = getattr(msg, field.name)
         if isinstance(value, (list, tuple, np.ndarray)):
-            parts.append(f"{field.name}: {len(value)}")
+            where = [_xy(v) for v in value[:3]] if isinstance(value, list) else []
+            shown = ", ".join(w for w in where if w)
+            parts.append(f"{field.name}: {len(value)}" + (f" [{shown}{', ...' if len(value) > 3 else ''}]"
+                                                          if shown else ""))
         elif isinstance(value, (int, float, str, bool)):
             shown = f"{value:.3f}" if isinstance(value, float) else repr(value)
             parts.append(f"{field.name}={shown}")
     return " ".join(parts)
+
+
+def _xy(item: Any) -> str:
+    """Where a ROS message item is, for a summary: a pose's or a marker's (x, y); "" for anything else."""
+    position = getattr(item, "position", None) or getattr(getattr(item, "pose", None), "position", None)
+    return f"({position.x:.2f}, {position.y:.2f})" if position is not None else ""
 
 
 def _object(o: Any) -> str:
