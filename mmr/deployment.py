@@ -102,7 +102,7 @@ def config_path(config: str, deployment: Path) -> Path:
     if p.is_absolute():
         return p
     places = config_places(config, deployment)
-    return next((c for c in places if c.exists()), places[0])
+    return next((c for c in places if c.is_file()), places[0])
 
 
 def load_deployment(path: str | Path) -> tuple[Deployment, dict[str, tuple[Path, ComponentSection]]]:
@@ -169,3 +169,12 @@ def entry_settings(entry: ComponentEntry) -> dict[str, Any]:
     is a ValueError naming it. The in-process experiment lays them over the configs as the component
     does."""
     return key_values(settings_in(entry.args), f"{entry.name}: --set", 'component.name="x"')
+
+
+def shipped_configs_used(where: dict[str, tuple[Path, ComponentSection]], deployment: Path) -> list[str]:
+    """For a deployment file outside the project's `etc/`, a line for each entry whose config was found
+    only there (a misnamed config of one's own beside the copy would otherwise go unnoticed)."""
+    if deployment.resolve().parent == PROJECT_ETC:
+        return []
+    return [f"{name}: the project's {config} (none beside {deployment})"
+            for name, (config, _section) in where.items() if config.resolve().parent == PROJECT_ETC]

@@ -64,12 +64,20 @@ def matrix(translation: tuple[float, float, float], quaternion: tuple[float, flo
 
 
 def mount_of(t: np.ndarray) -> Mount:
-    """A 4 x 4 transform as position and yaw, pitch, roll (Z-Y-X)."""
+    """A 4 x 4 transform as position and yaw, pitch, roll (Z-Y-X). Looking straight up or down (pitch
+    +-90 degrees) only yaw - roll or yaw + roll is defined: the roll is taken as 0 then."""
     r = t[:3, :3]
     pitch = math.asin(max(-1.0, min(1.0, -r[2, 0])))
-    yaw = math.atan2(r[1, 0], r[0, 0])
-    roll = math.atan2(r[2, 1], r[2, 2])
+    if abs(r[2, 0]) > 1.0 - 1e-9:  # gimbal lock: r[0,1], r[1,1] hold the yaw when the roll is 0
+        yaw, roll = math.atan2(-r[0, 1], r[1, 1]), 0.0
+    else:
+        yaw, roll = math.atan2(r[1, 0], r[0, 0]), math.atan2(r[2, 1], r[2, 2])
     return Mount(float(t[0, 3]), float(t[1, 3]), float(t[2, 3]), yaw, pitch, roll)
+
+
+def upside_down(t: np.ndarray) -> bool:
+    """Whether a frame's z axis points down in its base: a planar laser mounted so scans mirrored."""
+    return bool(t[2, 2] < 0.0)
 
 
 class TransformTree:

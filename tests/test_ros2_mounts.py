@@ -152,3 +152,25 @@ def test_mounts_live_from_the_bridges_keys(runtime_port: int, capsys: pytest.Cap
     got = json.loads(capsys.readouterr().out)["camera"]
     assert got["from_optical"] and np.allclose([got["mount"][k] for k in ("x", "y", "z", "pitch")],
                                                [0.1, 0.005, 1.0, 0.3])
+
+
+def test_a_camera_looking_straight_down_and_an_upside_down_laser(tmp_path: Path,
+                                                                 capsys: pytest.CaptureFixture) -> None:
+    from rosbags.rosbag2 import Writer
+
+    # at pitch 90 degrees only yaw - roll is defined: the mount keeps the roll 0 and the same rotation
+    for yaw in (0.5, 2.0, -1.0):
+        down = matrix((0.0, 0.0, 1.5), quaternion(yaw=yaw, pitch=math.pi / 2))
+        m = mount_of(down)
+        assert (m.yaw, m.pitch, m.roll) == pytest.approx((yaw, math.pi / 2, 0.0), abs=1e-6)
+        again = matrix((0.0, 0.0, 1.5), quaternion(m.yaw, m.pitch, m.roll))
+        assert np.allclose(again, down, atol=1e-6)
+    # a laser mounted with its z axis down mirrors its scans: no mount says that, so none is printed
+    bag = tmp_path / "flipped"
+    with Writer(bag, version=9) as writer:
+        conn = writer.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=typestore())
+        writer.write(conn, 1, tf_message([("base_link", "laser", (0.1, 0.0, 0.3), quaternion(roll=math.pi))]))
+    assert main(["ros2", "mounts", "--bag", str(bag), "--laser", "laser"]) == 2
+    captured = capsys.readouterr()
+    assert "upside down" in captured.err and "--set" not in captured.out
+    assert main(["ros2", "mounts", "--wait", "0", "--laser", "laser"]) == 2  # live needs time to listen

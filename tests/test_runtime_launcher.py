@@ -15,7 +15,7 @@ import pytest
 
 from mmr import messages
 from mmr.config import ConfigError
-from mmr.deployment import load_deployment
+from mmr.deployment import load_deployment, shipped_configs_used
 from mmr.launcher import Launcher
 from mmr.messages import DetectedObjects, Header, ObjectMsg
 from mmr.transport import Transport
@@ -140,7 +140,13 @@ def test_config_paths_are_found_beside_the_deployment_file_from_any_directory(
     assert where["lidar"][0] == ROOT / "etc" / "lidar_legs.toml"
     beside = copied.parent / "lidar_legs.toml"  # one config of its own beside it wins
     beside.write_text((ROOT / "etc" / "lidar_legs.toml").read_text())
-    assert load_deployment(copied)[1]["lidar"][0] == beside
+    _, where = load_deployment(copied)
+    assert where["lidar"][0] == beside
+    said = shipped_configs_used(where, copied)  # what `mmr launch` says of the others
+    assert f"vision: the project's {ROOT / 'etc' / 'vision.toml'} (none beside {copied})" in said
+    assert not any(line.startswith("lidar:") for line in said)
+    shipped = ROOT / "etc" / "robot.toml"
+    assert shipped_configs_used(load_deployment(shipped)[1], shipped) == []
 
 
 def test_deployment_errors_name_key_and_line(tmp_path: Path, runtime_port: int) -> None:

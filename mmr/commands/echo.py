@@ -187,7 +187,9 @@ def ros_summary(msg: Any) -> str:
 def _xy(item: Any) -> str:
     """Where a ROS message item is, for a summary: a pose's or a marker's (x, y); "" for anything else."""
     position = getattr(item, "position", None) or getattr(getattr(item, "pose", None), "position", None)
-    return f"({position.x:.2f}, {position.y:.2f})" if position is not None else ""
+    if not (hasattr(position, "x") and hasattr(position, "y")):
+        return ""
+    return f"({position.x:.2f}, {position.y:.2f})"
 
 
 def _object(o: Any) -> str:

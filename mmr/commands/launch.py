@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.text import Text
 
     from mmr.config import ConfigError
-    from mmr.deployment import load_deployment
+    from mmr.deployment import load_deployment, shipped_configs_used
     from mmr.launcher import Launcher, transport_for
     from mmr.status_view import render_table
     from mmr.transport import PortInUse
@@ -62,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
         return 2
     dep = loaded[0]
     transport = transport_for(dep, args.port)  # --port was checked by its argparse type
+    for line in shipped_configs_used(loaded[1], Path(args.deployment)):
+        print(line, file=sys.stderr)  # a copied deployment using a shipped config: said, not silent
     if args.check:
         return check(loaded, transport)
     stop = threading.Event()

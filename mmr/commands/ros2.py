@@ -43,7 +43,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from mmr.bags import BagError
     from mmr.messages import MessageError
-    from mmr.tf import TransformError, camera_body, mount_of, tree_of
+    from mmr.tf import TransformError, camera_body, mount_of, tree_of, upside_down
+
+    if not args.bag and args.wait <= 0:
+        print("mmr ros2 mounts: --wait must be above 0 when listening live", file=sys.stderr)
+        return 2
 
     try:
         messages = _from_bag(args.bag) if args.bag else _live(args.port, args.wait)
@@ -61,7 +65,12 @@ def run(args: argparse.Namespace) -> int:
     out: dict[str, Any] = {}
     try:
         if args.laser:
-            mount = mount_of(tree.between(args.base, args.laser))
+            pose = tree.between(args.base, args.laser)
+            if upside_down(pose):
+                print(f"mmr ros2 mounts: {args.laser} is upside down on {args.base} (its z axis points "
+                      "down): its scans are mirrored, which no mount setting expresses", file=sys.stderr)
+                return 2
+            mount = mount_of(pose)
             out["laser"] = {"frame": args.laser, "mount": mount, "set": mount.laser_setting(),
                             "tilted": max(abs(mount.pitch), abs(mount.roll)) > math.radians(2.0)}
         if args.camera:
@@ -99,8 +108,8 @@ def _from_bag(path: Path) -> list[Any]:
 
 
 def _live(port: int, wait: float) -> list[Any]:
-    """TFMessages heard on the bridge's keys for `wait` seconds, and what a query of `tf_static` answers
-    (the bridge caches a transient-local topic's samples for late joiners)."""
+    """TFMessages heard on the bridge's keys for `wait` seconds (the bridge reads the latched /tf_static
+    once a Zenoh subscriber of its key appears, and forwards it)."""
     from mmr.messages import MessageError
     from mmr.ros2 import decode_cdr
     from mmr.transport import Transport, TransportConfig
@@ -109,7 +118,6 @@ def _live(port: int, wait: float) -> list[Any]:
     with Transport(TransportConfig(port=port), role="spoke") as tr:
         for key in ("tf_static", "tf"):
             tr.subscriber(key, lambda s: payloads.append(s.payload.to_bytes()))
-        payloads += [s.payload.to_bytes() for s in tr.get("tf_static", timeout=min(wait, 1.0) or 0.1)]
         time.sleep(wait)
     out = []
     for payload in payloads:
