@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass
 
 import numpy as np
+
+from mmr.messages import Pose6
 
 # A camera driver's optical frame (REP 103 suffix `_optical`: z forward, x right, y down) and the camera's
 # body frame (x forward, y left, z up): the columns are the body's axes in optical coordinates.
@@ -21,25 +22,15 @@ class TransformError(ValueError):
     """Two frames that the transforms do not connect, or a transform that is not a rigid motion."""
 
 
-@dataclass(frozen=True)
-class Mount:
-    """A sensor's pose on the base frame: metres and radians, R = Rz(yaw) Ry(pitch) Rx(roll)."""
+def laser_setting(m: Pose6) -> str:
+    """The `--set` value of the LIDAR's `[laser] mount` (a planar laser: its pitch and roll dropped)."""
+    return f"laser.mount=[{_n(m.x)}, {_n(m.y)}, {_n(m.z)}, {_n(m.yaw)}]"
 
-    x: float
-    y: float
-    z: float
-    yaw: float
-    pitch: float
-    roll: float
 
-    def laser_setting(self) -> str:
-        """The `--set` value of the LIDAR's `[laser] mount` (a planar laser: its pitch and roll dropped)."""
-        return f"laser.mount=[{_n(self.x)}, {_n(self.y)}, {_n(self.z)}, {_n(self.yaw)}]"
-
-    def camera_setting(self) -> str:
-        """The `--set` value of the vision's `[camera] mount`."""
-        return (f"camera.mount={{ x = {_n(self.x)}, y = {_n(self.y)}, z = {_n(self.z)}, "
-                f"yaw = {_n(self.yaw)}, pitch = {_n(self.pitch)}, roll = {_n(self.roll)} }}")
+def camera_setting(m: Pose6) -> str:
+    """The `--set` value of the vision's `[camera] mount`."""
+    return (f"camera.mount={{ x = {_n(m.x)}, y = {_n(m.y)}, z = {_n(m.z)}, "
+            f"yaw = {_n(m.yaw)}, pitch = {_n(m.pitch)}, roll = {_n(m.roll)} }}")
 
 
 def _n(v: float) -> str:
@@ -63,7 +54,7 @@ def matrix(translation: tuple[float, float, float], quaternion: tuple[float, flo
     return t
 
 
-def mount_of(t: np.ndarray) -> Mount:
+def mount_of(t: np.ndarray) -> Pose6:
     """A 4 x 4 transform as position and yaw, pitch, roll (Z-Y-X). Looking straight up or down (pitch
     +-90 degrees) only yaw - roll or yaw + roll is defined: the roll is taken as 0 then."""
     r = t[:3, :3]
@@ -72,7 +63,7 @@ def mount_of(t: np.ndarray) -> Mount:
         yaw, roll = math.atan2(-r[0, 1], r[1, 1]), 0.0
     else:
         yaw, roll = math.atan2(r[1, 0], r[0, 0]), math.atan2(r[2, 1], r[2, 2])
-    return Mount(float(t[0, 3]), float(t[1, 3]), float(t[2, 3]), yaw, pitch, roll)
+    return Pose6(float(t[0, 3]), float(t[1, 3]), float(t[2, 3]), yaw, pitch, roll)
 
 
 def upside_down(t: np.ndarray) -> bool:

@@ -17,7 +17,7 @@ from components.vision.settings import VisionConfig
 from mmr.cli import main
 from mmr.config import key_values, load
 from mmr.ros2 import encode_cdr, ros_header, typestore
-from mmr.tf import TransformError, TransformTree, camera_body, matrix, mount_of
+from mmr.tf import TransformError, TransformTree, camera_body, camera_setting, laser_setting, matrix, mount_of
 from mmr.transport import Transport, TransportConfig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -85,12 +85,12 @@ def test_the_chains_compose_into_the_sensors_mounts() -> None:
 def test_the_printed_settings_load_into_the_components_configs() -> None:
     laser = mount_of(tree().between("base_link", "base_scan"))
     lidar = load(ROOT / "etc" / "lidar_legs.toml", LidarLegsConfig,
-                 key_values([laser.laser_setting()], "--set", ""))
+                 key_values([laser_setting(laser)], "--set", ""))
     assert lidar.laser.mount[0] == pytest.approx(0.2)
     assert abs(lidar.laser.mount[3]) == pytest.approx(math.pi, 1e-3)
     camera = mount_of(tree().between("base_link", "camera_link"))
     vision = load(ROOT / "etc" / "vision.toml", VisionConfig,
-                  key_values([camera.camera_setting()], "--set", ""))
+                  key_values([camera_setting(camera)], "--set", ""))
     m = vision.camera.mount
     assert (m.x, m.y, m.z, m.pitch) == pytest.approx((0.1, 0.02, 1.0, 0.3))
 

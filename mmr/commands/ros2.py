@@ -43,7 +43,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from mmr.bags import BagError
     from mmr.messages import MessageError
-    from mmr.tf import TransformError, camera_body, mount_of, tree_of, upside_down
+    from mmr.tf import (
+        TransformError,
+        camera_body,
+        camera_setting,
+        laser_setting,
+        mount_of,
+        tree_of,
+        upside_down,
+    )
 
     if not args.bag and args.wait <= 0:
         print("mmr ros2 mounts: --wait must be above 0 when listening live", file=sys.stderr)
@@ -71,18 +79,20 @@ def run(args: argparse.Namespace) -> int:
                       "down): its scans are mirrored, which no mount setting expresses", file=sys.stderr)
                 return 2
             mount = mount_of(pose)
-            out["laser"] = {"frame": args.laser, "mount": mount, "set": mount.laser_setting(),
+            out["laser"] = {"frame": args.laser, "mount": mount, "set": laser_setting(mount),
                             "tilted": max(abs(mount.pitch), abs(mount.roll)) > math.radians(2.0)}
         if args.camera:
             pose, optical = camera_body(tree.between(args.base, args.camera), args.camera)
             mount = mount_of(pose)
-            out["camera"] = {"frame": args.camera, "mount": mount, "set": mount.camera_setting(),
+            out["camera"] = {"frame": args.camera, "mount": mount, "set": camera_setting(mount),
                              "from_optical": optical}
     except TransformError as err:
         print(f"mmr ros2 mounts: {err}", file=sys.stderr)
         return 2
     if args.json:
-        print(json.dumps({k: {**v, "mount": vars(v["mount"])} for k, v in out.items()}))
+        import msgspec
+
+        print(json.dumps({k: {**v, "mount": msgspec.structs.asdict(v["mount"])} for k, v in out.items()}))
         return 0
     for name, entry in out.items():
         print(f"{name:6} {args.base} -> {entry['frame']}: --set '{entry['set']}'")
