@@ -131,18 +131,12 @@ def load_deployment(path: str | Path) -> tuple[Deployment, dict[str, tuple[Path,
                               f"config {entry.config!r} of {entry.name!r} does not exist" +
                               (f" ({tried})" if tried else ""))
         try:
-            overrides = entry_settings(entry)
-        except ValueError as err:
+            section = entry_section(entry, config)
+        except ConfigError:
+            raise
+        except ValueError as err:  # a malformed --set among the entry's args
             raise ConfigError(str(path), f"component.{i}.args", find_line(text, ["component", i, "args"]),
                               str(err)) from err
-        # the entry's --set of [component] decides its status key as much as the file does
-        own = {"component": overrides["component"]} if "component" in overrides else {}
-        try:
-            raw = merged(tomllib.loads(config.read_text(encoding="utf-8")), own)
-            section = msgspec.convert(raw, _ComponentOnly).component
-        except (tomllib.TOMLDecodeError, msgspec.ValidationError, UnicodeDecodeError, OSError):
-            load(config, _ComponentOnly, own, why="the entry's --set")  # the precise ConfigError
-            raise
         key = f"{section.robot}/status/{section.name}"
         if key in keys:
             raise ConfigError(str(path), f"component.{i}.config", find_line(text, ["component", i, "config"]),
@@ -151,6 +145,24 @@ def load_deployment(path: str | Path) -> tuple[Deployment, dict[str, tuple[Path,
         keys[key] = entry.name
         where[entry.name] = (config, section)
     return dep, where
+
+
+def entry_section(entry: ComponentEntry, config: Path) -> ComponentSection:
+    """The `[component]` table of an entry's config, with the entry's `--set` of it laid over: it
+    decides the component's status key as much as the file does.
+
+    Raises:
+        ConfigError: the config does not fit (naming the file, or "with the entry's --set").
+        ValueError: a `--set` among the entry's args is not KEY=VALUE.
+    """
+    given = entry_settings(entry)
+    own = {"component": given["component"]} if "component" in given else {}
+    try:
+        raw = merged(tomllib.loads(config.read_text(encoding="utf-8")), own)
+        return msgspec.convert(raw, _ComponentOnly).component
+    except (tomllib.TOMLDecodeError, msgspec.ValidationError, UnicodeDecodeError, OSError):
+        load(config, _ComponentOnly, own, why="the entry's --set")  # the precise ConfigError
+        raise
 
 
 def settings_in(args: list[str]) -> list[str]:

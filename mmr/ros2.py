@@ -33,6 +33,17 @@ def decode_cdr(payload: bytes | bytearray | memoryview, msgtype: str) -> Any:
         raise MessageError(f"ROS 2 {msgtype} (CDR): {type(err).__name__}: {err}") from err
 
 
+def decode_input(payload: bytes | bytearray | memoryview, msgtype: str) -> Any:
+    """`decode_cdr` for a component's raw ROS 2 input: a payload that is not such a message is rejected
+    (`mmr.component.Rejected`) as `malformed_ros2`, counted by the component and named in its log."""
+    from mmr.component import Rejected
+
+    try:
+        return decode_cdr(payload, msgtype)
+    except MessageError as err:
+        raise Rejected("malformed_ros2", str(err)) from err
+
+
 def encode_cdr(message: Any, msgtype: str) -> bytes:
     """A message object of `typestore().types[msgtype]` as the CDR a ROS 2 publisher sends."""
     return bytes(typestore().serialize_cdr(message, msgtype))

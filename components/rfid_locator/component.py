@@ -26,11 +26,11 @@ class RfidLocator(WorkerComponent[RfidLocatorConfig]):
     period = 0.25  # seconds between checks for windows left open by a silent stream (idle_flush_s)
 
     def make_worker(self) -> RfidWorker:
-        return RfidWorker(self.config, on_reject=self._on_reject)
+        return RfidWorker(self.config, on_reject=self.reject)
 
     def setup(self) -> None:
         self._last_input = time.monotonic()
-        self._reported_unknown: set[str] = set()
+        self._unknown_said = 0  # how many of the worker's unknown EPCs (in order of arrival) were said
         super().setup()  # reads and odometry: RfidWorker.inputs
 
     def _feeding(self, handle: Callable[[Any], Any]) -> Callable[[Any, str], None]:
@@ -39,12 +39,13 @@ class RfidLocator(WorkerComponent[RfidLocatorConfig]):
         def fed(msg: Any, key: str) -> None:
             self._last_input = time.monotonic()
             feed(msg, key)
-            if len(self.worker.unknown_epcs) == len(self._reported_unknown):
-                return  # the common case, every input: it only grows, and all of it was reported
-            for epc in self.worker.unknown_epcs.keys() - self._reported_unknown:
-                self._reported_unknown.add(epc)
+            unknown = self.worker.unknown_epcs
+            if len(unknown) == self._unknown_said:
+                return  # the common case, every input: it only grows, and all of it was said
+            for epc in list(unknown)[self._unknown_said:]:
                 self.log.warning("unknown EPC %s on %s: not in [people], counted under rejected "
                                  "'unknown_epc'", epc, key)
+            self._unknown_said = len(unknown)
         return fed
 
     def step(self) -> None:
@@ -54,5 +55,3 @@ class RfidLocator(WorkerComponent[RfidLocatorConfig]):
     def teardown(self) -> None:
         self.publish(self.worker.flush())
 
-    def _on_reject(self, reason: str, detail: str) -> None:
-        self.reject(reason, detail)

@@ -17,8 +17,8 @@ import msgspec
 
 from mmr.component import Component, Rejected
 from mmr.config import ComponentConfig, KeyExpr
-from mmr.messages import Header, MessageError, Odometry
-from mmr.ros2 import decode_cdr, stamp_seconds
+from mmr.messages import Header, Odometry
+from mmr.ros2 import decode_input, stamp_seconds
 
 
 class InputSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
@@ -75,10 +75,7 @@ class Ros2Odometry(Component[Ros2OdometryConfig]):
         self._seq = 0
 
     def on_odometry(self, payload: bytes, key: str) -> None:
-        try:
-            msg = decode_cdr(payload, "nav_msgs/msg/Odometry")
-        except MessageError as err:
-            raise Rejected("malformed_ros2", str(err)) from err
+        msg = decode_input(payload, "nav_msgs/msg/Odometry")
         want = self.config.input.frame_id
         if want and msg.header.frame_id != want:
             raise Rejected("wrong_frame", f"odometry in frame {msg.header.frame_id!r}, expected {want!r}")

@@ -43,7 +43,7 @@ from mmr.ros2 import (
     UnsupportedEncoding,
     camera_intrinsics,
     compressed_pixels,
-    decode_cdr,
+    decode_input,
     image_pixels,
     stamp_seconds,
 )
@@ -137,7 +137,7 @@ class CameraAdapter:
     # --- inputs ---------------------------------------------------------------------------------------
 
     def on_info(self, payload: bytes) -> None:
-        info = _decode(payload, "sensor_msgs/msg/CameraInfo")
+        info = decode_input(payload, "sensor_msgs/msg/CameraInfo")
         try:
             self.intrinsics = camera_intrinsics(info)
         except MessageError as err:
@@ -148,13 +148,13 @@ class CameraAdapter:
 
     def on_color(self, payload: bytes) -> RGBDFrame | None:
         if self.config.input.color_format == "compressed":
-            msg = _decode(payload, "sensor_msgs/msg/CompressedImage")
+            msg = decode_input(payload, "sensor_msgs/msg/CompressedImage")
             return self._arrived("color", msg, lambda m: _pixels(compressed_pixels, m))
-        msg = _decode(payload, "sensor_msgs/msg/Image")
+        msg = decode_input(payload, "sensor_msgs/msg/Image")
         return self._arrived("color", msg, lambda m: _pixels(image_pixels, m, COLOR_ENCODINGS))
 
     def on_depth(self, payload: bytes) -> RGBDFrame | None:
-        msg = _decode(payload, "sensor_msgs/msg/Image")
+        msg = decode_input(payload, "sensor_msgs/msg/Image")
         return self._arrived("depth", msg, lambda m: _pixels(image_pixels, m, DEPTH_ENCODINGS))
 
     def _arrived(self, stream: str, msg: Any, pixels: Any) -> RGBDFrame | None:
@@ -238,13 +238,6 @@ class CameraAdapter:
             depth_scale=self.config.input.depth_scale,
             color=Array.from_numpy(color.pixels),
         )
-
-
-def _decode(payload: bytes, msgtype: str) -> Any:
-    try:
-        return decode_cdr(payload, msgtype)
-    except MessageError as err:
-        raise Rejected("malformed_ros2", str(err)) from err
 
 
 def _pixels(convert: Any, msg: Any, *args: Any) -> np.ndarray:

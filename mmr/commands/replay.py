@@ -135,7 +135,7 @@ def bag_records(path: Path, topic: str, key: str, frame_id: str | None,
             odom = m.Odometry(header=m.Header(stamp=scan.t, frame_id="world", seq=seq), x=0.0, y=0.0, yaw=0.0)
             ahead = log_ns - 20_000_000  # half-way to it from the scan before, when closer
             if last_ns >= 0:
-                ahead = max(ahead, (last_ns + log_ns) // 2, last_ns + 1)
+                ahead = max(ahead, (last_ns + log_ns) // 2)  # after the scan before: log_ns >= last_ns + 2
             records.append(Record(ahead, odom_key, m.encode(odom)))
         msg = scan.message(seq, frame_id)
         frames.add(msg.header.frame_id)

@@ -110,9 +110,10 @@ def _from_bag(path: Path) -> list[Any]:
     from mmr.bags import BagError, bridge_records, topics
     from mmr.ros2 import decode_cdr
 
-    present = [t for t in TF_TOPICS if t in topics(path)]
+    available = topics(path)
+    present = [t for t in TF_TOPICS if t in available]
     if not present:
-        raise BagError(f"bag {path}: no /tf_static or /tf (topics: {', '.join(sorted(topics(path)))})")
+        raise BagError(f"bag {path}: no /tf_static or /tf (topics: {', '.join(sorted(available))})")
     _, records = bridge_records(path, present)
     return [decode_cdr(r.payload, "tf2_msgs/msg/TFMessage") for r in records]
 

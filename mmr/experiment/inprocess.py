@@ -57,12 +57,16 @@ class _Sensor:
         self.rejected[reason] += 1
 
 
+def overrides_said(entry: Mapping[str, Any] | None, given: Mapping[str, Any] | None, option: str) -> str:
+    """What a config error names as the source of the overrides: the entry's --set args, `option`, both."""
+    return " and ".join(w for w, g in (("the entry's --set", entry), (option, given)) if g)
+
+
 def _sensor(name: str, config: Path, robot: str, overrides: Mapping[str, Any] | None = None, *,
-            from_entry: bool = False) -> _Sensor:
+            why: str = "") -> _Sensor:
     """The worker of deployment entry `name` (one of SENSOR_ENTRIES) with its config (`overrides` laid
-    over it: the entry's --set args, if `from_entry`, then the command's), fed the keys its component
-    subscribes (the worker's own `inputs()`)."""
-    why = f"the entry's --set and --set {name}.* overrides" if from_entry else f"--set {name}.* overrides"
+    over it, `why` naming where they come from), fed the keys its component subscribes (the worker's own
+    `inputs()`)."""
     s = _Sensor(name, key="")  # its key once the config is known
     worker: Any
     if name == "lidar":
@@ -115,8 +119,7 @@ def load_sim_config(path: Path, scenario: str, duration: float,
                          "--scenario and --duration, and an in-process run has no speed (it runs as fast "
                          "as it can)")
     run = {"sim": {"scenario": scenario, "duration": duration, "speed": 0.0}}
-    why = " and ".join(w for w, given in (("the entry's --set", entry), ("--sim overrides", overrides))
-                       if given)
+    why = overrides_said(entry, overrides, "--sim overrides")
     return load(path, SimConfig, merged(merged(entry or {}, overrides or {}), run), why=why)
 
 
@@ -152,7 +155,7 @@ def run_in_process(opts: ExperimentOptions, *, sim: Mapping[str, Any] | None = N
     simulator = Simulator(load_sim_config(where["sim"][0], opts.scenario, duration, sim,
                                           entry=given.get("sim")))
     sensors = [_sensor(name, where[name][0], robot, merged(given[name], components.get(name) or {}),
-                       from_entry=bool(given[name]))
+                       why=overrides_said(given[name], components.get(name), f"--set {name}.* overrides"))
                for name in entries]
     routes: dict[str, list[tuple[_Sensor, Callable[[Any], Any]]]] = {}
     for s in sensors:

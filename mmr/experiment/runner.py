@@ -20,11 +20,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import msgspec
-import tomllib
 
 from mmr import messages as m
 from mmr.config import ComponentSection, load
-from mmr.deployment import ComponentEntry, Deployment, config_path
+from mmr.deployment import ComponentEntry, Deployment, config_path, entry_section
 from mmr.experiment.evaluate import Evaluation, RunData, evaluate
 from mmr.experiment.recording import Record, Recorder
 from mmr.sim.scenario import load_scenario
@@ -70,10 +69,6 @@ class ExperimentResult:
     logs: Path | None  # None for a run scored again from a recording
 
 
-class _Section(msgspec.Struct, kw_only=True):
-    component: ComponentSection
-
-
 def plan(opts: ExperimentOptions) -> tuple[float, Deployment, dict[str, tuple[Path, ComponentSection]],
                                           list[str], list[str]]:
     """What a run of `opts` is made of: its duration (the scenario's unless given), the deployment, the
@@ -106,8 +101,8 @@ def available_entries(path: Path) -> tuple[Deployment, dict[str, tuple[Path, Com
             missing.append(f"{e.name} (config {e.config} not found)")
             continue
         try:
-            section = msgspec.convert(tomllib.loads(config.read_text()), _Section).component
-        except (tomllib.TOMLDecodeError, msgspec.ValidationError) as err:
+            section = entry_section(e, config)  # with the entry's --set, as the launcher reads it
+        except ValueError as err:  # ConfigError too
             missing.append(f"{e.name} (config {config}: {err})")
             continue
         where[e.name] = (config, section)
@@ -135,8 +130,7 @@ def run_experiment(opts: ExperimentOptions, *, progress: Callable[[float, float]
                    before_stop: Callable[[int], None] | None = None) -> ExperimentResult:
     """Runs one experiment; `progress(sim_time, duration)` while it runs, `on_event` with the launcher's
     events, `before_stop(port)` once the scenario is over, while everything still runs."""
-    from mmr.launcher import Launcher
-    from mmr.transport import TransportConfig, with_overrides
+    from mmr.launcher import Launcher, transport_for
 
     duration, dep, where, missing, left_out = plan(opts)
     if "mpi" not in where:
@@ -153,8 +147,7 @@ def run_experiment(opts: ExperimentOptions, *, progress: Callable[[float, float]
         entries.append(e)
     dep = msgspec.structs.replace(dep, component=entries)
     robot = where["sim"][1].robot
-    transport = with_overrides(dep.transport, port=opts.port)
-    assert isinstance(transport, TransportConfig)
+    transport = transport_for(dep, opts.port)
     logs = opts.out_dir / "logs"
     recorder = Recorder()
     sim_status: dict[str, int] = {}
