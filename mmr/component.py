@@ -81,6 +81,7 @@ from mmr import messages
 from mmr.commands import port_number
 from mmr.config import ComponentConfig, ConfigError, flatten, key_values, load
 from mmr.messages import ComponentStatus, Header, MessageError
+from mmr.status_view import REJECTED_FROM
 from mmr.transport import ENV_VAR, Transport, transport_from_env, with_overrides
 
 M = TypeVar("M")
@@ -170,6 +171,11 @@ class Component(Generic[C]):
     drain_timeout: float = 2.0
     """Seconds, at stop, to finish processing already queued samples before they are counted dropped."""
 
+    rejected_by_sender: ClassVar[bool] = False
+    """Also count each rejected input under `rejected_from_<the last segment of its key>` (the MPI: a
+    generator's own status says only what it published, so this is where its author sees a wrong frame,
+    clock or schema version); the status table shows them."""
+
     def __init__(self, config: C, *, transport: Transport | None = None) -> None:
         self.config = config
         self.name = config.component.name
@@ -257,11 +263,14 @@ class Component(Generic[C]):
         """Adds `n` to the counter `name`, shown in the heartbeat's counters."""
         self._counts[name] = self._counts.get(name, 0) + n
 
-    def reject(self, reason: str, detail: str = "") -> None:
-        """Counts one rejected input under `reason` and logs it (rate-limited)."""
+    def reject(self, reason: str, detail: str = "", key: str | None = None) -> None:
+        """Counts one rejected input under `reason` (and, with `rejected_by_sender`, under the sender of
+        `key`) and logs it (rate-limited)."""
         n = self._rejected.get(reason, 0) + 1
         self._rejected[reason] = n
         self._counts["rejected"] += 1
+        if key is not None and self.rejected_by_sender:
+            self.count(f"{REJECTED_FROM}{key.rsplit('/', 1)[-1]}")
         if n <= 3 or n % 1000 == 0:
             self.log.warning("rejected (%s, %d so far): %s", reason, n, detail or reason)
 
@@ -355,12 +364,12 @@ class Component(Generic[C]):
             try:
                 message = messages.decode(payload, sub.type)
             except MessageError as err:
-                self.reject(reject_reason(err), f"{key}: {err}")
+                self.reject(reject_reason(err), f"{key}: {err}", key)
                 return
         try:
             sub.handler(message, key)
         except Rejected as err:
-            self.reject(err.reason, f"{key}: {err.detail or err.reason}")
+            self.reject(err.reason, f"{key}: {err.detail or err.reason}", key)
         except Exception as err:
             self.reject_error(err, f"handler of {sub.key}", key)
 
@@ -370,7 +379,7 @@ class Component(Generic[C]):
         reason = f"error {type(err).__name__}"
         if self._rejected.get(reason, 0) < 3:
             self.log.error("%s failed on %s:\n%s", what, key, traceback.format_exc())
-        self.reject(reason, f"{key}: {err}")
+        self.reject(reason, f"{key}: {err}", key)
 
     def _work(self) -> None:
         try:

@@ -81,14 +81,11 @@ class TransformTree:
     def add(self, parent: str, child: str, t: np.ndarray) -> None:
         self._parent[child.lstrip("/")] = (parent.lstrip("/"), t)
 
-    def add_message(self, msg: object) -> int:
-        """Adds the transforms of a deserialised tf2_msgs/msg/TFMessage; returns how many."""
-        n = 0
+    def add_message(self, msg: object) -> None:
+        """Adds the transforms of a deserialised tf2_msgs/msg/TFMessage."""
         for ts in msg.transforms:  # type: ignore[attr-defined]
             tr, q = ts.transform.translation, ts.transform.rotation
             self.add(ts.header.frame_id, ts.child_frame_id, matrix((tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w)))
-            n += 1
-        return n
 
     @property
     def frames(self) -> list[str]:
@@ -117,11 +114,13 @@ class TransformTree:
         return root, t
 
     def between(self, base: str, frame: str) -> np.ndarray:
-        """The pose of `frame` in `base` (p_base = T p_frame)."""
+        """The pose of `frame` in `base` (p_base = T p_frame); names as TF gives them, with or without
+        a leading '/'."""
+        base, frame = base.lstrip("/"), frame.lstrip("/")
+        frames = self.frames
         for name in (base, frame):
-            if name not in self.frames:
-                raise TransformError(f"no frame {name!r} in the transforms "
-                                     f"(frames: {', '.join(self.frames)})")
+            if name not in frames:
+                raise TransformError(f"no frame {name!r} in the transforms (frames: {', '.join(frames)})")
         root_b, t_b = self._from_root(base)
         root_f, t_f = self._from_root(frame)
         if root_b != root_f:
@@ -133,7 +132,7 @@ class TransformTree:
 def camera_body(t: np.ndarray, frame: str) -> tuple[np.ndarray, bool]:
     """A camera frame's pose as the camera body's (x forward): an optical frame (`..._optical_frame` or
     `..._optical`, z forward) is turned to the body axes; returns the pose and whether it was."""
-    if not frame.rstrip("/").endswith(("_optical_frame", "_optical")):
+    if not frame.endswith(("_optical_frame", "_optical")):
         return t, False
     body = t.copy()
     body[:3, :3] = t[:3, :3] @ OPTICAL_TO_BODY

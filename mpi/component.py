@@ -40,7 +40,6 @@ from mmr.messages import (
     Header,
     Odometry,
 )
-from mmr.status_view import REJECTED_FROM
 from mpi import Event, FusedObject, Integrator, InvalidObject
 from mpi.settings import FusionSettings
 
@@ -107,6 +106,7 @@ class Mpi(Component[MpiConfig]):
     """The Multimodal Perception Integrator component."""
 
     config_type = MpiConfig
+    rejected_by_sender = True  # "rejected 39 (frame 39) from sonar 39": whose objects they were
 
     def __init__(self, config: MpiConfig, **kwargs: object) -> None:
         super().__init__(config, **kwargs)  # type: ignore[arg-type]
@@ -141,9 +141,8 @@ class Mpi(Component[MpiConfig]):
     def on_objects(self, msg: DetectedObjects, key: str) -> None:
         if msg.header.frame_id != self.config.mpi.frame:
             self.reject("frame", f"{key}: frame {msg.header.frame_id!r}, the MPI fuses in "
-                                 f"{self.config.mpi.frame!r} ({len(msg.objects)} objects)")
+                                 f"{self.config.mpi.frame!r} ({len(msg.objects)} objects)", key)
             self.count("objects", len(msg.objects))
-            self.count(_rejected_from(key))  # as `rejected`: the message once
             return
         integrator = self.integrator
         for obj in msg.objects:
@@ -151,12 +150,10 @@ class Mpi(Component[MpiConfig]):
             try:
                 integrator.process(obj)
             except InvalidObject as err:
-                self.reject(f"invalid {err.reason}", f"{key}: object from {obj.source!r}: {err}")
-                self.count(_rejected_from(key))
+                self.reject(f"invalid {err.reason}", f"{key}: object from {obj.source!r}: {err}", key)
                 continue
             except Exception as err:  # a fault of the core on one object must not lose the others
                 self.reject_error(err, f"fusion of an object from {obj.source!r}", key)
-                self.count(_rejected_from(key))
                 self._take_core_events()  # what it did before the fault (forgetting) is published
                 continue
             if obj.t > self._stamp:
@@ -287,11 +284,6 @@ class Mpi(Component[MpiConfig]):
         if self._dirty or self._events:
             self._publish()
 
-
-def _rejected_from(key: str) -> str:
-    """The counter of inputs rejected from one generator (the last segment of its key): the generator's
-    own status says only what it published, so this is where its author sees a wrong frame or clock."""
-    return f"{REJECTED_FROM}{key.rsplit('/', 1)[-1]}"
 
 
 def settled_stamp(stamp: float, now: float, integrator: Integrator) -> float:

@@ -187,6 +187,25 @@ def test_a_restarted_mpi_does_not_write_its_objects_into_the_nodes_of_the_last_r
         assert bridge.dsr.durable_marks["mpi_run"] == 22  # a restarted agent knows the run of its nodes
 
 
+def test_a_run_after_messages_of_no_run_starts_its_iterations_afresh(tmp_path: Path) -> None:
+    # an MPI of an older build says no run (0); its iterations must not make the first real run's stale
+    config = load(_config(tmp_path, 17513), BridgeConfig)
+
+    def events(run: int, iteration: int, *evs: FusedEvent) -> bytes:
+        return messages.encode(FusedEvents(header=Header(stamp=float(iteration), frame_id="world"),
+                                           iteration=iteration, events=list(evs), run=run))
+
+    with Transport(TransportConfig(port=17513)) as tx, DsrBridge(config) as bridge:
+        pub, sets, g = tx.publisher("r1/mpi/events"), tx.publisher("r1/mpi/objects"), bridge.dsr.graph
+        time.sleep(0.3)
+        pub.put(events(0, 500, FusedEvent(kind="created", uid=7, object=_obj(7))))
+        wait_for(lambda: "person_7" in g, 5, "the run-less MPI's person")
+        sets.put(messages.encode(FusedSet(header=Header(stamp=1.0, frame_id="world"), iteration=1,
+                                          objects=[_obj(8, "chair")], run=33)))
+        wait_for(lambda: "chair_8" in g, 5, "the first real run's set, at its iteration 1, reconciled")
+        assert bridge.status().counters.get("sets_stale", 0) == 0
+
+
 def _start_agent(config: Path) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "agents.dsr_bridge", str(config)], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)

@@ -78,6 +78,8 @@ def test_the_chains_compose_into_the_sensors_mounts() -> None:
     turned_angles = (from_optical.yaw, from_optical.pitch, from_optical.roll)
     assert turned_angles == pytest.approx((0.0, 0.3, 0.0), abs=1e-9)
     assert (from_optical.x, from_optical.y, from_optical.z) == pytest.approx((0.1, 0.005, 1.0), abs=1e-9)
+    # names as TF gives them, with a leading slash, are the same frames
+    assert np.allclose(tree().between("/base_link", "/base_scan"), tree().between("base_link", "base_scan"))
     # up the tree and down again: base_link seen from the footprint's child is 5 cm lower
     assert tree().between("base_link", "base_footprint")[2, 3] == pytest.approx(-0.05)
 

@@ -84,6 +84,8 @@ def test_mpi_fuses_a_generator_stream_and_counts_bad_inputs(tmp_path: Path, runt
         wait_for(lambda: out.status.counters.get("objects") == objects_in, 5, "the heartbeat's counts")
         st = out.status
         assert st.rejected == {"malformed": 2, "schema_version": 2, "invalid pose": 2, "invalid c_type": 2}
+        # every one of them under its sender, the undecodable ones too (a generator of another build)
+        assert st.counters["rejected_from_gen"] == 8
         assert st.counters["received"] == 400 and st.counters["dropped"] == 0
         assert st.counters["fused_objects"] == 5 and st.counters["mpi_inputs"] == objects_in
         assert st.parameters["fusion.merge_duplicates"] == "True"

@@ -165,8 +165,9 @@ class DsrBridge(Component[BridgeConfig]):
             self.count("mpi_restarts")
             self._past_runs.add(self.mpi_run)
             self.uids.clear()
-            self._reconciled_away.clear()
-            self.iteration = -1
+        # the new run counts its iterations from 1, whatever came before (even messages of no run)
+        self._reconciled_away.clear()
+        self.iteration = -1
         self.mpi_run = run
         self.dsr.mark("mpi_run", run)
         return True
