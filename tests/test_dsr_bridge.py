@@ -160,27 +160,29 @@ def test_bridge_turns_events_and_odometry_into_the_graph(tmp_path: Path) -> None
             assert bridge._rejected["unknown uid"] == 1
 
 
+def _run_events(run: int, iteration: int, *evs: FusedEvent) -> bytes:
+    """FusedEvents of MPI run `run` at `iteration`, stamped with it."""
+    return messages.encode(FusedEvents(header=Header(stamp=float(iteration), frame_id="world"),
+                                       iteration=iteration, events=list(evs), run=run))
+
+
 def test_a_restarted_mpi_does_not_write_its_objects_into_the_nodes_of_the_last_run(tmp_path: Path) -> None:
     # uids start again at each start of the MPI: uid 7, a person before, is a chair now, and was once
     # written into the person's node (a node of type person with obj_type chair)
     config = load(_config(tmp_path, 17512), BridgeConfig)
 
-    def events(run: int, iteration: int, *evs: FusedEvent) -> bytes:
-        return messages.encode(FusedEvents(header=Header(stamp=float(iteration), frame_id="world"),
-                                           iteration=iteration, events=list(evs), run=run))
-
     with Transport(TransportConfig(port=17512)) as tx, DsrBridge(config) as bridge:
         pub, g = tx.publisher("r1/mpi/events"), bridge.dsr.graph
         time.sleep(0.3)
-        pub.put(events(11, 40, FusedEvent(kind="created", uid=7, object=_obj(7)),
+        pub.put(_run_events(11, 40, FusedEvent(kind="created", uid=7, object=_obj(7)),
                        FusedEvent(kind="created", uid=8, object=_obj(8, "chair"))))
         wait_for(lambda: "person_7" in g and "chair_8" in g, 5, "the first run's objects")
-        pub.put(events(22, 1, FusedEvent(kind="created", uid=7, object=_obj(7, "chair", x=-1.0))))
+        pub.put(_run_events(22, 1, FusedEvent(kind="created", uid=7, object=_obj(7, "chair", x=-1.0))))
         wait_for(lambda: "chair_7" in g, 5, "the new run's chair")
         assert "person_7" not in g and "chair_8" not in g and g.get_node("chair_7").get("obj_type") == "chair"
         assert bridge.status().counters["mpi_restarts"] == 1
         # a late message of the last run changes nothing
-        pub.put(events(11, 41, FusedEvent(kind="created", uid=9, object=_obj(9))))
+        pub.put(_run_events(11, 41, FusedEvent(kind="created", uid=9, object=_obj(9))))
         wait_for(lambda: bridge.status().counters.get("old_run", 0) == 1, 5, "the old run's message counted")
         assert "person_9" not in g and "chair_7" in g
         bridge.dsr.commit()
@@ -191,14 +193,10 @@ def test_a_run_after_messages_of_no_run_starts_its_iterations_afresh(tmp_path: P
     # an MPI of an older build says no run (0); its iterations must not make the first real run's stale
     config = load(_config(tmp_path, 17513), BridgeConfig)
 
-    def events(run: int, iteration: int, *evs: FusedEvent) -> bytes:
-        return messages.encode(FusedEvents(header=Header(stamp=float(iteration), frame_id="world"),
-                                           iteration=iteration, events=list(evs), run=run))
-
     with Transport(TransportConfig(port=17513)) as tx, DsrBridge(config) as bridge:
         pub, sets, g = tx.publisher("r1/mpi/events"), tx.publisher("r1/mpi/objects"), bridge.dsr.graph
         time.sleep(0.3)
-        pub.put(events(0, 500, FusedEvent(kind="created", uid=7, object=_obj(7))))
+        pub.put(_run_events(0, 500, FusedEvent(kind="created", uid=7, object=_obj(7))))
         wait_for(lambda: "person_7" in g, 5, "the run-less MPI's person")
         sets.put(messages.encode(FusedSet(header=Header(stamp=1.0, frame_id="world"), iteration=1,
                                           objects=[_obj(8, "chair")], run=33)))
