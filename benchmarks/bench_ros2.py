@@ -37,6 +37,34 @@ def _cdr_image(pixels: np.ndarray, encoding: str, t: float) -> bytes:
     return encode_cdr(msg, "sensor_msgs/msg/Image")
 
 
+def _cdr_compressed_depth(depth: np.ndarray, t: float) -> bytes:
+    """16UC1 as image_transport's compressedDepth publisher sends it: a 12-byte header, then a PNG."""
+    import io
+    import struct
+
+    from PIL import Image
+
+    T = typestore().types
+    buf = io.BytesIO()
+    Image.fromarray(depth).save(buf, format="PNG", compress_level=1)  # the publisher's png_level default
+    data = struct.pack("<i2f", 0, 0.0, 0.0) + buf.getvalue()
+    msg = T["sensor_msgs/msg/CompressedImage"](header=ros_header(t, "camera_color_optical_frame"),
+                                               format="16UC1; compressedDepth png",
+                                               data=np.frombuffer(data, np.uint8))
+    return encode_cdr(msg, "sensor_msgs/msg/CompressedImage")
+
+
+def _room_depth(width: int, height: int, rng: np.random.Generator) -> np.ndarray:
+    """A depth image that compresses as a room does (a floor, a wall, boxes, noise), in millimetres."""
+    rows = np.linspace(1.0, 0.0, height)[:, None]
+    depth = np.broadcast_to(1500 + 3000 * rows, (height, width)).copy()
+    for _ in range(6):
+        x, y = rng.integers(0, width - 80), rng.integers(0, height - 80)
+        depth[y:y + 80, x:x + 80] = rng.integers(800, 3000)
+    depth += rng.normal(0.0, 4.0, depth.shape)
+    return depth.clip(0, 65535).astype(np.uint16)
+
+
 def _ms_per_call(fn: Callable[[int], object], n: int) -> float:
     fn(0)  # warm-up
     t0 = time.perf_counter()
@@ -45,17 +73,21 @@ def _ms_per_call(fn: Callable[[int], object], n: int) -> float:
     return (time.perf_counter() - t0) / n * 1e3
 
 
-def _pair_costs(base: Ros2RgbdConfig, width: int, height: int,
-                rng: np.random.Generator) -> tuple[float, float]:
+def _pair_costs(base: Ros2RgbdConfig, width: int, height: int, rng: np.random.Generator,
+                depth_format: str = "raw") -> tuple[float, float]:
     """ms per pair through the adapter (to the vision's decoded frame) and for the native baseline."""
     cfg = msgspec.structs.replace(base, input=msgspec.structs.replace(
-        base.input, info_key="", intrinsics=[525.0, 525.0, width / 2, height / 2]),
+        base.input, info_key="", intrinsics=[525.0, 525.0, width / 2, height / 2], depth_format=depth_format),
         output=msgspec.structs.replace(base.output, max_rate=0.0))
     bgr = rng.integers(0, 255, (height, width, 3), dtype=np.uint8)
-    depth = rng.integers(300, 6000, (height, width), dtype=np.uint16)
     n = 40
     colors = [_cdr_image(bgr, "bgr8", 1.0 + i / 30) for i in range(n)]
-    depths = [_cdr_image(depth, "16UC1", 1.0 + i / 30 + 0.002) for i in range(n)]
+    if depth_format == "compressedDepth":
+        depth = _room_depth(width, height, rng)
+        depths = [_cdr_compressed_depth(depth, 1.0 + i / 30 + 0.002) for i in range(n)]
+    else:
+        depth = rng.integers(300, 6000, (height, width), dtype=np.uint16)
+        depths = [_cdr_image(depth, "16UC1", 1.0 + i / 30 + 0.002) for i in range(n)]
     frame = RGBDFrame(header=Header(stamp=1.0, frame_id="camera"),
                       intrinsics=CameraIntrinsics(fx=525.0, fy=525.0, cx=width / 2, cy=height / 2),
                       depth=Array.from_numpy(depth), color=Array.from_numpy(bgr[:, :, ::-1]))
@@ -89,6 +121,11 @@ def main() -> None:
         print(f"  ROS 2 CDR -> adapter -> RGBDFrame -> vision  {a:7.2f} ms   ({1e3 / a:6.0f} pairs/s)")
         print(f"  native RGBDFrame encode + decode             {b:7.2f} ms   (baseline)")
         print(f"  ratio                                        {a / b:7.2f} x")
+    a, b = _pair_costs(base, 640, 480, rng, depth_format="compressedDepth")
+    print("640x480 bgr8 + compressedDepth (16UC1 PNG of a room) pair:")
+    print(f"  ROS 2 CDR -> adapter -> RGBDFrame -> vision  {a:7.2f} ms   ({1e3 / a:6.0f} pairs/s)")
+    print(f"  native RGBDFrame encode + decode             {b:7.2f} ms   (baseline)")
+    print(f"  ratio                                        {a / b:7.2f} x")
 
     model = ROOT / "models" / "ssd_mobilenetv2_oidv4.onnx"
     if not model.is_file():

@@ -5,7 +5,9 @@ odometry adapter, the RGB-D camera adapter) decode through here."""
 from __future__ import annotations
 
 import functools
+import io
 import math
+import struct
 from typing import Any
 
 import numpy as np
@@ -141,6 +143,62 @@ def compressed_pixels(msg: Any) -> np.ndarray:
             return np.asarray(image.convert("RGB"))
     except (UnidentifiedImageError, OSError, ValueError) as err:
         raise MessageError(f"compressed image ({msg.format!r}) does not decode: {err}") from err
+
+
+COMPRESSED_DEPTH_HEADER = struct.Struct("<i2f")
+"""compressed_depth_image_transport's ConfigHeader before the PNG: the compression format (an enum) and the
+two inverse-depth quantisation parameters (used for 32FC1 only)."""
+
+
+def compressed_depth_pixels(msg: Any) -> np.ndarray:
+    """A deserialised sensor_msgs/msg/CompressedImage of image_transport's `compressedDepth` transport (a
+    depth topic's `.../compressedDepth`, format "16UC1; compressedDepth png" or "32FC1; ...") as the
+    depth `image_pixels` gives for the raw image: (h, w) uint16 in the driver's units for 16UC1 / mono16,
+    float32 metres with NaN (no return) for 32FC1, which the transport stores as quantised inverse depth.
+
+    Raises:
+        UnsupportedEncoding: not a depth encoding, or a compression other than PNG (`rvl`).
+        MessageError: the data is shorter than its header, or not a 16-bit single-channel PNG.
+    """
+    form = str(msg.format)
+    encoding, _, compression = (part.strip() for part in form.partition(";"))
+    if encoding not in DEPTH_ENCODINGS:
+        raise UnsupportedEncoding(f"compressedDepth image of encoding {encoding!r} (format {form!r}) is not "
+                                  f"one of {list(DEPTH_ENCODINGS)}")
+    if compression not in ("", "compressedDepth", "compressedDepth png"):
+        raise UnsupportedEncoding(f"compressedDepth format {form!r}: only PNG is read (for RVL, set the "
+                                  "publisher's `format` parameter to png)")
+    data = bytes(np.asarray(msg.data, dtype=np.uint8))
+    if len(data) <= COMPRESSED_DEPTH_HEADER.size:
+        raise MessageError(f"compressedDepth data of {len(data)} bytes: no image after its "
+                           f"{COMPRESSED_DEPTH_HEADER.size}-byte header (truncated)")
+    _, quant_a, quant_b = COMPRESSED_DEPTH_HEADER.unpack_from(data)
+    stored = _png_uint16(data[COMPRESSED_DEPTH_HEADER.size:], form)
+    if encoding != "32FC1":
+        return stored
+    if not (math.isfinite(quant_a) and math.isfinite(quant_b) and quant_a > 0):
+        raise MessageError(f"compressedDepth 32FC1 quantisation A={quant_a}, B={quant_b}: not a depth coding")
+    inverse = stored.astype(np.float32)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        metres = np.float32(quant_a) / (inverse - np.float32(quant_b))
+    metres[(stored == 0) | ~(metres > 0)] = np.nan  # 0 codes no return (or beyond the encoder's depth_max)
+    return metres
+
+
+def _png_uint16(png: bytes, form: str) -> np.ndarray:
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(io.BytesIO(png)) as image:
+            mode, pixels = image.mode, np.asarray(image)
+    except (UnidentifiedImageError, OSError, ValueError) as err:
+        raise MessageError(f"compressedDepth image ({form!r}) does not decode: {err}") from err
+    if mode not in ("I;16", "I;16B", "I") or pixels.ndim != 2:
+        raise MessageError(f"compressedDepth ({form!r}) holds a {mode} image, "
+                           "not 16-bit single-channel depth")
+    if pixels.dtype != np.uint16:  # Pillow's 32-bit "I" mode for some 16-bit PNGs
+        pixels = pixels.astype(np.uint16)
+    return np.ascontiguousarray(pixels)
 
 
 def ros_header(stamp: float, frame_id: str) -> Any:

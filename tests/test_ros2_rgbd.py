@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import math
+import struct
 from pathlib import Path
 
 import msgspec
@@ -24,6 +25,7 @@ from mmr.ros2 import (
     DEPTH_ENCODINGS,
     UnsupportedEncoding,
     camera_intrinsics,
+    compressed_depth_pixels,
     decode_cdr,
     encode_cdr,
     image_pixels,
@@ -60,9 +62,34 @@ def ros2_compressed(rgb: np.ndarray, t: float, fmt: str = "jpeg") -> bytes:
     from PIL import Image
 
     buf = io.BytesIO()
-    Image.fromarray(rgb).save(buf, format="JPEG" if fmt == "jpeg" else "PNG")
+    # quality 95: compressed_image_transport's default jpeg_quality
+    Image.fromarray(rgb).save(buf, format="JPEG" if fmt == "jpeg" else "PNG", quality=95)
     msg = T["sensor_msgs/msg/CompressedImage"](header=header(t), format=fmt,
                                                data=np.frombuffer(buf.getvalue(), np.uint8))
+    return encode_cdr(msg, "sensor_msgs/msg/CompressedImage")
+
+
+def ros2_compressed_depth(depth: np.ndarray, encoding: str, t: float, *, compression: str = "png",
+                          depth_max: float = 10.0, quantization: float = 100.0) -> bytes:
+    """`depth` as image_transport's compressedDepth publisher sends it (compressed_depth_image_transport's
+    codec, its default depth_max and depth_quantization): a 12-byte header, then a 16-bit PNG of the raw
+    depth (16UC1) or of the quantised inverse depth (32FC1, 0 = no return)."""
+    from PIL import Image
+
+    quant_a = quant_b = 0.0
+    stored = depth
+    if encoding == "32FC1":
+        quant_a = quantization * (quantization + 1.0)
+        quant_b = 1.0 - quant_a / depth_max
+        with np.errstate(invalid="ignore", divide="ignore"):
+            inverse = quant_a / depth + quant_b
+        stored = np.where(depth < depth_max, inverse, 0).astype(np.uint16)  # NaN < depth_max is False
+    buf = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(stored, dtype=np.uint16)).save(buf, format="PNG")
+    data = struct.pack("<i2f", 0, quant_a, quant_b) + buf.getvalue()
+    msg = T["sensor_msgs/msg/CompressedImage"](
+        header=header(t), format=f"{encoding}; compressedDepth {compression}",
+        data=np.frombuffer(data, np.uint8))
     return encode_cdr(msg, "sensor_msgs/msg/CompressedImage")
 
 
@@ -219,6 +246,71 @@ def test_compressed_colour_and_fixed_intrinsics() -> None:
     assert err.value.reason == "bad_image"
 
 
+def compressed(payload: bytes) -> object:
+    return decode_cdr(payload, "sensor_msgs/msg/CompressedImage")
+
+
+@pytest.mark.parametrize("encoding", ["16UC1", "mono16"])
+def test_compressed_depth_of_integer_depth_is_the_raw_depth(encoding: str) -> None:
+    mm = np.array([[0, 1000, 65535], [1234, 2, 300]], dtype=np.uint16)
+    got = compressed_depth_pixels(compressed(ros2_compressed_depth(mm, encoding, 1.0)))
+    assert got.dtype == np.uint16 and got.shape == (2, 3)
+    np.testing.assert_array_equal(got, mm)  # PNG is lossless
+
+
+def test_compressed_depth_of_float_depth_is_metres_within_its_quantisation() -> None:
+    metres = np.array([[0.3, 1.0, 2.5, 4.0], [7.9, np.nan, 12.0, np.inf]], dtype=np.float32)
+    got = compressed_depth_pixels(compressed(ros2_compressed_depth(metres, "32FC1", 1.0)))
+    assert got.dtype == np.float32 and got.shape == metres.shape
+    near = metres[0]
+    step = near**2 / (100.0 * 101.0)  # one step of the inverse depth at that range
+    assert np.all(np.abs(got[0] - near) <= step * 1.01), (got[0], near)
+    assert abs(got[1, 0] - 7.9) <= 7.9**2 / 10100
+    assert np.isnan(got[1, 1:]).all()  # no return, and beyond the publisher's depth_max, stay no return
+
+
+def test_compressed_depth_that_cannot_be_read_is_named() -> None:
+    mm = np.full((2, 3), 1000, np.uint16)
+    with pytest.raises(UnsupportedEncoding, match="only PNG is read"):
+        compressed_depth_pixels(compressed(ros2_compressed_depth(mm, "16UC1", 1.0, compression="rvl")))
+    with pytest.raises(UnsupportedEncoding, match="'rgb8'"):
+        compressed_depth_pixels(compressed(ros2_compressed_depth(mm, "rgb8", 1.0)))
+    msg = compressed(ros2_compressed_depth(mm, "16UC1", 1.0))
+    with pytest.raises(MessageError, match="truncated"):
+        compressed_depth_pixels(dataclasses.replace(msg, data=msg.data[:12]))
+    with pytest.raises(MessageError, match="does not decode"):
+        compressed_depth_pixels(dataclasses.replace(msg, data=msg.data[:40]))
+    old_style = dataclasses.replace(msg, format="16UC1; compressedDepth")  # ROS 1's format string: PNG
+    np.testing.assert_array_equal(compressed_depth_pixels(old_style), mm)
+    colour = ros2_compressed(RGB, 1.0, "png")  # a colour PNG behind the header: not depth
+    data = struct.pack("<i2f", 0, 0.0, 0.0) + bytes(compressed(colour).data)
+    with pytest.raises(MessageError, match="not 16-bit single-channel depth"):
+        compressed_depth_pixels(dataclasses.replace(msg, data=np.frombuffer(data, np.uint8)))
+    float_msg = compressed(ros2_compressed_depth(mm.astype(np.float32), "32FC1", 1.0))
+    bad = struct.pack("<i2f", 0, float("nan"), 0.0) + bytes(float_msg.data)[12:]
+    with pytest.raises(MessageError, match="quantisation"):
+        compressed_depth_pixels(dataclasses.replace(float_msg, data=np.frombuffer(bad, np.uint8)))
+
+
+def test_the_adapter_pairs_compressed_depth_and_counts_what_it_cannot_read() -> None:
+    cam = CameraAdapter(config(depth_format="compressedDepth", output={"max_rate": 0.0}))
+    cam.on_info(ros2_info(10.0, 10.0, 3.5, 2.5, 8, 6))
+    cam.on_color(ros2_image(COLOR, "rgb8", 1.0))
+    frame = cam.on_depth(ros2_compressed_depth(DEPTH, "16UC1", 1.0))
+    assert frame is not None
+    np.testing.assert_array_equal(frame.depth.to_numpy(), DEPTH)
+    cam.on_color(ros2_image(COLOR, "rgb8", 2.0))
+    frame = cam.on_depth(ros2_compressed_depth(DEPTH / 1000.0, "32FC1", 2.0))
+    assert frame is not None and frame.depth.to_numpy().dtype == np.float32
+    np.testing.assert_allclose(frame.depth.to_numpy(), 1.5, atol=1.5**2 / 10100)
+    with pytest.raises(Rejected) as err:
+        cam.on_depth(ros2_compressed_depth(DEPTH, "16UC1", 3.0, compression="rvl"))
+    assert err.value.reason == "unsupported_encoding"
+    with pytest.raises(Rejected) as err:  # a raw Image on a topic configured as compressedDepth
+        cam.on_depth(ros2_image(DEPTH, "16UC1", 3.0))
+    assert err.value.reason == "malformed_ros2" and "CompressedImage" in str(err.value)
+
+
 def test_configs_that_cannot_work_are_refused_at_load(tmp_path: Path) -> None:
     text = (ROOT / "etc" / "ros2_rgbd.toml").read_text()
     for old, new, says in (
@@ -243,7 +335,10 @@ def test_configs_that_cannot_work_are_refused_at_load(tmp_path: Path) -> None:
 
 @pytest.mark.skipif(not (TUM.is_dir() and MODEL.is_file()),
                     reason=f"needs the TUM frame in {TUM} and the detector model (make setup)")
-def test_a_ros2_cameras_topics_reach_the_detector_through_the_adapter(runtime_port: int) -> None:
+@pytest.mark.parametrize("transport", ["raw", "compressed"])
+def test_a_ros2_cameras_topics_reach_the_detector_through_the_adapter(runtime_port: int,
+                                                                     transport: str) -> None:
+    # "compressed": a bag recorded with image_transport's compressed colour (JPEG) and compressedDepth
     from components.vision import _vision
     from components.vision.objects import VisionObjects
     from components.vision.settings import VisionConfig
@@ -255,7 +350,9 @@ def test_a_ros2_cameras_topics_reach_the_detector_through_the_adapter(runtime_po
         input=msgspec.structs.replace(ada.input, depth_scale=5000.0,  # TUM's depth PNGs: 5000 per metre
                                       color_key="r6_bridge/camera/color/image_raw",
                                       depth_key="r6_bridge/camera/aligned_depth_to_color/image_raw",
-                                      info_key="r6_bridge/camera/color/camera_info"),
+                                      info_key="r6_bridge/camera/color/camera_info",
+                                      color_format="compressed" if transport == "compressed" else "raw",
+                                      depth_format="compressedDepth" if transport == "compressed" else "raw"),
         transport=tport)
     vis = load(ROOT / "etc" / "vision.toml", VisionConfig)
     vis = msgspec.structs.replace(
@@ -273,8 +370,12 @@ def test_a_ros2_cameras_topics_reach_the_detector_through_the_adapter(runtime_po
         info.put(ros2_info(525.0, 525.0, 319.5, 239.5, 640, 480))
         wait_for(lambda: adapter.status().counters.get("camera_infos") == 1, 5, "the camera info")
         color.put(b"\x00\x01\x00\x00 truncated")
-        color.put(ros2_image(rgb[:, :, ::-1], "bgr8", 30.0))  # a driver's usual BGR
-        aligned.put(ros2_image(depth, "16UC1", 30.004))
+        if transport == "compressed":
+            color.put(ros2_compressed(rgb, 30.0, "jpeg"))
+            aligned.put(ros2_compressed_depth(depth, "16UC1", 30.004))
+        else:
+            color.put(ros2_image(rgb[:, :, ::-1], "bgr8", 30.0))  # a driver's usual BGR
+            aligned.put(ros2_image(depth, "16UC1", 30.004))
         wait_for(lambda: seen.received, 20, "objects from the adapter's frame")
         msg = seen.received[0]
         assert sorted(o.type for o in msg.objects) == ["chair", "chair", "table"]  # as from the PNGs

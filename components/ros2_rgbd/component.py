@@ -7,6 +7,7 @@ camera info, in CDR as zenoh-bridge-ros2dds publishes them, paired by stamp into
 Colour: sensor_msgs/msg/Image in rgb8, bgr8, rgba8, bgra8 or mono8, or sensor_msgs/msg/CompressedImage
 (JPEG, PNG) with `[input] color_format = "compressed"`. Depth: sensor_msgs/msg/Image in 16UC1 / mono16
 (units of `[input] depth_scale` per metre; REP 118 says millimetres) or 32FC1 (metres, NaN = no return),
+or image_transport's compressedDepth (PNG) with `[input] depth_format = "compressedDepth"`,
 the same size as the colour image (a driver's depth aligned to colour, e.g. realsense-ros'
 `aligned_depth_to_color` with `align_depth.enable:=true`). Intrinsics: the latest valid
 sensor_msgs/msg/CameraInfo on `[input] info_key`, else `[input] intrinsics`. The default keys are
@@ -42,6 +43,7 @@ from mmr.ros2 import (
     DEPTH_ENCODINGS,
     UnsupportedEncoding,
     camera_intrinsics,
+    compressed_depth_pixels,
     compressed_pixels,
     decode_input,
     image_pixels,
@@ -61,6 +63,10 @@ class InputSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     `.../compressed` topic: JPEG or PNG)."""
     depth_key: KeyExpr = "camera/camera/aligned_depth_to_color/image_raw"
     """The depth image topic's key: depth registered to the colour image (same size, same pixels)."""
+    depth_format: Literal["raw", "compressedDepth"] = "raw"
+    """"raw": sensor_msgs/msg/Image; "compressedDepth": image_transport's `.../compressedDepth`
+    CompressedImage (PNG; 16UC1 as stored, 32FC1 as quantised inverse depth), what bags are often
+    recorded with."""
     info_key: OptionalKeyExpr = "camera/camera/color/camera_info"
     """The colour camera's sensor_msgs/msg/CameraInfo key; "" = use `intrinsics` only."""
     intrinsics: list[Positive] = msgspec.field(default_factory=list)
@@ -154,6 +160,9 @@ class CameraAdapter:
         return self._arrived("color", msg, lambda m: _pixels(image_pixels, m, COLOR_ENCODINGS))
 
     def on_depth(self, payload: bytes) -> RGBDFrame | None:
+        if self.config.input.depth_format == "compressedDepth":
+            msg = decode_input(payload, "sensor_msgs/msg/CompressedImage")
+            return self._arrived("depth", msg, lambda m: _pixels(compressed_depth_pixels, m))
         msg = decode_input(payload, "sensor_msgs/msg/Image")
         return self._arrived("depth", msg, lambda m: _pixels(image_pixels, m, DEPTH_ENCODINGS))
 
