@@ -18,6 +18,7 @@ from components.vision.pipeline import (
     box_params,
     camera_up,
     detector_config,
+    nms_groups,
 )
 from components.vision.settings import BoxSection, DetectorSection, FacesConfig, VisionConfig
 from components.vision.synthetic import pixel_box, render
@@ -168,6 +169,13 @@ def test_missing_model_says_how_to_make_it(tmp_path: Path) -> None:
         _vision.SsdDetector(
             detector_config(DetectorSection(model=str(model), labels=str(labels), thresholds={}))
         )
+
+
+def test_classes_of_one_type_share_an_nms_group() -> None:
+    names = ["???", "Person", "Desk", "Chair", "Table", "Cat"]
+    groups = nms_groups(names, {"Person": "person", "Chair": "chair", "Table": "table", "Desk": "table"})
+    assert groups[2] == groups[4]  # Desk and Table: both `table`
+    assert len({groups[i] for i in (0, 1, 2, 3, 5)}) == 5  # every other class on its own
 
 
 def test_the_shipped_configs_load_and_typos_are_named(tmp_path: Path) -> None:

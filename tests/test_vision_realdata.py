@@ -4,6 +4,7 @@ the living-room chair, PCL's five people, and the darknet person photo (scores a
 
 from __future__ import annotations
 
+import io
 import itertools
 from pathlib import Path
 
@@ -12,7 +13,7 @@ import numpy as np
 import pytest
 
 from components.vision import _vision
-from components.vision.pipeline import ObjectPipeline
+from components.vision.pipeline import ObjectPipeline, detector_config
 from components.vision.settings import VisionConfig
 from mmr.config import load
 
@@ -61,6 +62,30 @@ def test_tum_two_chairs_and_a_desk(pipe: ObjectPipeline) -> None:
     # the left chair on the left (y > 0 in REP-103), the right one on the right
     assert chairs[0].center[1] > 0.3 and chairs[1].center[1] < -0.3
     assert tables[0].extent[1] > 1.5  # the desk spans the image
+
+
+def test_one_desk_boxed_as_desk_and_table_is_one_table_after_nms_by_type(pipe: ObjectPipeline) -> None:
+    # JPEG-compressed (as image_transport's compressed topic sends it), the model boxes the desk as both a
+    # Desk and a Table above their thresholds: both are `table`, and NMS by type keeps the better box
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    Image.open(DATA / "tum_rgbd_desk_chairs/TUM_color.png").convert("RGB").save(buffer, "JPEG", quality=95)
+    rgb = np.asarray(Image.open(buffer).convert("RGB"))
+    depth = _vision.read_depth(str(DATA / "tum_rgbd_desk_chairs/TUM_depth.png"))
+    found = pipe.detect_and_locate(rgb, depth, 5000.0, K)
+    assert sorted((o.type, o.label) for o in found.objects) == [
+        ("chair", "Chair"), ("chair", "Chair"), ("table", "Desk")]
+    config = load(ROOT / "etc" / "vision.toml", VisionConfig)
+    per_class = ObjectPipeline(
+        msgspec.structs.replace(config, detector=msgspec.structs.replace(config.detector, nms_by_type=False)),
+        up=(0.0, 0.0, 1.0))
+    labels = sorted(o.label for o in per_class.detect_and_locate(rgb, depth, 5000.0, K).objects)
+    assert labels == ["Chair", "Chair", "Desk", "Table"]  # what the model's classes alone give
+    core = detector_config(config.detector, config.types)
+    core.nms_groups = core.nms_groups[:-1]
+    with pytest.raises(ValueError, match="nms_groups for 24 classes"):
+        _vision.SsdDetector(core)
 
 
 def test_living_room_chair(pipe: ObjectPipeline) -> None:

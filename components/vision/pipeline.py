@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -101,8 +101,10 @@ _ANCHOR_FIELDS = AnchorSection.__struct_fields__
 _CODER_FIELDS = CoderSection.__struct_fields__
 
 
-def detector_config(section: DetectorSection) -> _vision.DetectorConfig:
-    """The core's DetectorConfig from `[detector]`; raises ModelMissingError or ValueError naming it."""
+def detector_config(section: DetectorSection,
+                    types: Mapping[str, str] | None = None) -> _vision.DetectorConfig:
+    """The core's DetectorConfig from `[detector]` (and `[types]`, the classes' output types, for
+    `nms_by_type`); raises ModelMissingError or ValueError naming it."""
     model = resolve(section.model)
     if not model.is_file():
         raise ModelMissingError(
@@ -128,6 +130,8 @@ def detector_config(section: DetectorSection) -> _vision.DetectorConfig:
     c.thresholds = [section.thresholds.get(n, section.default_threshold) for n in names]
     c.default_threshold = section.default_threshold
     c.nms_iou, c.nms_across_classes = section.nms_iou, section.nms_across_classes
+    if section.nms_by_type and types:
+        c.nms_groups = nms_groups(names, types)
     c.max_detections, c.score_activation = section.max_detections, section.score_activation
     c.box_output, c.score_output, c.num_threads = (
         section.box_output,
@@ -144,6 +148,14 @@ def detector_config(section: DetectorSection) -> _vision.DetectorConfig:
         setattr(k, name, getattr(section.coder, name))
     c.coder = k
     return c
+
+
+def nms_groups(class_names: Sequence[str], types: Mapping[str, str]) -> list[int]:
+    """Per class index, its NMS group: classes mapped to one output type share one; the others (and the
+    background) are each their own."""
+    type_group = {name: i for i, name in enumerate(sorted(set(types.values())))}
+    return [type_group[types[name]] if name in types else len(type_group) + index
+            for index, name in enumerate(class_names)]
 
 
 _BOX_FIELDS = tuple(name for name in BoxSection.__struct_fields__ if name != "types")
@@ -228,7 +240,7 @@ class ObjectPipeline:
         self.config = config
         self.detector = None
         if with_detector:
-            model = detector_config(config.detector)
+            model = detector_config(config.detector, config.types)
             try:
                 self.detector = _vision.SsdDetector(model)
             except RuntimeError as err:  # the core's one error on construction: the file cannot be read

@@ -72,6 +72,9 @@ class DetectorSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     thresholds: dict[str, float] = msgspec.field(default_factory=lambda: {"Person": 0.2})
     nms_iou: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = 0.5  # per-class NMS overlap (IoU)
     nms_across_classes: bool = False
+    # Classes that [types] maps to one output type share one NMS: the OIDv4 model boxes a desk as both
+    # "Desk" and "Table" (both `table`), which would otherwise be two tables in one place.
+    nms_by_type: bool = True
     max_detections: Annotated[int, msgspec.Meta(ge=1)] = 100
     score_activation: Literal["sigmoid", "softmax", "none"] = "sigmoid"
     box_output: str = ""  # output layer names; empty: the model's two outputs, told apart by shape

@@ -117,6 +117,7 @@ PYBIND11_MODULE(_vision, m) {
       .def_readwrite("default_threshold", &DetectorConfig::default_threshold)
       .def_readwrite("nms_iou", &DetectorConfig::nms_iou)
       .def_readwrite("nms_across_classes", &DetectorConfig::nms_across_classes)
+      .def_readwrite("nms_groups", &DetectorConfig::nms_groups)
       .def_readwrite("max_detections", &DetectorConfig::max_detections)
       .def_readwrite("score_activation", &DetectorConfig::score_activation)
       .def_readwrite("box_output", &DetectorConfig::box_output)

@@ -34,6 +34,9 @@ void validate(const DetectorConfig& c) {
   if (!(c.default_threshold >= 0.f && c.default_threshold <= 1.f))
     throw std::invalid_argument("detector: default_threshold outside [0, 1]");
   if (!(c.nms_iou > 0.f && c.nms_iou <= 1.f)) throw std::invalid_argument("detector: nms_iou outside (0, 1]");
+  if (!c.nms_groups.empty() && c.nms_groups.size() != c.class_names.size())
+    throw std::invalid_argument("detector: " + std::to_string(c.nms_groups.size()) + " nms_groups for " +
+                                std::to_string(c.class_names.size()) + " classes");
   if (c.input_width <= 0 || c.input_height <= 0) throw std::invalid_argument("detector: input size must be positive");
   if (c.output_format != "raw_anchors" && c.output_format != "detection_output")
     throw std::invalid_argument("detector: output_format '" + c.output_format +
@@ -176,6 +179,13 @@ std::vector<Detection> SsdDetector::decode_detection_output(const cv::Mat& out, 
   return suppress(std::move(candidates));
 }
 
+bool SsdDetector::compete(int class_a, int class_b) const {
+  if (config_.nms_across_classes || class_a == class_b) return true;
+  const auto& groups = config_.nms_groups;
+  const auto in_range = [&](int c) { return c >= 0 && static_cast<std::size_t>(c) < groups.size(); };
+  return in_range(class_a) && in_range(class_b) && groups[class_a] == groups[class_b];
+}
+
 std::vector<Detection> SsdDetector::suppress(std::vector<Detection> candidates) const {
   std::stable_sort(candidates.begin(), candidates.end(),
                    [](const Detection& a, const Detection& b) { return a.score > b.score; });
@@ -183,7 +193,7 @@ std::vector<Detection> SsdDetector::suppress(std::vector<Detection> candidates) 
   for (Detection& d : candidates) {
     bool overlaps = false;
     for (const Detection& k : kept) {
-      if ((config_.nms_across_classes || k.class_id == d.class_id) && iou(k, d) > config_.nms_iou) {
+      if (compete(k.class_id, d.class_id) && iou(k, d) > config_.nms_iou) {
         overlaps = true;
         break;
       }

@@ -4,7 +4,7 @@
 //  - "raw_anchors": the network emits raw box encodings [1, N, 4] and class logits/scores [1, N, C]
 //    (TFLite/ONNX exports such as MediaPipe's SSD-MobileNetV2 OIDv4); boxes are decoded against generated
 //    anchors (anchors.hpp), scores go through the configured activation, then per-class thresholds and
-//    per-class non-maximum suppression;
+//    per-class (or per-group: `nms_groups`) non-maximum suppression;
 //  - "detection_output": the network ends in Caffe's DetectionOutput layer [1, 1, K, 7] rows of
 //    (image, class, score, x_min, y_min, x_max, y_max) in normalised coordinates (the classic Caffe
 //    MobileNet-SSD on VOC that the paper used); only the thresholds and NMS are applied here.
@@ -40,6 +40,10 @@ struct DetectorConfig {
   float default_threshold = 0.5f;
   float nms_iou = 0.5f;            // boxes of one class overlapping more than this (IoU) are suppressed
   bool nms_across_classes = false; // true: one NMS over all classes (a box suppresses others of any class)
+  // NMS group per class index (same length as class_names), or empty: every class its own group. Classes
+  // of one group suppress each other's boxes as one class would: a model that has both "Desk" and "Table"
+  // boxes one desk twice, and a user who maps both to one type wants one box.
+  std::vector<int> nms_groups;
   int max_detections = 100;        // most detections kept per image, best first
   std::string score_activation = "sigmoid";  // raw_anchors: "sigmoid", "softmax" or "none"
   std::string box_output;          // raw_anchors: output layer names; empty = the first two outputs, the one
@@ -78,6 +82,7 @@ class SsdDetector {
   std::vector<Detection> decode_raw(const cv::Mat& boxes, const cv::Mat& scores, int width, int height) const;
   std::vector<Detection> decode_detection_output(const cv::Mat& out, int width, int height) const;
   std::vector<Detection> suppress(std::vector<Detection> candidates) const;
+  bool compete(int class_a, int class_b) const;  // whether boxes of these classes suppress each other
   float threshold(int class_id) const;
 
   DetectorConfig config_;
