@@ -112,6 +112,9 @@ class RGBDFrame(_Message, tag="rgbd_frame"):
     depth: Array | None = None  # uint16 (scaled by depth_scale) or float32 metres, shape (h, w)
     depth_scale: float = 1000.0  # depth units per metre for integer depth images
     color: Array | None = None  # uint8, shape (h, w, 3), RGB
+    # The camera body's pose on the robot at the stamp, when it moves (a camera on a head: the ROS 2
+    # camera adapter's [mount] from /tf); None: the vision's configured [camera] mount.
+    mount: Pose6 | None = None
 
 
 class Detection2D(msgspec.Struct, kw_only=True):
@@ -128,6 +131,7 @@ class Detections2D(_Message, tag="detections_2d"):
     intrinsics: CameraIntrinsics
     depth: Array | None = None
     depth_scale: float = 1000.0
+    mount: Pose6 | None = None  # as RGBDFrame's: the camera's pose on the robot when it moves
 
 
 class RfidRead(msgspec.Struct, kw_only=True):

@@ -1,12 +1,14 @@
 """A robot's transforms, as ROS 2 publishes them on /tf_static and /tf (tf2_msgs/msg/TFMessage), turned into
 the sensor mounts this system's configs take: the laser's `[laser] mount = [x, y, z, yaw]` and the
 camera's `[camera] mount = {x, y, z, yaw, pitch, roll}`, both the sensor's pose on the robot's base frame
-with R = Rz(yaw) Ry(pitch) Rx(roll) (REP 103: a positive pitch looks down). There is no TF listener in
-the components: `mmr ros2 mounts` reads the transforms once and prints the settings."""
+with R = Rz(yaw) Ry(pitch) Rx(roll) (REP 103: a positive pitch looks down). `mmr ros2 mounts` reads the
+transforms once and prints the settings of fixed mounts; a camera on a moving head follows /tf at each
+image's stamp through a `TransformBuffer` (the ROS 2 camera adapter's `[mount]`)."""
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Iterable
 
 import numpy as np
@@ -120,13 +122,97 @@ class TransformTree:
         frames = self.frames
         for name in (base, frame):
             if name not in frames:
-                raise TransformError(f"no frame {name!r} in the transforms (frames: {', '.join(frames)})")
+                raise TransformError(f"no frame {name!r} in the transforms (frames: "
+                                     f"{', '.join(frames) or 'none yet'})")
         root_b, t_b = self._from_root(base)
         root_f, t_f = self._from_root(frame)
         if root_b != root_f:
             raise TransformError(f"{base!r} and {frame!r} are in two unconnected trees (roots {root_b!r} "
                                  f"and {root_f!r})")
         return np.linalg.inv(t_b) @ t_f
+
+
+class TransformBuffer:
+    """The robot's transforms over time, as a TF listener keeps them: static ones (/tf_static) for good,
+    moving ones (/tf: a head's joints) as a history of `horizon` seconds per child frame, looked up at a
+    stamp by interpolation (linear in position, spherical in rotation). A stamp after a moving joint's
+    newest transform by at most `max_extrapolation` takes that transform (the transforms of a joint come
+    a little after the image of the same instant); later, or before its history, is an error."""
+
+    def __init__(self, *, horizon: float = 10.0, max_extrapolation: float = 0.1) -> None:
+        self.horizon = horizon
+        self.max_extrapolation = max_extrapolation
+        self._static: dict[str, tuple[str, np.ndarray]] = {}
+        self._moving: dict[str, tuple[str, deque[tuple[float, np.ndarray, np.ndarray]]]] = {}
+
+    def add_message(self, msg: object, *, static: bool) -> None:
+        """Adds the transforms of a deserialised tf2_msgs/msg/TFMessage (raises TransformError, naming the
+        child frame, for one that is no rigid motion; the ones before it in the message are kept)."""
+        for ts in msg.transforms:  # type: ignore[attr-defined]
+            tr, q = ts.transform.translation, ts.transform.rotation
+            parent, child = ts.header.frame_id.lstrip("/"), ts.child_frame_id.lstrip("/")
+            translation, quaternion = (tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w)
+            try:
+                t = matrix(translation, quaternion)
+            except TransformError as err:
+                raise TransformError(f"transform {parent!r} -> {child!r}: {err}") from None
+            if static:
+                self._static[child] = (parent, t)
+                self._moving.pop(child, None)
+                continue
+            stamp = ts.header.stamp.sec + ts.header.stamp.nanosec * 1e-9
+            known = self._moving.get(child)
+            if known is None or known[0] != parent:
+                known = self._moving[child] = (parent, deque())
+            history = known[1]
+            if history and stamp < history[-1][0]:  # a bag played again: time starts anew
+                history.clear()
+            q_unit = np.asarray(quaternion, float) / np.linalg.norm(quaternion)
+            history.append((stamp, np.asarray(translation, float), q_unit))
+            while history and history[0][0] < stamp - self.horizon:
+                history.popleft()
+
+    def tree_at(self, stamp: float) -> TransformTree:
+        """The tree of every transform at `stamp`; a moving joint that cannot be looked up there raises
+        TransformError naming it and the times it covers."""
+        tree = TransformTree()
+        for child, (parent, t) in self._static.items():
+            tree.add(parent, child, t)
+        for child, (parent, history) in self._moving.items():
+            tree.add(parent, child, self._interpolated(parent, child, history, stamp))
+        return tree
+
+    def between(self, base: str, frame: str, stamp: float) -> np.ndarray:
+        """The pose of `frame` in `base` at `stamp` (p_base = T p_frame)."""
+        return self.tree_at(stamp).between(base, frame)
+
+    def _interpolated(self, parent: str, child: str, history: deque[tuple[float, np.ndarray, np.ndarray]],
+                      stamp: float) -> np.ndarray:
+        first, last = history[0], history[-1]
+        if stamp >= last[0]:
+            if stamp - last[0] > self.max_extrapolation:
+                raise TransformError(f"{parent!r} -> {child!r} at t={stamp:.3f}: its newest transform is of "
+                                     f"t={last[0]:.3f}, more than max_extrapolation = "
+                                     f"{self.max_extrapolation} s before (is /tf still published?)")
+            return matrix(tuple(last[1]), tuple(last[2]))
+        if stamp < first[0]:
+            raise TransformError(f"{parent!r} -> {child!r} at t={stamp:.3f}: before its oldest transform "
+                                 f"(t={first[0]:.3f})")
+        later = next(i for i, sample in enumerate(history) if sample[0] > stamp)
+        (t0, p0, q0), (t1, p1, q1) = history[later - 1], history[later]
+        f = (stamp - t0) / (t1 - t0)
+        return matrix(tuple(p0 + f * (p1 - p0)), tuple(_slerp(q0, q1, f)))
+
+
+def _slerp(q0: np.ndarray, q1: np.ndarray, f: float) -> np.ndarray:
+    dot = float(np.dot(q0, q1))
+    if dot < 0.0:  # q and -q are one rotation: take the short way
+        q1, dot = -q1, -dot
+    if dot > 0.9995:
+        q = q0 + f * (q1 - q0)
+        return q / np.linalg.norm(q)
+    angle = math.acos(dot)
+    return (math.sin((1 - f) * angle) * q0 + math.sin(f * angle) * q1) / math.sin(angle)
 
 
 def camera_body(t: np.ndarray, frame: str) -> tuple[np.ndarray, bool]:

@@ -24,7 +24,14 @@ Rejected and counted by reason: `malformed_ros2` (a payload that is not the conf
 `unsupported_encoding`, `bad_image` (sizes, stride and data length disagree), `bad_camera_info` (zero or
 non-finite focal lengths: an uncalibrated camera), `wrong_frame` (a header frame other than `[input]
 frame_id`), `bad_stamp` (a zero stamp), `no_camera_info` (a frame before a valid camera info),
-`size_mismatch` (depth not registered to colour, or camera info for another size, e.g. binned).
+`size_mismatch` (depth not registered to colour, or camera info for another size, e.g. binned),
+`no_transform` and `bad_transform` (below).
+
+A camera that moves on the robot (a head's pan and tilt): with `[mount] tf_key`, the robot's /tf and
+/tf_static are followed, and each frame carries the camera body's pose on `[mount] base_frame` at its
+stamp (interpolated between a joint's transforms), which the vision component uses instead of its fixed
+`[camera] mount`. A frame whose pose cannot be looked up (no transforms yet, or none recent enough) is
+refused as `no_transform`, naming the joint; a transform that is no rigid motion as `bad_transform`.
 """
 
 from __future__ import annotations
@@ -37,7 +44,7 @@ import numpy as np
 
 from mmr.component import Component, Rejected
 from mmr.config import ComponentConfig, KeyExpr, KeySegment, NonNegative, OptionalKeyExpr, Positive
-from mmr.messages import Array, CameraIntrinsics, Header, MessageError, RGBDFrame
+from mmr.messages import Array, CameraIntrinsics, Header, MessageError, Pose6, RGBDFrame
 from mmr.ros2 import (
     COLOR_ENCODINGS,
     DEPTH_ENCODINGS,
@@ -49,6 +56,7 @@ from mmr.ros2 import (
     image_pixels,
     stamp_seconds,
 )
+from mmr.tf import TransformBuffer, TransformError, camera_body, mount_of
 
 
 class InputSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
@@ -103,9 +111,32 @@ class OutputSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """Hz of stamp time: at most this many frames a second are published (0 = every pair)."""
 
 
+class MountSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    """`[mount]`: a camera that moves on the robot (on a head's pan and tilt joints) has its pose on the
+    robot looked up in the robot's transforms at each image's stamp and sent with the frame, in place of
+    the vision's fixed `[camera] mount`."""
+
+    tf_key: OptionalKeyExpr = ""
+    """The robot's /tf key (the bridge's "tf"): "" = the camera is fixed, the vision's `[camera] mount`."""
+    tf_static_key: OptionalKeyExpr = "tf_static"
+    """The robot's /tf_static key (the fixed joints on the way from the base to the camera)."""
+    base_frame: str = "base_link"
+    """The robot's base frame: the vision's mounts are poses on it."""
+    camera_frame: str = ""
+    """The camera's frame in the transforms ("" = the images' header frame); an optical frame
+    (`..._optical_frame`, z forward) is turned to the camera body's axes (x forward), as the mount wants."""
+    max_extrapolation: NonNegative = 0.1
+    """s: an image after a moving joint's newest transform by up to this takes that transform (robot_state_
+    publisher's transforms come a little after the image of the same instant); later ones are refused
+    as `no_transform`."""
+    horizon: Positive = 10.0
+    """s of each moving joint's transforms kept for images that arrive late."""
+
+
 class Ros2RgbdConfig(ComponentConfig):
     input: InputSection = msgspec.field(default_factory=InputSection)
     output: OutputSection = msgspec.field(default_factory=OutputSection)
+    mount: MountSection = msgspec.field(default_factory=MountSection)
 
     def __post_init__(self) -> None:
         rate, skew = self.output.max_rate, self.input.max_skew
@@ -136,6 +167,8 @@ class CameraAdapter:
         self._last_published: float | None = None
         self._info_problem = ""  # why the last CameraInfo was refused
         self._seq = 0
+        self.transforms = TransformBuffer(horizon=config.mount.horizon,
+                                          max_extrapolation=config.mount.max_extrapolation)
 
     def count(self, name: str, n: int = 1) -> None:
         self.counts[name] = self.counts.get(name, 0) + n
@@ -151,6 +184,14 @@ class CameraAdapter:
             kept = "; frames go on with the last valid one" if self.intrinsics is not None else ""
             raise Rejected("bad_camera_info", f"{err}{kept}") from err
         self.count("camera_infos")
+
+    def on_transforms(self, payload: bytes, *, static: bool) -> None:
+        msg = decode_input(payload, "tf2_msgs/msg/TFMessage")
+        try:
+            self.transforms.add_message(msg, static=static)
+        except TransformError as err:
+            raise Rejected("bad_transform", str(err)) from err
+        self.count("static_transforms" if static else "transforms")
 
     def on_color(self, payload: bytes) -> RGBDFrame | None:
         if self.config.input.color_format == "compressed":
@@ -236,6 +277,7 @@ class CameraAdapter:
         if width and height and (width, height) != (color.pixels.shape[1], color.pixels.shape[0]):
             raise Rejected("size_mismatch", f"camera info for {width} x {height}, images of "
                            f"{color.pixels.shape[1]} x {color.pixels.shape[0]}")
+        mount = self._mount_at(color) if self.config.mount.tf_key else None
         out = self.config.output
         self._last_published = color.stamp
         self._seq += 1
@@ -246,7 +288,18 @@ class CameraAdapter:
             depth=Array.from_numpy(depth.pixels),
             depth_scale=self.config.input.depth_scale,
             color=Array.from_numpy(color.pixels),
+            mount=mount,
         )
+
+    def _mount_at(self, color: _Image) -> Pose6:
+        """The camera body's pose on the base at the colour image's stamp."""
+        cfg = self.config.mount
+        frame = cfg.camera_frame or color.frame_id
+        try:
+            pose = self.transforms.between(cfg.base_frame, frame, color.stamp)
+        except TransformError as err:
+            raise Rejected("no_transform", f"the camera's pose at t={color.stamp:.3f}: {err}") from err
+        return mount_of(camera_body(pose, frame)[0])
 
 
 def _pixels(convert: Any, msg: Any, *args: Any) -> np.ndarray:
@@ -279,6 +332,17 @@ class Ros2Rgbd(Component[Ros2RgbdConfig]):
         if inp.info_key:
             self.subscribe_raw(inp.info_key, lambda payload, _key: self.adapter.on_info(payload),
                                expected=True)
+        mount = self.config.mount
+        if mount.tf_key:  # the moving joints are published all the time; the fixed ones once, latched
+            self.subscribe_raw(mount.tf_key, self._transforms(static=False), expected=True)
+            if mount.tf_static_key:
+                self.subscribe_raw(mount.tf_static_key, self._transforms(static=True))
+
+    def _transforms(self, *, static: bool) -> Any:
+        def on_payload(payload: bytes, _key: str) -> None:
+            self.adapter.on_transforms(payload, static=static)
+
+        return on_payload
 
     def _publishing(self, handle: Any) -> Any:
         def on_payload(payload: bytes, _key: str) -> None:

@@ -22,7 +22,7 @@ from collections.abc import Callable, Iterable, Sequence
 import numpy as np
 
 from components.vision import _vision
-from components.vision.pipeline import Located, Object3D, ObjectPipeline, VisionInputError
+from components.vision.pipeline import Located, Object3D, ObjectPipeline, VisionInputError, camera_up
 from components.vision.settings import Mount, VisionConfig
 from mmr.component import Rejected, WorkerComponent, WorkerInput, checked_stamp
 from mmr.messages import (
@@ -42,6 +42,20 @@ UNKNOWN = "unknown"
 
 def mount_pose(m: Mount) -> _vision.Pose6:
     return _vision.Pose6(m.x, m.y, m.z, m.yaw, m.pitch, m.roll)
+
+
+def frame_mount(msg: RGBDFrame | Detections2D, configured: _vision.Pose6
+                ) -> tuple[_vision.Pose6, tuple[float, float, float] | None]:
+    """The camera's mount for one message and the robot's up direction in its camera frame: the message's
+    own (a camera that moves: the ROS 2 adapter's `[mount]`), else the configured one (up None: the
+    pipeline's). A mount with a non-finite number is rejected as `bad_mount`."""
+    m = msg.mount
+    if m is None:
+        return configured, None
+    values = (m.x, m.y, m.z, m.yaw, m.pitch, m.roll)
+    if not all(np.isfinite(values)):
+        raise Rejected("bad_mount", f"the frame's camera mount {values} is not finite")
+    return _vision.Pose6(*values), camera_up(m.pitch, m.roll)
 
 
 def intrinsics_tuple(k: CameraIntrinsics) -> tuple[float, float, float, float]:
@@ -131,27 +145,30 @@ class VisionWorker:
         if color is None:
             raise Rejected("no_color", "an RGBDFrame without a colour image")
         depth = array(msg.depth, "depth")
+        mount, up = frame_mount(msg, self.mount)
         try:
             found = self.pipeline.detect_and_locate(
-                color, depth, msg.depth_scale, intrinsics_tuple(msg.intrinsics)
+                color, depth, msg.depth_scale, intrinsics_tuple(msg.intrinsics), up=up
             )
         except VisionInputError as err:
             raise Rejected(err.reason, str(err)) from err
         self.counts["frames"] += 1
-        return self._objects(msg.header, found)
+        return self._objects(msg.header, found, mount)
 
     def on_detections(self, msg: Detections2D) -> DetectedObjects | None:
         checked_stamp(msg.header, "detections")
         depth = array(msg.depth, "depth")
         dets = [(d.label, d.score, d.box) for d in msg.detections]
+        mount, up = frame_mount(msg, self.mount)
         try:
-            found = self.pipeline.locate(dets, depth, msg.depth_scale, intrinsics_tuple(msg.intrinsics))
+            found = self.pipeline.locate(dets, depth, msg.depth_scale, intrinsics_tuple(msg.intrinsics),
+                                         up=up)
         except VisionInputError as err:
             raise Rejected(err.reason, str(err)) from err
         self.counts["detection_sets"] += 1
-        return self._objects(msg.header, found)
+        return self._objects(msg.header, found, mount)
 
-    def _objects(self, header: Header, found: Located) -> DetectedObjects | None:
+    def _objects(self, header: Header, found: Located, mount: _vision.Pose6) -> DetectedObjects | None:
         for reason, n in found.dropped.items():
             self.counts[f"dropped_{reason}"] += n
         if not found.objects:
@@ -162,7 +179,7 @@ class VisionWorker:
             found.objects,
             header.stamp,
             pose,
-            self.mount,
+            mount,
             out.generator,
             lambda o: o.score * out.confidence.get(o.type, out.default_confidence),
         )

@@ -256,7 +256,11 @@ class ObjectPipeline:
         self.up = tuple(float(v) for v in up)
         self._params: dict[str, _vision.BoxParams] = {}
 
-    def params_for(self, type_: str) -> _vision.BoxParams:
+    def params_for(self, type_: str, up: Sequence[float] | None = None) -> _vision.BoxParams:
+        """The box parameters of a type; with `up`, for a camera whose up direction differs from the
+        configured mount's (a moving camera: made afresh, not cached)."""
+        if up is not None and tuple(up) != self.up:
+            return box_params(self.config.box, type_, up)
         p = self._params.get(type_)
         if p is None:
             p = self._params[type_] = box_params(self.config.box, type_, self.up)
@@ -281,12 +285,14 @@ class ObjectPipeline:
         depth: np.ndarray | None,
         depth_scale: float,
         intrinsics: Iterable[float],
+        up: Sequence[float] | None = None,
     ) -> Located:
         """3D objects from (label, score, box) detections. Detections whose label has no type, whose box is
-        unusable or has no object in depth, or whose 3D size is implausible are counted in `dropped`."""
+        unusable or has no object in depth, or whose 3D size is implausible are counted in `dropped`. `up`:
+        the robot's up direction in this frame's camera frame, when the camera moves (None: the mount's)."""
         k = check_intrinsics(intrinsics)
         d = check_depth(depth, depth_scale)
-        return self._locate(detections, d, depth_scale, k)
+        return self._locate(detections, d, depth_scale, k, up)
 
     def _locate(
         self,
@@ -294,6 +300,7 @@ class ObjectPipeline:
         d: np.ndarray,
         depth_scale: float,
         k: Intrinsics,
+        up: Sequence[float] | None = None,
     ) -> Located:
         """`locate` with the depth and intrinsics already checked."""
         out = Located()
@@ -307,7 +314,7 @@ class ObjectPipeline:
             except VisionInputError as err:
                 out.dropped[err.reason] += 1
                 continue
-            found = _vision.extract_box(d, float(depth_scale), k, b, self.params_for(type_))
+            found = _vision.extract_box(d, float(depth_scale), k, b, self.params_for(type_, up))
             if found is None:
                 out.dropped["no_depth_object"] += 1
                 continue
@@ -323,7 +330,8 @@ class ObjectPipeline:
         return out
 
     def detect_and_locate(
-        self, rgb: np.ndarray, depth: np.ndarray | None, depth_scale: float, intrinsics: Iterable[float]
+        self, rgb: np.ndarray, depth: np.ndarray | None, depth_scale: float, intrinsics: Iterable[float],
+        up: Sequence[float] | None = None,
     ) -> Located:
         if depth is not None and depth.shape[:2] != rgb.shape[:2]:
             raise VisionInputError(
@@ -337,4 +345,4 @@ class ObjectPipeline:
         k = check_intrinsics(intrinsics)
         d = check_depth(depth, depth_scale)
         dets = self.detector.detect(rgb)
-        return self._locate(((x.label, x.score, x.box) for x in dets), d, depth_scale, k)
+        return self._locate(((x.label, x.score, x.box) for x in dets), d, depth_scale, k, up)
