@@ -533,6 +533,7 @@ class Component(Generic[C]):
         except Exception as err:
             self.log.critical("prepare failed: %s\n%s", err, traceback.format_exc())
             return 1
+        self._parameters = flatten(self.config)  # what prepare() made of it (the simulator's MMR_SIM_*)
         return 0
 
     def start(self) -> Component[C]:

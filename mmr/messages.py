@@ -255,6 +255,7 @@ class GroundTruth(_Message, tag="ground_truth"):
     header: Header
     robot: tuple[float, float, float]  # x, y, yaw in the fixed frame
     objects: list[GroundTruthObject]
+    scenario: str = ""  # the name of the scenario this is the truth of ("": recorded before it was said)
 
 
 AnyMessage = Union[  # noqa: UP007 (msgspec needs a runtime union of the tagged structs)

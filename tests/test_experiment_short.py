@@ -163,6 +163,55 @@ def test_a_recording_is_scored_again_with_other_fusion_settings(run: ExperimentR
     assert "thetta" in capsys.readouterr().err
 
 
+def told_to(capsys: pytest.CaptureFixture[str]) -> str:
+    """What the command said on stderr, its lines (wrapped to the terminal) joined."""
+    return " ".join(capsys.readouterr().err.split())
+
+
+def test_a_recording_is_scored_with_its_own_scenario_duration_and_fusion_settings(
+        run: ExperimentResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    import msgspec
+
+    from mmr import messages as m
+    from mmr.cli import main
+    from mmr.experiment.recording import Record
+
+    # the same run as if its MPI had run with theta = 0.1: its heartbeats say so
+    def with_theta(r: Record) -> Record:
+        if not r.key.endswith("/status/mpi"):
+            return r
+        st = m.decode(r.payload, m.ComponentStatus)
+        st = msgspec.structs.replace(st, parameters={**st.parameters, "fusion.theta": "0.1"})
+        return Record(r.log_ns, r.key, m.encode(st))
+
+    path, tuned = tmp_path / "run.mcap", tmp_path / "tuned.mcap"
+    write_mcap(path, run.records)
+    write_mcap(tuned, [with_theta(r) for r in run.records])
+    own, told, plain = tmp_path / "own.json", tmp_path / "told.json", tmp_path / "plain.json"
+    capsys.readouterr()
+    assert main(["experiment", "paper", "--from-recording", str(tuned), "--json", str(own)]) == 0
+    said = told_to(capsys)
+    assert "settings its MPI ran with" in said and "theta=0.1 (here 2.0)" in said
+    assert main(["experiment", "paper", "--from-recording", str(path), "--fusion", "theta=0.1",
+                 "--json", str(told)]) == 0
+    assert json.loads(own.read_text()) == json.loads(told.read_text())
+    # another MPI config named: its settings, and a word that the recorded ones differ
+    assert main(["experiment", "paper", "--from-recording", str(tuned), "--mpi-config",
+                 str(ROOT / "etc" / "mpi.toml"), "--json", str(plain)]) == 0
+    assert "the recorded MPI ran with other [fusion] settings: theta=0.1" in told_to(capsys)
+    assert json.loads(plain.read_text())["mot"] != json.loads(own.read_text())["mot"]
+    # the recording's scenario and duration: the sensors' rates are the live run's, to the digit
+    live, again = _person(run), json.loads(plain.read_text())["tables"]["person"]
+    assert again["LIDAR"]["fps"] == live["LIDAR"]["fps"]
+    assert main(["experiment", "paper", "--from-recording", str(path), "--scenario", "closer"]) == 2
+    assert "is a run of scenario 'away', not 'closer'" in told_to(capsys)
+    # a misspelt sensor is an error, not an ablation of everything
+    assert main(["experiment", "paper", "--from-recording", str(path), "--sensors", "lidr"]) == 2
+    assert "unknown sensor 'lidr' (did you mean 'lidar'?)" in told_to(capsys)
+
+
 def test_the_in_process_run_agrees_with_the_live_one(run: ExperimentResult) -> None:
     """The same workers fed the same simulated streams in one process: the live run's tables, up to what
     the running system adds (the order of arrival at the MPI, odometry arriving after a scan)."""

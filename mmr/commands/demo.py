@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     console = Console(width=max(Console().width, 120))
-    err = Console(stderr=True)
+    err = Console(stderr=True, soft_wrap=True)  # messages stay whole lines, for logs and grep
     opts = ExperimentOptions(scenario=args.scenario, duration=args.duration, speed=args.speed, port=args.port,
                              out_dir=out, include=["dsr_bridge"])
     graph_file = out / "dsr_graph.json"

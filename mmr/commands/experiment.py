@@ -23,7 +23,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "fused: id and type counts with mean confidences, position error, fps) and the fused "
                     "output's CLEAR MOT and identity metrics.")
     p.add_argument("which", choices=["paper"], help="the experiment (the paper's section 5)")
-    p.add_argument("--scenario", default="away", help="away | closer (etc/scenarios/), or a scenario file")
+    p.add_argument("--scenario", default=None,
+                   help="away | closer (etc/scenarios/), or a scenario file (default away; with "
+                        "--from-recording, the recording's)")
     p.add_argument("--duration", type=positive_number, default=None,
                    help="seconds of simulation (default: the scenario's)")
     p.add_argument("--sensors", default=None,
@@ -52,7 +54,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "(seconds, deterministic)")
     where = offline.add_mutually_exclusive_group()
     where.add_argument("--from-recording", type=Path, default=None, metavar="MCAP",
-                       help="a recording of this experiment (--record, or the demo's); give its --scenario")
+                       help="a recording of this experiment (--record, or the demo's): scored again with its "
+                            "own scenario, duration and [fusion] settings, some replaced by --fusion")
     where.add_argument("--in-process", action="store_true",
                        help="the simulator and every sensor component's worker in this process, in "
                             "simulation-time order, then the fusion core: no processes, no transport, the "
@@ -79,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     from mmr.experiment.report import print_report
 
     console = Console(width=max(Console().width, 120))
-    err = Console(stderr=True)
+    err = Console(stderr=True, soft_wrap=True)  # messages stay whole lines, for logs and grep
     if (args.sim or args.settings) and not args.in_process:
         err.print("mmr experiment: --sim and --set need --in-process (a live run uses the deployment's "
                   "configs)")
@@ -87,11 +90,20 @@ def run(args: argparse.Namespace) -> int:
     if args.in_process and (args.port is not None or args.out is not None):
         err.print("mmr experiment: --port and --out are for a live run; --in-process launches nothing")
         return 2
+    if args.sensors:
+        from mmr.experiment.runner import sensor_list
+
+        try:
+            sensor_list(args.sensors)
+        except ValueError as exc:
+            err.print(f"mmr experiment: {exc}", markup=False)
+            return 2
     if args.from_recording is not None:
         result = _refused(args, err)
         if result is None:
             return 2
     elif args.in_process:
+        args.scenario = args.scenario or "away"
         result = _in_process(args, err)
         if result is None:
             return 2
@@ -100,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
             err.print("mmr experiment: --fusion and --mpi-config need --from-recording or --in-process (a "
                       "live run uses the deployment's configs)")
             return 2
+        args.scenario = args.scenario or "away"
         result = _launched(args, err)
         if result is None:
             return 1
@@ -140,10 +153,10 @@ def run(args: argparse.Namespace) -> int:
 
 def _options(args: argparse.Namespace) -> ExperimentOptions:
     """The run the command line asks for (a live or an in-process one)."""
-    from mmr.experiment.runner import ExperimentOptions
+    from mmr.experiment.runner import ExperimentOptions, sensor_list
 
     opts = ExperimentOptions(scenario=args.scenario, duration=args.duration, speed=args.speed, port=args.port,
-                             sensors=args.sensors.split(",") if args.sensors else None, gate=args.gate)
+                             sensors=sensor_list(args.sensors) if args.sensors else None, gate=args.gate)
     if args.deployment is not None:
         opts.deployment = args.deployment
     if args.out is not None:
@@ -187,16 +200,27 @@ def _in_process(args: argparse.Namespace, err: Console) -> ExperimentResult | No
 
 
 def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
-    """The recording's objects fused again offline with the MPI config's (replaced) settings, scored."""
+    """The recording's objects fused again offline, scored. The fusion settings are those the recorded MPI
+    ran with (its heartbeats carry them), unless --mpi-config or --deployment names others; --fusion
+    replaces some of them. The scenario and duration are the recording's too."""
     from collections import Counter
 
     from mmr.config import ConfigError
-    from mmr.experiment.offline import fusion_overrides, leave_out, load_mpi_config, refuse
-    from mmr.experiment.recording import read_mcap, recorded_duration
-    from mmr.experiment.runner import ExperimentResult, available_entries, evaluate_records
+    from mmr.experiment.offline import (
+        fusion_differences,
+        fusion_overrides,
+        leave_out,
+        load_mpi_config,
+        recorded_fusion,
+        refuse,
+    )
+    from mmr.experiment.recording import read_mcap, recorded_duration, recorded_parameters, recorded_scenario
+    from mmr.experiment.runner import ExperimentResult, available_entries, evaluate_records, sensor_list
+    from mmr.sim.scenario import ScenarioError
     from mpi import InvalidSettings
 
     mpi_config = args.mpi_config
+    explicit = args.mpi_config is not None or args.deployment is not None
     try:
         if mpi_config is None:  # the deployment's MPI, as --in-process and a live run use it
             _, where, missing = available_entries(_options(args).deployment)
@@ -205,18 +229,27 @@ def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
                           "give --mpi-config")
                 return None
             mpi_config = where["mpi"][0]
-        cfg = load_mpi_config(mpi_config, fusion_overrides(args.fusion))
         records = read_mcap(args.from_recording)
-    except (ValueError, OSError, ConfigError, InvalidSettings) as exc:  # RecordingError is a ValueError
+        recorded_name = recorded_scenario(records)
+        args.scenario = _recorded_scenario(args.scenario, recorded_name, args.from_recording)
+        # the simulator's heartbeat says what it was asked for (recordings that name their scenario:
+        # before, it did not show the runner's MMR_SIM_* settings)
+        sim = recorded_parameters(records, "sim") if recorded_name else {}
+        recorded = recorded_fusion(recorded_parameters(records, "mpi"))
+        file_fusion = load_mpi_config(mpi_config).fusion
+        use_recorded = recorded is not None and not explicit
+        cfg = load_mpi_config(mpi_config, fusion_overrides(args.fusion),
+                              fusion=recorded if use_recorded else None)
+        duration = args.duration or _recorded_sim_duration(sim, args.scenario) or recorded_duration(records)
+    except (ValueError, OSError, ConfigError, InvalidSettings, ScenarioError) as exc:  # RecordingError too
         err.print(f"mmr experiment: {exc}", markup=False)
         return None
-    duration = args.duration or recorded_duration(records)
     if duration is None:
         err.print(f"mmr experiment: {args.from_recording} has no ground truth to score against")
         return None
     left_out: list[str] = []
     if args.sensors:  # an ablation of the recorded run: the left-out generators' objects never reach the MPI
-        records, left_out = leave_out(records, args.sensors.split(","))
+        records, left_out = leave_out(records, sensor_list(args.sensors))
     skipped: Counter[str] = Counter()
     records = refuse(records, cfg, skipped)
     for key, n in sorted(skipped.items()):
@@ -228,6 +261,42 @@ def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
         err.print(f"mmr experiment: {args.from_recording}: {exc}", markup=False)
         return None
     replaced = ", ".join(args.fusion) or "none"
-    err.print(f"re-fused {args.from_recording} with {mpi_config} (replaced: {replaced})")
+    if use_recorded:
+        differ = fusion_differences(recorded, file_fusion)
+        note = f"; unlike {mpi_config}: {', '.join(differ)}" if differ else f", as in {mpi_config}"
+        err.print(f"re-fused {args.from_recording} ({args.scenario}, {duration:g} s) with the [fusion] "
+                  f"settings its MPI ran with{note} (replaced: {replaced})", markup=False)
+    else:
+        if recorded is not None and (differ := fusion_differences(recorded, file_fusion)):
+            err.print("mmr experiment: the recorded MPI ran with other [fusion] settings: "
+                      f"{', '.join(differ)}", markup=False)
+        source = "" if recorded is not None else "; the recording carries no MPI settings"
+        err.print(f"re-fused {args.from_recording} ({args.scenario}, {duration:g} s) with {mpi_config}"
+                  f"{source} (replaced: {replaced})", markup=False)
     return ExperimentResult(evaluation=ev, records=records, launched=[], missing=[], deaths=[], events=[],
                             duration=duration, logs=None)
+
+
+def _recorded_scenario(given: str | None, recorded: str | None, path: Path) -> str:
+    """The scenario to score a recording against: the recorded one (a file of that name in etc/scenarios,
+    unless --scenario gives its file); a --scenario of another name is an error (the paper's rows and
+    the evaluated objects would be another run's)."""
+    from mmr.sim.scenario import load_scenario
+
+    if recorded is None:
+        return given or "away"
+    if given is not None and load_scenario(given).name != recorded:
+        raise ValueError(f"{path} is a run of scenario {recorded!r}, not {given!r} (leave --scenario out "
+                         "to score it against its own)")
+    return given or recorded
+
+
+def _recorded_sim_duration(sim: dict[str, str], scenario: str) -> float | None:
+    """The seconds of simulation the recorded simulator was asked for (its own scenario's when 0)."""
+    from mmr.sim.scenario import load_scenario
+
+    try:
+        asked = float(sim["sim.duration"])
+    except (KeyError, ValueError):
+        return None
+    return asked if asked > 0 else load_scenario(scenario).duration

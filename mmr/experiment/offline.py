@@ -13,13 +13,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import msgspec
+import tomllib
 
 from mmr import messages as m
-from mmr.config import key_values, load
+from mmr.config import flatten, key_values, load
 from mmr.experiment.recording import Record
 
 if TYPE_CHECKING:
     from mpi.component import MpiConfig
+    from mpi.settings import FusionSettings
 
 
 def event_signature(e: m.FusedEvent) -> tuple:
@@ -46,18 +48,62 @@ def fusion_overrides(settings: Iterable[str]) -> dict[str, Any]:
 
 
 def load_mpi_config(mpi_config: str | Path, overrides: Mapping[str, Any] | None = None, *,
-                    settings: Mapping[str, Any] | None = None) -> MpiConfig:
-    """An MPI config file (with `settings` laid over it: a deployment entry's --set) with some [fusion]
-    settings replaced; unknown or bad settings raise `mpi.InvalidSettings` naming them."""
+                    settings: Mapping[str, Any] | None = None,
+                    fusion: FusionSettings | None = None) -> MpiConfig:
+    """An MPI config file (with `settings` laid over it: a deployment entry's --set; its [fusion]
+    replaced by `fusion`, e.g. a recording's) with some [fusion] settings replaced; unknown or bad
+    settings raise `mpi.InvalidSettings` naming them."""
     from mpi.component import MpiConfig
     from mpi.settings import settings_from_mapping
 
     cfg = load(mpi_config, MpiConfig, settings, why="the deployment entry's --set")
+    if fusion is not None:
+        cfg = msgspec.structs.replace(cfg, fusion=fusion)
     if overrides:
         table = {**msgspec.structs.asdict(cfg.fusion), **overrides}
         fusion = settings_from_mapping(table, where=f"--fusion (over the [fusion] of {mpi_config})")
         cfg = msgspec.structs.replace(cfg, fusion=fusion)
     return cfg
+
+
+def recorded_fusion(parameters: Mapping[str, str]) -> FusionSettings | None:
+    """The [fusion] settings a recorded MPI ran with, from its heartbeat's flattened parameters
+    (`recording.recorded_parameters(records, "mpi")`); None when there are none.
+
+    Raises:
+        mpi.InvalidSettings: the recorded settings are not valid here (a recording of another version).
+    """
+    from mpi.settings import settings_from_mapping
+
+    table: dict[str, Any] = {}
+    for key, text in parameters.items():
+        if not key.startswith("fusion."):
+            continue
+        *path, leaf = key.split(".")[1:]
+        node = table
+        for part in path:
+            node = node.setdefault(part, {})
+        node[leaf] = _parameter_value(text)
+    return settings_from_mapping(table, where="the recording's MPI [fusion]") if table else None
+
+
+def _parameter_value(text: str) -> Any:
+    """A flattened parameter (`str()` of a builtin) as the builtin again: numbers (inf too), booleans and
+    lists read as TOML; anything else (a string setting such as match = first) stays the string."""
+    try:
+        return tomllib.loads(f"v = {_PYTHON_TO_TOML.get(text, text)}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+_PYTHON_TO_TOML = {"True": "true", "False": "false"}
+
+
+def fusion_differences(settings: FusionSettings, other: FusionSettings) -> list[str]:
+    """`key=value (here value)` for each [fusion] setting in which `settings` differs from `other`."""
+    mine, theirs = flatten(settings), flatten(other)
+    return [f"{key}={mine.get(key, '(default)')} (here {theirs.get(key, '(default)')})"
+            for key in sorted({*mine, *theirs}) if mine.get(key) != theirs.get(key)]
 
 
 def leave_out(records: Iterable[Record], sensors: list[str]) -> tuple[list[Record], list[str]]:

@@ -125,6 +125,31 @@ def read_mcap(path: str | Path) -> list[Record]:
         raise RecordingError(f"{path}: a damaged MCAP file ({detail})") from err
 
 
+def recorded_parameters(records: Iterable[Record], component: str) -> dict[str, str]:
+    """The flattened config (`{"table.key": "value"}`) a component ran with, as its last recorded heartbeat
+    on `<robot>/status/<component>` gives it; {} when the recording has none."""
+    found: dict[str, str] = {}
+    for r in records:
+        if r.key.endswith(f"/status/{component}"):
+            try:
+                found = dict(m.decode(r.payload, m.ComponentStatus).parameters)
+            except m.MessageError:
+                continue
+    return found
+
+
+def recorded_scenario(records: Iterable[Record]) -> str | None:
+    """The name of the scenario whose ground truth a recording holds (None: none, or a recording made
+    before the ground truth said it)."""
+    for r in records:
+        if r.key.endswith("/sim/ground_truth"):
+            try:
+                return m.decode(r.payload, m.GroundTruth).scenario or None
+            except m.MessageError:
+                continue
+    return None
+
+
 def recorded_duration(records: Iterable[Record]) -> float | None:
     """The seconds of simulation a recording covers: its last ground truth's stamp plus one ground-truth
     period (the simulator stamps 0, 1/rate, ...), or None without ground truth."""

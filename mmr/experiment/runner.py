@@ -109,6 +109,23 @@ def available_entries(path: Path) -> tuple[Deployment, dict[str, tuple[Path, Com
     return dep, where, missing
 
 
+def sensor_list(text: str) -> list[str]:
+    """`--sensors` as names (entry names or the paper's column names, any case); an unknown one is a
+    ValueError naming it and the known ones: a typo would otherwise leave its sensor out silently."""
+    import difflib
+
+    names = [n.strip() for n in text.split(",")]
+    known = sorted({*COLUMNS, *(c.lower() for c in PAPER_COLUMNS)})
+    for name in names:
+        if not name:
+            raise ValueError(f"--sensors {text!r}: an empty name")
+        if name.lower() not in known:
+            near = difflib.get_close_matches(name.lower(), known, n=1)
+            hint = f" (did you mean {near[0]!r}?)" if near else ""
+            raise ValueError(f"--sensors: unknown sensor {name!r}{hint}; sensors: {', '.join(known)}")
+    return names
+
+
 def generator_wanted(generator: str, sensors: list[str] | None) -> bool:
     """Whether the objects of `generator` (the last part of `<robot>/objects/<generator>`, or a sensor's
     deployment entry name) belong to an ablation of `sensors` (entry names or the paper's column

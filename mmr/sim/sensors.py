@@ -242,7 +242,7 @@ class GroundTruthSensor:
         objs = [m.GroundTruthObject(name=o.name, id=o.id, type=o.type, pose=snap.poses[i], size=o.size)
                 for i, o in enumerate(self.world.objects)]
         return m.GroundTruth(header=m.Header(stamp=snap.t, frame_id=self.frame, seq=self.seq),
-                             robot=snap.robot, objects=objs)
+                             robot=snap.robot, objects=objs, scenario=self.world.scenario.name)
 
 
 def build_sensors(cfg: SimConfig, world: World, seed: int) -> tuple[list[Sensor], list[str]]:
