@@ -40,6 +40,15 @@ def test_env_overrides_and_their_errors() -> None:
             apply_env(cfg, bad)
 
 
+def test_the_status_says_the_settings_the_environment_gave(monkeypatch: pytest.MonkeyPatch) -> None:
+    # a recording's heartbeats are how a run is scored again later: they must say the run's scenario
+    monkeypatch.setenv("MMR_SIM_SCENARIO", "closer")
+    monkeypatch.setenv("MMR_SIM_DURATION", "1.5")
+    with SimComponent(_config(17632, speed=0.0)) as sim:
+        params = sim.status().parameters
+        assert (params["sim.scenario"], params["sim.duration"]) == ("closer", "1.5")
+
+
 def test_record_then_replay_the_simulated_robot(tmp_path: Path) -> None:
     out = tmp_path / "sim.mcap"
     sim = SimComponent(_config(17631, duration=2.0, speed=2.0, start_delay=1.5))
