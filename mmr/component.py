@@ -186,6 +186,7 @@ class Component(Generic[C]):
         self._own_transport = transport is None
         self._counts: dict[str, int] = {"received": 0, "published": 0, "dropped": 0, "rejected": 0}
         self._rejected: dict[str, int] = {}
+        self._said: dict[tuple[str, str], int] = {}  # rejections by (reason, sender): the log's limit
         self._subs: list[_Subscription[Any]] = []
         self._items: deque[tuple[_Subscription[Any], str, bytes]] = deque()
         self._batch_left = 0  # items of the batch the worker holds that it has not dispatched yet
@@ -269,9 +270,14 @@ class Component(Generic[C]):
         n = self._rejected.get(reason, 0) + 1
         self._rejected[reason] = n
         self._counts["rejected"] += 1
+        said = n
         if key is not None and self.rejected_by_sender:
-            self.count(f"{REJECTED_FROM}{key.rsplit('/', 1)[-1]}")
-        if n <= 3 or n % 1000 == 0:
+            sender = key.rsplit("/", 1)[-1]
+            self.count(f"{REJECTED_FROM}{sender}")
+            # the log's rate limit per sender too: a new sensor's first mistakes are logged, whatever
+            # another sender's went before
+            said = self._said[(reason, sender)] = self._said.get((reason, sender), 0) + 1
+        if said <= 3 or said % 1000 == 0:
             self.log.warning("rejected (%s, %d so far): %s", reason, n, detail or reason)
 
     @property

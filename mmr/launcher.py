@@ -11,7 +11,8 @@ child in `MMR_TRANSPORT`. Children run in their own process session, so a Ctrl-C
 the launcher only, which then stops each child once, cleanly. A child that exits while the launcher
 runs is restarted after a backoff (doubling from `backoff_initial` to `backoff_max`, reset after
 `backoff_reset` s of life), with a message saying why it died (exit code or signal, its last log line);
-a child that exits with code 2 (its config is invalid) is not restarted: that needs a human.
+a child that exits with code 2 (its config is invalid), or whose module cannot be found, is not
+restarted: that needs a human.
 """
 
 from __future__ import annotations
@@ -265,6 +266,12 @@ class Launcher:
         if code == CONFIG_ERROR_EXIT:
             child.given_up = True
             self._event(f"{why}. Not restarted: its config is invalid (see {child.log_path})")
+            return
+        if code == 1 and "No module named" in last:  # python -m's answer, or an import of a missing package
+            child.given_up = True
+            self._event(f"{why}. Not restarted: a module cannot be found; is it installed, or its folder in "
+                        "the entry's env PYTHONPATH (relative folders are of the directory mmr launch runs "
+                        "in)?")
             return
         if not (restart and child.entry.restart):
             child.given_up = True

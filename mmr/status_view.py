@@ -118,9 +118,11 @@ def render_table(rows: list[ComponentView], title: str = "") -> object:
                          if k.startswith(REJECTED_FROM) and v)
         if senders:  # the MPI's per-generator count: whose objects they were
             rejected += " from " + ", ".join(f"{k} {v}" for k, v in senders)
-        silent = r.counters.get("silent_inputs", 0)
+        silent, errors = r.counters.get("silent_inputs", 0), r.counters.get("errors", 0)
         state = f"[{style}]{r.state}[/]" + (f" [yellow]({silent} input{'s' * (silent > 1)} silent)[/]"
                                              if silent else "")
+        if errors:  # step(), on_idle() or teardown() raised: the log has the tracebacks
+            state += f" [red]({errors} error{'s' * (errors > 1)})[/]"
         table.add_row(
             r.name, state, str(r.pid or r.status_pid or "-"),
             "-" if r.age is None else f"{r.age:.1f}s", f"{r.rate_in:.0f}", f"{r.rate_out:.0f}",

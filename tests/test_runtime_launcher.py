@@ -118,6 +118,23 @@ def test_component_with_invalid_config_is_not_restarted(tmp_path: Path, runtime_
     assert "key 'relay.outptu': unknown key" in msg, msg
 
 
+def test_component_whose_module_cannot_be_found_is_not_restarted(tmp_path: Path, runtime_port: int) -> None:
+    dep = write_deployment(tmp_path, runtime_port)
+    text = dep.read_text().replace('name = "b"\nmodule = "mmr.relay"', 'name = "b"\nmodule = "soundloc"')
+    dep.write_text(text)
+    events: list[str] = []
+    with Launcher(dep, on_event=events.append) as launcher:
+        assert launcher.wait_running(30, names=["a"])
+        deadline = time.monotonic() + 20
+        while not any("Not restarted" in e for e in events) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.5)  # a restart would come after 0.2 s
+        rows = {r.name: r for r in launcher.status()}
+        assert rows["b"].restarts == 0 and rows["b"].last_exit == "exited with code 1"
+    msg = next(e for e in events if "Not restarted" in e)
+    assert "No module named soundloc" in msg and "PYTHONPATH" in msg, msg
+
+
 def test_config_paths_are_found_beside_the_deployment_file_from_any_directory(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # the shipped files once named etc/x.toml, found only from the project's root
@@ -347,3 +364,7 @@ def test_the_status_table_shows_components_words_as_they_are() -> None:
                         counters={"rejected_from_sonar": 3, "rejected_from_lidar": 0})
     console.print(render_table([mpi]))
     assert "3 (frame 3) from sonar 3" in console.export_text()
+    # a step() that raises: the count of errors is in the state, not only in the log
+    buggy = ComponentView(name="soundloc", state="running", counters={"errors": 22, "silent_inputs": 1})
+    console.print(render_table([buggy]))
+    assert "running (1 input silent) (22 errors)" in console.export_text()

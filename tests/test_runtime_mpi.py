@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 import threading
@@ -221,6 +222,32 @@ def test_a_fault_of_the_core_on_one_object_loses_none_of_the_others() -> None:
     mpi.on_idle()
     assert [e.kind for e in mpi.out_events.messages[-1].events] == ["created"]
     assert sorted(o.pose[0] for o in mpi.out_set.messages[-1].objects) == [0.0, 10.0, 20.0]
+
+
+def test_rejections_are_logged_for_each_sender_and_a_bad_header_stamp_is_counted(
+        caplog: pytest.LogCaptureFixture) -> None:
+    from mmr.messages import DetectedObjects, ObjectMsg
+    from mpi.component import Mpi, MpiConfig
+
+    mpi = Mpi(load(ROOT / "etc" / "mpi.toml", MpiConfig))
+    mpi.out_set, mpi.out_events = _Capture(), _Capture()
+
+    def sent(source: str, c_type: float, stamp: float = 1.0) -> None:
+        obj = ObjectMsg(id="unknown", c_id=0.0, type="person", c_type=c_type, t=1.0, source=source,
+                        pose=(1.0, 0.0, 0.0, 0.0, 0.0, 0.0), pose_err=(0.2, 0.2, -1.0, -1.0, -1.0, -1.0))
+        mpi.on_objects(DetectedObjects(header=Header(stamp=stamp, frame_id="world"), objects=[obj]),
+                       f"r/objects/{source}")
+
+    with caplog.at_level("WARNING"):
+        for _ in range(5):
+            sent("old", 1.5)
+        sent("new", math.nan)  # a sensor added later: its first mistake is logged, whatever came before
+    said = [r.getMessage() for r in caplog.records]
+    assert sum("'old'" in s for s in said) == 3 and any("'new'" in s and "invalid c_type" in s for s in said)
+    assert mpi.status().rejected == {"invalid c_type": 6}
+    sent("ok", 0.5, stamp=math.nan)  # a set with a NaN header stamp: its object is fused, the stamp counted
+    assert mpi.status().counters["bad_header_stamps"] == 1
+    assert mpi.status().rejected == {"invalid c_type": 6}  # the object itself was taken
 
 
 def test_a_stalled_clock_does_not_stop_fusion_and_a_future_stamp_leaves_the_header() -> None:
