@@ -24,7 +24,16 @@ from typing import Any
 import msgspec
 import tomllib
 
-from mmr.config import ComponentSection, ConfigError, Positive, find_line, key_values, load, merged
+from mmr.config import (
+    ComponentSection,
+    ConfigError,
+    KeySegment,
+    Positive,
+    find_line,
+    key_values,
+    load,
+    merged,
+)
 from mmr.transport import TransportConfig
 
 __all__ = ["ComponentEntry", "Deployment", "DeploymentSection", "load_deployment"]
@@ -33,8 +42,9 @@ __all__ = ["ComponentEntry", "Deployment", "DeploymentSection", "load_deployment
 class DeploymentSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """`[deployment]`: how the launcher runs the components."""
 
-    name: str = "robot"
-    """A label for the deployment (shown in the status table)."""
+    name: KeySegment = "robot"
+    """A label for the deployment (shown in the status table); its launcher answers `mmr status` on
+    `mmr/launcher/<name>`."""
     log_dir: str = "out/logs"
     """Folder of the per-component log files `<log_dir>/<component>.log` (relative: current directory)."""
     restart: bool = True

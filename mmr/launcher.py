@@ -32,7 +32,7 @@ from mmr import messages
 from mmr.component import LAUNCHER_ENV
 from mmr.config import ComponentSection
 from mmr.deployment import ComponentEntry, Deployment, load_deployment
-from mmr.messages import ComponentStatus, MessageError
+from mmr.messages import ComponentStatus, LaunchedComponent, LauncherStatus, MessageError
 from mmr.status_view import ComponentView, StatusBook
 from mmr.transport import ENV_VAR, Transport, TransportConfig, transport_to_env, with_overrides
 
@@ -118,6 +118,7 @@ class Launcher:
         self.transport = Transport(self.transport_config, role="hub")
         for child in self._children.values():
             self.transport.subscriber(child.status_key, self._on_status)
+        self.transport.queryable(launcher_key(self.deployment.deployment.name), self._on_query)
         with self._lock:
             for child in self._children.values():
                 self._spawn(child)
@@ -185,6 +186,20 @@ class Launcher:
                 view.last_exit = child.last_exit
                 rows.append(view)
         return rows
+
+    def launcher_status(self) -> LauncherStatus:
+        """What this launcher knows of its components (what `mmr status` asks it for)."""
+        return LauncherStatus(
+            deployment=self.deployment.deployment.name, pid=os.getpid(), t=time.time(),
+            components=[LaunchedComponent(name=r.name, status_key=r.key, pid=r.pid, state=r.state,
+                                          restarts=r.restarts, last_exit=r.last_exit) for r in self.status()])
+
+    def _on_query(self, query: object) -> None:
+        try:
+            query.reply(launcher_key(self.deployment.deployment.name),  # type: ignore[attr-defined]
+                        messages.encode(self.launcher_status()))
+        except Exception as err:  # a query must never disturb the launcher
+            log.debug("launcher status query: %s", err)
 
     def pid(self, name: str) -> int | None:
         """The current process id of component `name` (None when it is not running)."""
@@ -283,6 +298,11 @@ class Launcher:
                          else min(dep.backoff_max, child.backoff * 2))
         child.restart_at = now + child.backoff
         self._event(f"{why}. Restarting in {child.backoff:.1f} s (restart #{child.restarts + 1})")
+
+
+def launcher_key(deployment: str) -> str:
+    """Where a deployment's launcher answers what it knows of its components (`LauncherStatus`)."""
+    return f"mmr/launcher/{deployment}"
 
 
 def component_command(entry: ComponentEntry, config: Path, *extra: str) -> list[str]:

@@ -243,6 +243,25 @@ class ComponentStatus(_Message, tag="component_status"):
     pid: int = 0
 
 
+class LaunchedComponent(msgspec.Struct, kw_only=True):
+    name: str  # the deployment entry's
+    status_key: str  # where its heartbeats come
+    pid: int  # its current process (0: none running)
+    state: str  # the launcher's view: "running", "exited", "failed" (not restarted), "restart in 1.0s"
+    restarts: int
+    last_exit: str  # "exited with code 1", "killed by signal SIGKILL", ... ("" before any)
+
+
+class LauncherStatus(_Message, tag="launcher_status"):
+    """What a launcher knows of its components beyond their heartbeats (processes, restarts, exits),
+    answered on `mmr/launcher/<deployment name>`, for `mmr status` in another terminal."""
+
+    deployment: str
+    pid: int
+    t: float  # wall-clock time of the answer
+    components: list[LaunchedComponent]
+
+
 class GroundTruthObject(msgspec.Struct, kw_only=True):
     name: str  # the scenario's name for it
     id: str
@@ -260,7 +279,7 @@ class GroundTruth(_Message, tag="ground_truth"):
 
 AnyMessage = Union[  # noqa: UP007 (msgspec needs a runtime union of the tagged structs)
     LaserScan, RGBDFrame, Detections2D, RfidReads, FaceIdResult, Odometry, DetectedObjects, FusedSet,
-    FusedEvents, ComponentStatus, GroundTruth,
+    FusedEvents, ComponentStatus, GroundTruth, LauncherStatus,
 ]
 
 # --- encoding -------------------------------------------------------------------------------------

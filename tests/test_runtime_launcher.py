@@ -240,9 +240,19 @@ def test_mmr_launch_and_status_commands(tmp_path: Path, runtime_port: int) -> No
         rows = json.loads(status.stdout)
         assert sorted(r["name"] for r in rows) == ["a", "b"]
         assert all(r["state"] == "running" and r["status_pid"] > 0 for r in rows)
+        assert all(r["pid"] == r["status_pid"] for r in rows)  # the launcher's processes, as it says
         table = subprocess.run([*mmr, "status", "--port", str(runtime_port), "--listen-time", "0.3"],
                                cwd=ROOT, capture_output=True, text=True, timeout=30)
         assert table.returncode == 0 and "relay_a" in table.stdout and "running" in table.stdout
+        # a component killed and restarted: another terminal sees the restart and how it ended
+        os.kill(next(r["status_pid"] for r in rows if r["name"] == "b"), signal.SIGKILL)
+        deadline, b = time.monotonic() + 30, {}
+        while time.monotonic() < deadline and not (b.get("restarts") == 1 and b.get("state") == "running"):
+            time.sleep(0.3)
+            status = subprocess.run([*mmr, "status", str(dep), "--json", "--listen-time", "0.5"], cwd=ROOT,
+                                    capture_output=True, text=True, timeout=30)
+            b = next(r for r in json.loads(status.stdout) if r["name"] == "b")
+        assert (b["restarts"], b["last_exit"], b["state"]) == (1, "killed by signal SIGKILL", "running"), b
     finally:
         launch.send_signal(signal.SIGINT)
         out, _ = launch.communicate(timeout=30)

@@ -38,7 +38,8 @@ def run(args: argparse.Namespace) -> int:
     from mmr import messages
     from mmr.config import ConfigError
     from mmr.deployment import load_deployment
-    from mmr.messages import ComponentStatus, MessageError
+    from mmr.launcher import launcher_key
+    from mmr.messages import ComponentStatus, LaunchedComponent, LauncherStatus, MessageError
     from mmr.status_view import StatusBook, render_table
     from mmr.transport import Transport, TransportConfig, with_overrides
 
@@ -48,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
     expected: dict[str, str] = {}  # status key -> deployment name
     transport = TransportConfig()
     timeout = 5.0
+    launcher = ""  # the deployment's launcher's key: restarts, exits, processes
     if args.deployment is not None:
         try:
             dep, where = load_deployment(args.deployment)
@@ -57,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
         transport = dep.transport
         timeout = dep.deployment.heartbeat_timeout
         expected = {f"{s.robot}/status/{s.name}": n for n, (_, s) in where.items()}
+        launcher = launcher_key(dep.deployment.name)
     try:
         transport = with_overrides(transport, port=args.port, connect=args.connect or None)
     except ValueError as err:
@@ -71,9 +74,30 @@ def run(args: argparse.Namespace) -> int:
             return
         book.update(str(sample.key_expr), st)  # type: ignore[attr-defined]
 
+    launched: dict[str, LaunchedComponent] = {}  # status key -> what the launcher says of it
+
+    def ask_launcher(tr: Transport) -> None:
+        if not launcher:
+            return
+        for sample in tr.get(launcher, timeout=1.0):
+            try:
+                answer = messages.decode(sample.payload.to_bytes(), LauncherStatus)
+            except MessageError:
+                continue
+            launched.update({c.status_key: c for c in answer.components})
+
     def rows() -> list:
         keys = sorted(set(book.keys()) | set(expected))
-        return [book.view(k, name=expected.get(k)) for k in keys]
+        views = []
+        for k in keys:
+            c = launched.get(k)
+            view = book.view(k, name=expected.get(k), pid=c.pid if c is not None and c.pid else None)
+            if c is not None:
+                view.restarts, view.last_exit = c.restarts, c.last_exit
+                if c.state != "running":  # exited, failed, waiting for a restart: the launcher knows
+                    view.state = c.state
+            views.append(view)
+        return views
 
     selector = f"{args.robot}/status/*"
     with Transport(transport, role="spoke") as tr:
@@ -81,15 +105,18 @@ def run(args: argparse.Namespace) -> int:
         time.sleep(0.2)  # let the peers' queryable declarations reach this new session
         for sample in tr.get(selector, timeout=1.0):
             feed(sample)
+        ask_launcher(tr)
         if args.watch:
             try:
                 with Live(render_table(rows()), console=console, refresh_per_second=2) as live:
                     while True:
                         time.sleep(0.5)
+                        ask_launcher(tr)
                         live.update(render_table(rows()))
             except KeyboardInterrupt:
                 return 0
         time.sleep(max(0.0, args.listen_time))
+        ask_launcher(tr)
         result = rows()
     if args.json:
         print(msgspec.json.encode(result).decode())
