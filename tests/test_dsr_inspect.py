@@ -42,6 +42,7 @@ def test_inspect_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert main(["inspect", "--file", str(path), "node", "chair_2"]) == 0
     out = capsys.readouterr().out
     assert "obj_c_type" in out and "(2) 0.75" in out and "<- RT robot" in out
+    assert "agent=1" in out  # who made it, as the file says (the reading tool is not its creator)
     assert main(["inspect", "--file", str(path), "node", "nothing"]) == 1
     assert f"no node 'nothing' in {path}" in capsys.readouterr().err  # not in a graph 'dsr'
     # export then import into another file
@@ -54,6 +55,11 @@ def test_inspect_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert main(["inspect", "--file", str(other), "import", str(out_path)]) == 0
     merged = dsrjson.read(other)
     assert {n.name for n in merged.nodes()} == {"alice", "world", "robot", "chair_2"}
+    bad = json.loads(path.read_text())
+    next(iter(bad["DSRModel"]["symbols"].values()))["agent_id"] = "me"
+    path.write_text(json.dumps(bad))
+    with pytest.raises(dsrjson.DsrJsonError, match="agent_id: 'me' is not an agent id"):
+        dsrjson.read(path)
 
 
 def test_inspect_bad_file_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

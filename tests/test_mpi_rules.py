@@ -501,13 +501,13 @@ def test_settings_defaults_are_the_paper():
 
 
 @pytest.mark.parametrize(("settings", "words"), [
-    ({"thetaa": 2.0}, "unknown setting"),
+    ({"thetaa": 2.0}, r"unknown setting\(s\) \['thetaa'\] \(did you mean 'theta'\?\)"),
     ({"theta": -1.0}, "theta"),
     ({"theta": "2"}, "theta"),
     ({"match": "closest"}, "match"),
     ({"min_pose_err": -0.1}, "min_pose_err"),
     ({"growth_position": math.inf}, "growth_position"),
-    ({"theta": math.nan}, "theta"),
+    ({"theta": math.nan}, "theta: nan is not a usable value"),
     ({"growth_per_type": {"chair": {"speed": 1.0}}}, "speed"),
 ])
 def test_bad_settings_are_named(settings, words):

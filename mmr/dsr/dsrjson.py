@@ -79,8 +79,11 @@ def parse(data: Any, source: str = "<json>") -> tuple[list[dict[str, Any]], list
             raise DsrJsonError(f"{where}/name: {name!r} is also the name of symbols/{named[name]}; "
                                f"node names are unique")
         named[name] = str(key)
+        creator = sym.get("agent_id")  # this project's exports say who made a node; DSR's files do not
+        if creator is not None and (isinstance(creator, bool) or not isinstance(creator, int) or creator < 0):
+            raise DsrJsonError(f"{where}/agent_id: {creator!r} is not an agent id (a non-negative integer)")
         nodes.append({"id": nid, "name": name, "type": "root" if ntype == "world" else ntype,
-                      "attrs": _attrs(sym.get("attribute"), f"{where}/attribute")})
+                      "attrs": _attrs(sym.get("attribute"), f"{where}/attribute"), "creator": creator})
         links = sym.get("links", [])
         if not isinstance(links, list):
             raise DsrJsonError(f"{where}/links: expected a list")
@@ -133,8 +136,10 @@ def _check_rt_tree(edges: list[dict[str, Any]], source: str) -> None:
         rooted |= walked
 
 
-def load_into(graph: Graph, data: Any, source: str = "<json>") -> Loaded:
-    """Inserts a DSR JSON document's nodes and edges (with their ids) into `graph`."""
+def load_into(graph: Graph, data: Any, source: str = "<json>", *, keep_creators: bool = False) -> Loaded:
+    """Inserts a DSR JSON document's nodes and edges (with their ids) into `graph`; with
+    `keep_creators`, each new node says the agent the file names as its creator (a file read to be
+    looked at), else `graph`'s agent made it (an import into a running graph)."""
     nodes, edges = parse(data, source)
     _check_rt_tree(edges, source)
     for n in nodes:
@@ -144,7 +149,8 @@ def load_into(graph: Graph, data: Any, source: str = "<json>") -> Loaded:
             raise DsrJsonError(f"{source}: node {n['id']} was deleted in this graph (ids are never reused)")
         else:
             try:
-                graph.insert_node(n["type"], n["name"], n["attrs"], node_id=n["id"])
+                graph.insert_node(n["type"], n["name"], n["attrs"], node_id=n["id"],
+                                  creator=n["creator"] if keep_creators else None)
             except DsrError as err:  # e.g. its name is another node's in this graph
                 raise DsrJsonError(f"{source}: symbols/{n['id']}: {err}") from None
     for e in edges:
@@ -171,7 +177,7 @@ def read(path: str | Path, agent_id: int = 0) -> Graph:
     """A graph holding the contents of a DSR JSON file."""
     data = read_json(path)
     graph = Graph(agent_id)
-    load_into(graph, data, str(path))
+    load_into(graph, data, str(path), keep_creators=True)
     graph.take_outbox()
     return graph
 

@@ -637,8 +637,10 @@ class Graph:
         return out
 
     def insert_node(self, type: str, name: str | None = None, attrs: dict[str, Any] | None = None,
-                    node_id: int | None = None) -> int:
-        """Inserts a node; returns its id. Attribute values are plain Python values or `Typed(code, v)`."""
+                    node_id: int | None = None, creator: int | None = None) -> int:
+        """Inserts a node; returns its id. Attribute values are plain Python values or `Typed(code, v)`.
+        `creator`: the agent the node says made it (default this graph's; a file read for viewing keeps
+        the file's)."""
         if not isinstance(type, str) or not type:
             raise DsrError(f"node type {type!r} must be a non-empty string")
         typed = self._typed(attrs)
@@ -649,7 +651,8 @@ class Graph:
             if name and self._names.get(name):
                 raise DsrError(f"node name {name!r} is already taken by node {min(self._names[name])}")
             t, a = self._stamp()
-            ops: list[Op] = [NodeOp(nid, t, a, True, name or "", type, self.agent_id)]
+            ops: list[Op] = [NodeOp(nid, t, a, True, name or "", type,
+                                    self.agent_id if creator is None else int(creator))]
             ops += [NodeAttrOp(nid, n, t, a, c, v, True) for n, c, v in typed]
             self._local(ops)
         return nid
