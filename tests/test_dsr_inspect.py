@@ -62,6 +62,35 @@ def test_inspect_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
         dsrjson.read(path)
 
 
+def test_inspect_a_graph_stores_sqlite_file_as_it_is(tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    import sqlite3
+
+    from mmr.dsr.store import Store
+
+    db = tmp_path / "dsr_world.sqlite"  # what a deployment's graph agent leaves behind
+    store = Store(db)
+    g = Graph(100, "world")
+    store.attach(g)
+    root = g.insert_node("root", "world")
+    person = g.insert_node("person", "person_1", {"obj_c_type": 0.9})
+    g.insert_or_assign_rt(root, person, [1000, 500, 0], [0, 0, 0])
+    store.commit()
+    store.close()
+    before = db.read_bytes()
+    assert main(["inspect", "--file", str(db), "node", "person_1"]) == 0
+    out = capsys.readouterr().out
+    assert "person_1  type=person" in out and "agent=100" in out and "0.9" in out
+    assert db.read_bytes() == before  # read only
+    assert main(["inspect", "--file", str(db), "import", str(_file(tmp_path))]) == 2
+    assert "graph-store agent's store" in capsys.readouterr().err
+    other = tmp_path / "other.sqlite"
+    with sqlite3.connect(other) as con:
+        con.execute("CREATE TABLE accounts (id INTEGER)")
+    assert main(["inspect", "--file", str(other), "nodes"]) == 2
+    assert "another application's database" in capsys.readouterr().err
+
+
 def test_inspect_bad_file_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bad = tmp_path / "bad.json"
     bad.write_text('{"DSRModel": {"symbols": {"1": {"id": 1, "type": "root", "name": "w", '

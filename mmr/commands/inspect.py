@@ -31,7 +31,9 @@ def _add_source(p: argparse.ArgumentParser, sub: bool) -> None:
     on the actions they default to SUPPRESS so as not to overwrite a value given before the action)."""
     d = (lambda v: argparse.SUPPRESS) if sub else (lambda v: v)
     src = p.add_argument_group("source")
-    src.add_argument("--file", default=d(None), help="a DSR JSON file instead of a running graph")
+    src.add_argument("--file", default=d(None),
+                     help="a DSR JSON file, or a graph-store agent's SQLite store (read only), instead of a "
+                          "running graph")
     src.add_argument("--config", default=d(None),
                      help="a config with [transport] and [dsr] (e.g. etc/dsr_bridge.toml)")
     src.add_argument("--graph", default=d(None), type=key_segment,
@@ -89,8 +91,13 @@ class _Source:
         self.joined = True
         self.where = ""
         self.file = args.file
+        self.store = False
         if args.file:
-            self.graph = dsrjson.read(args.file, agent_id=args.agent_id or 0)
+            from mmr.dsr.store import is_store, read_store
+
+            self.store = is_store(args.file)  # the agent's SQLite store: read as it is, never written
+            read = read_store if self.store else dsrjson.read
+            self.graph = read(args.file, agent_id=args.agent_id or 0)
             self.where = str(args.file)
             return
         from mmr.config import load
@@ -278,10 +285,11 @@ def run(args: argparse.Namespace) -> int:
     from mmr.config import ConfigError
     from mmr.dsr import dsrjson
     from mmr.dsr.graph import DsrError
+    from mmr.dsr.store import StoreError
 
     try:
         source = _Source(args)
-    except (dsrjson.DsrJsonError, ConfigError, DsrError, OSError, ValueError) as err:
+    except (dsrjson.DsrJsonError, ConfigError, DsrError, StoreError, OSError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     g = source.graph
@@ -304,6 +312,10 @@ def run(args: argparse.Namespace) -> int:
             print(f"wrote {len(g)} nodes to {args.path}")
             return 0
         if args.action == "import":
+            if source.file and source.store:
+                print(f"error: {source.file} is a graph-store agent's store: import into the running graph "
+                      "(--config, --port), or into a JSON file", file=sys.stderr)
+                return 2
             loaded = dsrjson.load_into(g, dsrjson.read_json(args.path), args.path)
             if source.file:
                 dsrjson.write(g, source.file)
@@ -325,7 +337,7 @@ def run(args: argparse.Namespace) -> int:
             server.stop()
             return 0
         return 2
-    except (dsrjson.DsrJsonError, DsrError, OSError, json.JSONDecodeError) as err:
+    except (dsrjson.DsrJsonError, DsrError, StoreError, OSError, json.JSONDecodeError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
     finally:

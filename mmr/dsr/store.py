@@ -31,6 +31,47 @@ class StoreError(RuntimeError):
     """The store cannot be opened or written (path, permissions, corrupt file)."""
 
 
+SQLITE_MAGIC = b"SQLite format 3\x00"
+
+
+def is_store(path: str | Path) -> bool:
+    """Whether a file is an SQLite database (a graph store, or another application's)."""
+    try:
+        with Path(path).open("rb") as f:
+            return f.read(len(SQLITE_MAGIC)) == SQLITE_MAGIC
+    except OSError:
+        return False
+
+
+def read_store(path: str | Path, agent_id: int = 0) -> Graph:
+    """A graph holding what a graph-store agent's store has, read without writing to it (the agent may
+    be running: SQLite's WAL lets it go on).
+
+    Raises:
+        StoreError: the file cannot be read, is another application's database, or a register is invalid.
+    """
+    p = Path(path)
+    try:
+        db = sqlite3.connect(f"{p.resolve().as_uri()}?mode=ro", uri=True)
+    except sqlite3.Error as err:
+        raise StoreError(f"store {p}: {err}") from None
+    try:
+        tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
+                  if not r[0].startswith("sqlite_")}
+        if tables != {"regs", "meta"}:
+            raise StoreError(f"store {p}: another application's database (tables {sorted(tables)}), not a "
+                             "graph store")
+        ops: list[Op] = [decode_op(r[0]) for r in db.execute("SELECT op FROM regs")]
+    except (sqlite3.Error, msgspec.DecodeError, TypeError) as err:
+        raise StoreError(f"store {p}: cannot read: {err}") from None
+    finally:
+        db.close()
+    graph = Graph(agent_id)
+    for r in graph.apply(ops):
+        raise StoreError(f"store {p}: a stored register is invalid: {r.reason}")
+    return graph
+
+
 class Store:
     def __init__(self, path: str | Path, synchronous: str = "NORMAL") -> None:
         if synchronous.upper() not in ("OFF", "NORMAL", "FULL", "EXTRA"):
