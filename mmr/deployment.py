@@ -100,7 +100,11 @@ def config_places(config: str, deployment: Path) -> list[Path]:
     """Where a `[[component]]`'s relative `config` is looked for, in order: the deployment file's folder,
     the current directory, the project's `etc/`."""
     p = Path(config)
-    return [deployment.parent / p, p, PROJECT_ETC / p]
+    places: list[Path] = []
+    for place in (deployment.parent / p, p, PROJECT_ETC / p):  # once each: the cwd may be one of the others
+        if all(place.absolute() != seen.absolute() for seen in places):
+            places.append(place)
+    return places
 
 
 def config_path(config: str, deployment: Path) -> Path:

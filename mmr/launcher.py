@@ -60,7 +60,7 @@ class _Child:
         return f"{self.section.robot}/status/{self.section.name}"
 
 
-def _exit_reason(code: int) -> str:
+def exit_reason(code: int) -> str:
     if code < 0:
         try:
             return f"killed by signal {signal.Signals(-code).name}"
@@ -149,9 +149,9 @@ class Launcher:
             for name, child in self._children.items():
                 codes[name] = child.proc.returncode if child.proc is not None else None
                 if child in running and codes[name] is not None:
-                    child.last_exit = f"stopped: {_exit_reason(codes[name])}"  # type: ignore[arg-type]
+                    child.last_exit = f"stopped: {exit_reason(codes[name])}"  # type: ignore[arg-type]
         if running:
-            self._event("stopped: " + ", ".join(f"{n} {_exit_reason(c)}" for n, c in codes.items()
+            self._event("stopped: " + ", ".join(f"{n} {exit_reason(c)}" for n, c in codes.items()
                                                 if c is not None))
         if self.transport is not None:
             self.transport.close()
@@ -272,7 +272,7 @@ class Launcher:
                                         f"{child.restart_at - now:.1f} s")
 
     def _died(self, child: _Child, code: int, now: float, restart: bool) -> None:
-        reason = _exit_reason(code)
+        reason = exit_reason(code)
         last = _last_line(child.log_path)
         child.last_exit = reason
         why = f"{child.entry.name}: {reason} after {now - child.started_at:.1f} s"

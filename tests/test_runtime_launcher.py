@@ -174,6 +174,15 @@ def test_deployment_errors_name_key_and_line(tmp_path: Path, runtime_port: int) 
                                           rf"\(looked for {tmp_path}/missing.toml, .*, "
                                           rf"{ROOT}/etc/missing.toml"):
         load_deployment(dep)
+    # run from the deployment's own folder, that folder is said once, not twice
+    here = os.getcwd()
+    try:
+        os.chdir(tmp_path)
+        once = rf"\(looked for {tmp_path}/missing.toml, {ROOT}/etc/missing.toml\)"
+        with pytest.raises(ConfigError, match=once):
+            load_deployment(dep)
+    finally:
+        os.chdir(here)
     typo = 'modul = "mmr.relay"\nconfig = "relay_b'
     dep.write_text(text.replace('module = "mmr.relay"\nconfig = "relay_b', typo))
     with pytest.raises(ConfigError, match=r"deployment.toml:14: key 'component.1.modul': unknown key"):
@@ -263,7 +272,9 @@ def test_mmr_launch_and_status_commands(tmp_path: Path, runtime_port: int) -> No
     cfg.write_text(cfg.read_text().replace('output = "b/objects"', 'outptu = "b/objects"'))
     failed = subprocess.run([*mmr, "launch", str(dep), "--no-table", "--duration", "3"], cwd=ROOT,
                             capture_output=True, text=True, timeout=60)
-    assert failed.returncode == 1 and "did not stop cleanly: {'b': 2}" in failed.stderr, failed.stderr
+    assert failed.returncode == 1, failed.stderr
+    said = "did not end cleanly: b (exited with code 2: its config is invalid)"
+    assert said in failed.stderr, failed.stderr
 
 
 def test_mmr_launch_check_runs_every_components_check(tmp_path: Path, runtime_port: int) -> None:

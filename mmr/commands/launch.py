@@ -101,7 +101,11 @@ def run(args: argparse.Namespace) -> int:
         console.print(Text("\n".join(list(launcher.events)[-5:])), highlight=False)
     bad = {n: c for n, c in codes.items() if c not in (0, None, -signal.SIGTERM)}
     if bad:
-        print(f"components that did not stop cleanly: {bad}", file=sys.stderr)
+        from mmr.launcher import CONFIG_ERROR_EXIT, exit_reason
+
+        print("components that did not end cleanly: " + ", ".join(
+            f"{n} ({exit_reason(c)}{': its config is invalid' if c == CONFIG_ERROR_EXIT else ''})"
+            for n, c in sorted(bad.items())), file=sys.stderr)
     return 1 if bad else 0  # so that a script or CI sees a run that failed
 
 
