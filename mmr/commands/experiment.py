@@ -41,8 +41,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="simulation seconds per wall second (default 1; a live run)")
     p.add_argument("--port", type=port_number,
                    default=None, help="Zenoh hub port (default: etc/paper.toml's)")
-    p.add_argument("--deployment", type=Path, default=None, help="deployment file (default etc/paper.toml)")
-    p.add_argument("--out", type=Path, default=None, help="folder for logs (default out/experiment)")
+    p.add_argument("--deployment", type=Path, default=None,
+                   help="deployment file (default etc/paper.toml); configs beside it are used before the "
+                        "project's etc/ (a copy with tuned configs)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="folder for logs (default out/experiment, in the current directory)")
     p.add_argument("--gate", type=positive_number, default=1.0,
                    help="attribution gate in metres (default 1.0)")
     p.add_argument("--error-structure", action="store_true",

@@ -48,7 +48,7 @@ class ExperimentOptions:
     speed: float = 1.0  # simulation seconds per wall second
     port: int | None = None  # Zenoh hub port (None: the deployment's)
     deployment: Path = PAPER_DEPLOYMENT
-    out_dir: Path = ROOT / "out" / "experiment"
+    out_dir: Path = Path("out") / "experiment"  # relative: the current directory, as the launcher's logs
     gate: float = 1.0  # metres, attribution gate
     mot_period: float = 0.1  # seconds between MOT frames
     drain: float = 3.0  # wall seconds after the scenario's end for the last outputs to arrive (the RFID
