@@ -168,9 +168,19 @@ def _options(args: argparse.Namespace) -> ExperimentOptions:
 
 
 def _launched(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
+    from mmr.config import ConfigError
+    from mmr.deployment import load_deployment, shipped_configs_used
     from mmr.experiment.progress import run_with_progress
 
-    return run_with_progress(_options(args), err)
+    opts = _options(args)
+    if args.deployment is not None:  # a copy with tuned configs: say which entries still use the project's
+        try:
+            for line in shipped_configs_used(load_deployment(opts.deployment)[1], opts.deployment):
+                err.print(line, markup=False)
+        except ConfigError as exc:
+            err.print(f"mmr experiment: {exc}", markup=False)
+            return None
+    return run_with_progress(opts, err)
 
 
 def _in_process(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
