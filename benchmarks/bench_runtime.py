@@ -18,6 +18,7 @@ Run: `.venv/bin/python -m benchmarks runtime` (about a minute).
 from __future__ import annotations
 
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -165,6 +166,42 @@ def core_only(n: int = 20_000) -> float:
     return n / (time.perf_counter() - start)
 
 
+def publish_check_cost(n: int = 20_000) -> tuple[float, float]:
+    """Microseconds per DetectedObjects of 5 objects: published through `Publisher.put` (which checks the
+    objects against the standard object's rules) and, the baseline, only encoded. The Zenoh publisher
+    is replaced by one that drops the bytes: what is measured is the component's own work."""
+    import random
+
+    from mmr import messages
+    from mmr.component import Component, Publisher
+    from mmr.config import ComponentConfig, ComponentSection
+    from mmr.loadgen import make
+    from mmr.messages import DetectedObjects
+
+    class _Dropped:
+        def put(self, payload: bytes) -> None:
+            pass
+
+    rng = random.Random(2)
+    msgs = []
+    for i in range(n):
+        parts = [make(5 * i + k, PLACES, rng, "lidar", 100.0 + i * 0.05) for k in range(5)]
+        msgs.append(DetectedObjects(header=parts[0].header, objects=[p.objects[0] for p in parts]))
+    owner = Component(ComponentConfig(component=ComponentSection(name="bench")))
+    pub = Publisher(owner, "bench/objects", _Dropped())  # type: ignore[arg-type]
+    best_put, best_encode = math.inf, math.inf
+    for _ in range(3):  # alternated, so that load on the machine hits both alike
+        start = time.perf_counter()
+        for m in msgs:
+            pub.put(m)
+        best_put = min(best_put, (time.perf_counter() - start) / n * 1e6)
+        start = time.perf_counter()
+        for m in msgs:
+            messages.encode(m)
+        best_encode = min(best_encode, (time.perf_counter() - start) / n * 1e6)
+    return best_put, best_encode
+
+
 def main() -> None:
     print(f"cpus: {os.cpu_count()}; {SATURATION_N} objects at saturation, {PACED_RATE:.0f}/s paced for "
           f"{PACED_SECONDS:.0f} s; {PLACES} persons in the fused set")
@@ -218,6 +255,9 @@ def main() -> None:
     core = core_only()
     print(f"{'fusion core alone /s':24}{'':>18}{core:>14.0f}   (in-process ceiling, remedies on)")
     print(f"{'mpi sustained (paced)':24}{'':>18}{best:>14.0f}   (highest of {list(map(int, RAMP))} kept up)")
+    checked, encoded = publish_check_cost()
+    print(f"{'publish 5 objects, us':24}{encoded:>18.1f}{checked:>14.1f}{checked / encoded:>14.2f}   "
+          "(baseline: encode only; mpi column: Publisher.put with the rules check)")
     ok_rate = best >= 20_000
     runs = [m["saturation"], m["paced"], *m["ramp"].values()]
     ok_loss = all(x["lost"] == 0 and x["dropped"] == 0 for x in runs)

@@ -126,7 +126,15 @@ class Publisher:
         self._zpub = zpub
 
     def put(self, message: Any) -> None:
-        """Encodes `message` (an `mmr.messages` struct) and publishes it."""
+        """Encodes `message` (an `mmr.messages` struct) and publishes it. DetectedObjects are checked
+        against the standard object's rules first: an object that breaks one (a confidence of 1.5, a
+        NaN pose, a string where a number goes) is a bug of this component, which the MPI would reject;
+        it is left out, counted in `invalid_output` and logged naming the field (a header stamp that is
+        no finite number in `invalid_output_stamps`)."""
+        if isinstance(message, messages.DetectedObjects):
+            message = self._owner._valid_objects(message)
+            if message is None:
+                return
         self._zpub.put(messages.encode(message))
         self._owner._counts["published"] += 1
 
@@ -279,6 +287,35 @@ class Component(Generic[C]):
             said = self._said[(reason, sender)] = self._said.get((reason, sender), 0) + 1
         if said <= 3 or said % 1000 == 0:
             self.log.warning("rejected (%s, %d so far): %s", reason, n, detail or reason)
+
+    def _valid_objects(self, msg: messages.DetectedObjects) -> messages.DetectedObjects | None:
+        """`msg` without the objects that break the standard object's rules (counted, logged; a header
+        stamp that is no finite number is counted and logged too); None when no object is left of a
+        message that had some."""
+        from mpi.errors import InvalidObject
+        from mpi.objects import validate
+
+        kept = []
+        for o in msg.objects:
+            try:
+                validate(o.id, o.c_id, o.type, o.c_type, o.pose, o.pose_err, o.t, o.source)
+            except InvalidObject as err:
+                n = self._counts.get("invalid_output", 0) + 1
+                self._counts["invalid_output"] = n
+                if n <= 3 or n % 1000 == 0:
+                    self.log.error("an object this component made is not published (%d so far): %s; the "
+                                   "MPI would reject it", n, err)
+                continue
+            kept.append(o)
+        if not isinstance(msg.header.stamp, (int, float)) or not math.isfinite(msg.header.stamp):
+            n = self._counts.get("invalid_output_stamps", 0) + 1
+            self._counts["invalid_output_stamps"] = n
+            if n <= 3 or n % 1000 == 0:  # its objects carry their own times: still published
+                self.log.error("a DetectedObjects with header stamp %r: stamp it with the perception time",
+                               msg.header.stamp)
+        if len(kept) == len(msg.objects):
+            return msg
+        return msgspec.structs.replace(msg, objects=kept) if kept else None
 
     @property
     def stopping(self) -> bool:

@@ -86,6 +86,41 @@ def test_handler_errors_are_counted_and_the_component_goes_on(runtime_port: int)
     assert comp.join() == 0 and comp.torn_down and comp.state == "stopping"
 
 
+def test_objects_that_break_the_rules_are_not_published_and_are_counted_at_their_source(
+        runtime_port: int, caplog: pytest.LogCaptureFixture) -> None:
+    import math
+
+    from mmr.messages import ObjectMsg
+
+    def obj(**changes: object) -> ObjectMsg:
+        fields = dict(id="unknown", c_id=0.0, type="person", c_type=0.4, pose=(2.0, 1.0, 0.0, 0.0, 0.0, 0.0),
+                      pose_err=(1.0, 1.0, -1.0, -1.0, -1.0, -1.0), t=3.0, source="soundloc")
+        return ObjectMsg(**{**fields, **changes})  # type: ignore[arg-type]
+
+    class Sound(Component):
+        def setup(self) -> None:
+            self.out = self.publisher(self.key("objects", "soundloc"))
+
+    got: list[DetectedObjects] = []
+    with caplog.at_level("ERROR"), Sound(config(runtime_port, "soundloc")) as comp, \
+            Transport(TransportConfig(port=runtime_port)) as tr:
+        tr.subscriber("b/objects/soundloc", lambda s: got.append(messages.decode(s.payload.to_bytes(),
+                                                                                  DetectedObjects)))
+        wait_for(lambda: comp.out._zpub.matching_status.matching, 5, "the subscriber")
+        header = Header(stamp=3.0, frame_id="world", seq=1)
+        comp.out.put(DetectedObjects(header=header, objects=[obj(), obj(c_type=1.5), obj(c_type="high"),
+                                                             obj(pose=(math.nan, 0.0, 0.0, 0.0, 0.0, 0.0))]))
+        comp.out.put(DetectedObjects(header=header, objects=[obj(c_type=-0.1)]))  # nothing left to send
+        comp.out.put(DetectedObjects(header=Header(stamp=math.nan, frame_id="world"), objects=[obj()]))
+        wait_for(lambda: len(got) == 2, 5, "what could be published")
+        counters = comp.status().counters
+    assert [len(m.objects) for m in got] == [1, 1] and got[0].objects[0].c_type == 0.4
+    assert counters["invalid_output"] == 4 and counters["invalid_output_stamps"] == 1
+    assert counters["published"] == 2
+    said = " ".join(r.getMessage() for r in caplog.records)
+    assert "c_type" in said and "pose[0]" in said and "header stamp nan" in said
+
+
 def test_stop_drains_what_is_queued(runtime_port: int) -> None:
     class Slow(Component):
         def setup(self) -> None:
