@@ -15,6 +15,7 @@ configuration turns the remedies on. Example::
 
 from __future__ import annotations
 
+import difflib
 import math
 import re
 import sys
@@ -122,7 +123,12 @@ def settings_from_mapping(table: Mapping[str, Any], where: str = "fusion") -> Fu
     known = set(FusionSettings.__struct_fields__)
     unknown = sorted(k for k in table if k not in known)
     if unknown:
-        raise InvalidSettings(f"{where}: unknown setting(s) {unknown}; known: {sorted(known)}")
+        near = difflib.get_close_matches(unknown[0], known, n=1)
+        hint = f" (did you mean {near[0]!r}?)" if near else ""
+        raise InvalidSettings(f"{where}: unknown setting(s) {unknown}{hint}; known: {sorted(known)}")
+    for key, value in table.items():
+        if isinstance(value, float) and math.isnan(value):
+            raise InvalidSettings(f"{where}.{key}: nan is not a usable value")
     try:
         return msgspec.convert(dict(table), FusionSettings)
     except msgspec.ValidationError as err:
