@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import msgspec
 import numpy as np
@@ -112,6 +113,49 @@ def _pair_costs(base: Ros2RgbdConfig, width: int, height: int, rng: np.random.Ge
     return min(adapter_ms), min(native_ms)
 
 
+def _tf_message(transforms: list[tuple[str, str, tuple[float, float, float], float]], t: float) -> Any:
+    """A deserialised TFMessage of (parent, child, translation, yaw) transforms at stamp t."""
+    import math
+
+    T = typestore().types
+    return T["tf2_msgs/msg/TFMessage"](transforms=[T["geometry_msgs/msg/TransformStamped"](
+        header=ros_header(t, parent), child_frame_id=child,
+        transform=T["geometry_msgs/msg/Transform"](
+            translation=T["geometry_msgs/msg/Vector3"](x=x, y=y, z=z),
+            rotation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(yaw / 2),
+                                                       w=math.cos(yaw / 2))))
+        for parent, child, (x, y, z), yaw in transforms])
+
+
+def _mount_lookup_us() -> tuple[float, float]:
+    """Microseconds to look up a head camera's pose at a recent stamp: in a TransformBuffer holding 10 s
+    of a pan and a tilt joint at 100 Hz (interpolated), and, the baseline, in the same tree of fixed
+    transforms (what `mmr ros2 mounts` composes once)."""
+    from mmr.tf import TransformBuffer, tree_of
+
+    fixed = [("base_link", "torso", (0.0, 0.0, 0.8), 0.0),
+             ("head_tilt", "camera_link", (0.05, 0.0, 0.1), 0.0),
+             ("camera_link", "camera_color_optical_frame", (0.0, 0.0, 0.0), 0.0)]
+    joints = [("torso", "head_pan", (0.0, 0.0, 0.3), 0.0), ("head_pan", "head_tilt", (0.0, 0.0, 0.05), 0.0)]
+    buffer = TransformBuffer(horizon=10.0)
+    buffer.add_message(_tf_message(fixed, 0.0), static=True)
+    for i in range(1000):
+        buffer.add_message(_tf_message([(p, c, xyz, 0.001 * i) for p, c, xyz, _ in joints], 100.0 + i / 100),
+                           static=False)
+    tree = tree_of([_tf_message(fixed + joints, 0.0)])
+    n = 2000
+
+    def moving(i: int) -> None:
+        buffer.between("base_link", "camera_color_optical_frame", 109.9 - (i % 10) / 100)
+
+    def still(_i: int) -> None:
+        tree.between("base_link", "camera_color_optical_frame")
+
+    best_moving = min(_ms_per_call(moving, n) for _ in range(3))
+    best_still = min(_ms_per_call(still, n) for _ in range(3))
+    return best_moving * 1e3, best_still * 1e3
+
+
 def main() -> None:
     base = load(ROOT / "etc" / "ros2_rgbd.toml", Ros2RgbdConfig)
     rng = np.random.default_rng(0)
@@ -126,6 +170,12 @@ def main() -> None:
     print(f"  ROS 2 CDR -> adapter -> RGBDFrame -> vision  {a:7.2f} ms   ({1e3 / a:6.0f} pairs/s)")
     print(f"  native RGBDFrame encode + decode             {b:7.2f} ms   (baseline)")
     print(f"  ratio                                        {a / b:7.2f} x")
+
+    moving, still = _mount_lookup_us()
+    print("a head camera's pose at a frame's stamp ([mount] tf_key), 2 joints at 100 Hz, 10 s kept:")
+    print(f"  TransformBuffer, interpolated                {moving:7.1f} us")
+    print(f"  the same tree, fixed transforms              {still:7.1f} us   (baseline)")
+    print(f"  ratio                                        {moving / still:7.2f} x")
 
     model = ROOT / "models" / "ssd_mobilenetv2_oidv4.onnx"
     if not model.is_file():

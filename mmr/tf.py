@@ -198,7 +198,9 @@ class TransformBuffer:
         if stamp < first[0]:
             raise TransformError(f"{parent!r} -> {child!r} at t={stamp:.3f}: before its oldest transform "
                                  f"(t={first[0]:.3f})")
-        later = next(i for i, sample in enumerate(history) if sample[0] > stamp)
+        later = len(history) - 1  # images are of the last moments: search from the newest transform back
+        while history[later - 1][0] > stamp:
+            later -= 1
         (t0, p0, q0), (t1, p1, q1) = history[later - 1], history[later]
         f = (stamp - t0) / (t1 - t0)
         return matrix(tuple(p0 + f * (p1 - p0)), tuple(_slerp(q0, q1, f)))
