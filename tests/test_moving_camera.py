@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from support import Watcher, wait_for
 from test_ros2_mounts import quaternion
-from test_ros2_rgbd import ros2_image, ros2_info
+from test_ros2_rgbd import frames_vision, ros2_image, ros2_info
 
 from components.ros2_rgbd.component import CameraAdapter, Ros2Rgbd, Ros2RgbdConfig
 from components.vision.objects import VisionWorker
@@ -199,11 +199,7 @@ def test_a_head_turned_left_sees_the_tum_chairs_on_the_robots_left(runtime_port:
         ada, component=msgspec.structs.replace(ada.component, robot="r7", heartbeat_period=0.2),
         input=msgspec.structs.replace(ada.input, depth_scale=5000.0), transport=tport,
         mount=msgspec.structs.replace(ada.mount, tf_key="tf"))
-    vis = load(ROOT / "etc" / "vision.toml", VisionConfig)
-    vis = msgspec.structs.replace(
-        vis, component=msgspec.structs.replace(vis.component, robot="r7", heartbeat_period=0.2),
-        camera=msgspec.structs.replace(vis.camera, frames=True, detections=False),
-        output=msgspec.structs.replace(vis.output, require_odometry=False), transport=tport)
+    vis = frames_vision("r7", tport)
     rgb = _vision.read_image(str(TUM / "TUM_color.png"))
     depth = _vision.read_depth(str(TUM / "TUM_depth.png"))
     with Transport(tport, role="spoke") as tr, Ros2Rgbd(ada) as adapter, VisionObjects(vis):

@@ -333,6 +333,17 @@ def test_configs_that_cannot_work_are_refused_at_load(tmp_path: Path) -> None:
 # --- over Zenoh, into the vision component -----------------------------------------------------------------
 
 
+def frames_vision(robot: str, transport: TransportConfig):
+    """etc/vision.toml detecting on RGB-D frames (the adapter's), on a robot without odometry."""
+    from components.vision.settings import VisionConfig
+
+    vis = load(ROOT / "etc" / "vision.toml", VisionConfig)
+    return msgspec.structs.replace(
+        vis, component=msgspec.structs.replace(vis.component, robot=robot, heartbeat_period=0.2),
+        camera=msgspec.structs.replace(vis.camera, frames=True, detections=False),
+        output=msgspec.structs.replace(vis.output, require_odometry=False), transport=transport)
+
+
 @pytest.mark.skipif(not (TUM.is_dir() and MODEL.is_file()),
                     reason=f"needs the TUM frame in {TUM} and the detector model (make setup)")
 @pytest.mark.parametrize("transport", ["raw", "compressed"])
@@ -341,7 +352,6 @@ def test_a_ros2_cameras_topics_reach_the_detector_through_the_adapter(runtime_po
     # "compressed": a bag recorded with image_transport's compressed colour (JPEG) and compressedDepth
     from components.vision import _vision
     from components.vision.objects import VisionObjects
-    from components.vision.settings import VisionConfig
 
     tport = TransportConfig(port=runtime_port)
     ada = load(ROOT / "etc" / "ros2_rgbd.toml", Ros2RgbdConfig)
@@ -354,13 +364,9 @@ def test_a_ros2_cameras_topics_reach_the_detector_through_the_adapter(runtime_po
                                       color_format="compressed" if transport == "compressed" else "raw",
                                       depth_format="compressedDepth" if transport == "compressed" else "raw"),
         transport=tport)
-    vis = load(ROOT / "etc" / "vision.toml", VisionConfig)
-    vis = msgspec.structs.replace(
-        vis, component=msgspec.structs.replace(vis.component, robot="r6", heartbeat_period=0.2),
-        camera=msgspec.structs.replace(vis.camera, frames=True, detections=False),
-        output=msgspec.structs.replace(vis.output, require_odometry=False), transport=tport)
     rgb = _vision.read_image(str(TUM / "TUM_color.png"))
     depth = _vision.read_depth(str(TUM / "TUM_depth.png"))
+    vis = frames_vision("r6", tport)
     with Transport(tport, role="spoke") as tr, Ros2Rgbd(ada) as adapter, VisionObjects(vis):
         seen = Watcher(tr, "r6/objects/vision", "r6/status/vision")
         color = tr.publisher("r6_bridge/camera/color/image_raw")

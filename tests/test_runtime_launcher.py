@@ -102,26 +102,19 @@ def test_launcher_restarts_a_sigkilled_component_and_the_system_goes_on(tmp_path
     assert "stopped: received" in (tmp_path / "logs" / "a.log").read_text()
 
 
-def test_component_with_invalid_config_is_not_restarted(tmp_path: Path, runtime_port: int) -> None:
+@pytest.mark.parametrize(("broken", "exit", "said"), [
+    ("config", "exited with code 2", "key 'relay.outptu': unknown key"),  # an invalid config
+    ("module", "exited with code 1", "No module named soundloc"),  # a module not on the path
+])
+def test_a_component_that_cannot_run_as_configured_is_not_restarted(
+        tmp_path: Path, runtime_port: int, broken: str, exit: str, said: str) -> None:
     dep = write_deployment(tmp_path, runtime_port)
-    cfg = tmp_path / "relay_b.toml"
-    cfg.write_text(cfg.read_text().replace('output = "b/objects"', 'outptu = "b/objects"'))
-    events: list[str] = []
-    with Launcher(dep, on_event=events.append) as launcher:
-        assert launcher.wait_running(30, names=["a"])
-        deadline = time.monotonic() + 20
-        while not any("Not restarted" in e for e in events) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        rows = {r.name: r for r in launcher.status()}
-        assert rows["b"].state == "failed" and rows["b"].last_exit == "exited with code 2"
-    msg = next(e for e in events if "Not restarted" in e)
-    assert "key 'relay.outptu': unknown key" in msg, msg
-
-
-def test_component_whose_module_cannot_be_found_is_not_restarted(tmp_path: Path, runtime_port: int) -> None:
-    dep = write_deployment(tmp_path, runtime_port)
-    text = dep.read_text().replace('name = "b"\nmodule = "mmr.relay"', 'name = "b"\nmodule = "soundloc"')
-    dep.write_text(text)
+    if broken == "config":
+        cfg = tmp_path / "relay_b.toml"
+        cfg.write_text(cfg.read_text().replace('output = "b/objects"', 'outptu = "b/objects"'))
+    else:
+        text = dep.read_text()
+        dep.write_text(text.replace('name = "b"\nmodule = "mmr.relay"', 'name = "b"\nmodule = "soundloc"'))
     events: list[str] = []
     with Launcher(dep, on_event=events.append) as launcher:
         assert launcher.wait_running(30, names=["a"])
@@ -130,9 +123,11 @@ def test_component_whose_module_cannot_be_found_is_not_restarted(tmp_path: Path,
             time.sleep(0.05)
         time.sleep(0.5)  # a restart would come after 0.2 s
         rows = {r.name: r for r in launcher.status()}
-        assert rows["b"].restarts == 0 and rows["b"].last_exit == "exited with code 1"
+        assert (rows["b"].state, rows["b"].restarts, rows["b"].last_exit) == ("failed", 0, exit)
     msg = next(e for e in events if "Not restarted" in e)
-    assert "No module named soundloc" in msg and "PYTHONPATH" in msg, msg
+    assert said in msg, msg
+    if broken == "module":
+        assert "PYTHONPATH" in msg, msg
 
 
 def test_config_paths_are_found_beside_the_deployment_file_from_any_directory(
