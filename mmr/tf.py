@@ -83,6 +83,10 @@ class TransformTree:
     def add(self, parent: str, child: str, t: np.ndarray) -> None:
         self._parent[child.lstrip("/")] = (parent.lstrip("/"), t)
 
+    def has(self, child: str) -> bool:
+        """Whether `child` has a transform from its parent here."""
+        return child.lstrip("/") in self._parent
+
     def add_message(self, msg: object) -> None:
         """Adds the transforms of a deserialised tf2_msgs/msg/TFMessage."""
         for ts in msg.transforms:  # type: ignore[attr-defined]
@@ -132,12 +136,19 @@ class TransformTree:
         return np.linalg.inv(t_b) @ t_f
 
 
+class TransformNotYet(TransformError):
+    """A stamp after a moving joint's newest transform, by less than `max_extrapolation`: the joint's
+    transform of that instant may still come (an image can arrive before the /tf of its instant)."""
+
+
 class TransformBuffer:
     """The robot's transforms over time, as a TF listener keeps them: static ones (/tf_static) for good,
     moving ones (/tf: a head's joints) as a history of `horizon` seconds per child frame, looked up at a
-    stamp by interpolation (linear in position, spherical in rotation). A stamp after a moving joint's
-    newest transform by at most `max_extrapolation` takes that transform (the transforms of a joint come
-    a little after the image of the same instant); later, or before its history, is an error."""
+    stamp by interpolation (linear in position, spherical in rotation). Only the joints between the two
+    frames asked for are looked up (as tf2 does: a stalled joint elsewhere in the tree does not matter).
+    A stamp after a joint's newest transform, by at most `max_extrapolation`, takes that transform (or,
+    with `wait=True`, raises TransformNotYet so that the caller can wait for it); later, or before its
+    history, is an error."""
 
     def __init__(self, *, horizon: float = 10.0, max_extrapolation: float = 0.1) -> None:
         self.horizon = horizon
@@ -172,28 +183,52 @@ class TransformBuffer:
             while history and history[0][0] < stamp - self.horizon:
                 history.popleft()
 
-    def tree_at(self, stamp: float) -> TransformTree:
-        """The tree of every transform at `stamp`; a moving joint that cannot be looked up there raises
-        TransformError naming it and the times it covers."""
+    def between(self, base: str, frame: str, stamp: float, *, wait: bool = False) -> np.ndarray:
+        """The pose of `frame` in `base` at `stamp` (p_base = T p_frame); TransformError naming the joint
+        that cannot be looked up there (TransformNotYet, with `wait`, for one whose transform may come)."""
         tree = TransformTree()
         for child, (parent, t) in self._static.items():
             tree.add(parent, child, t)
-        for child, (parent, history) in self._moving.items():
-            tree.add(parent, child, self._interpolated(parent, child, history, stamp))
-        return tree
+        for child in self._joints_between(base, frame):
+            if child in self._moving:
+                parent, history = self._moving[child]
+                tree.add(parent, child, self._interpolated(parent, child, history, stamp, wait))
+        for child, (parent, _history) in self._moving.items():  # the others, never on the way: their
+            if not tree.has(child):                             # names for the errors' list of frames
+                tree.add(parent, child, np.eye(4))
+        return tree.between(base, frame)
 
-    def between(self, base: str, frame: str, stamp: float) -> np.ndarray:
-        """The pose of `frame` in `base` at `stamp` (p_base = T p_frame)."""
-        return self.tree_at(stamp).between(base, frame)
+    def _ancestry(self, frame: str) -> list[str]:
+        """`frame`, its parent, its parent's parent, ... up to its tree's root."""
+        names = [frame.lstrip("/")]
+        while True:
+            link = self._static.get(names[-1]) or self._moving.get(names[-1])
+            if link is None or link[0] in names:
+                return names
+            names.append(link[0])
+
+    def _joints_between(self, base: str, frame: str) -> list[str]:
+        """The child frames of the joints on the way from `base` to `frame`: up from each to their common
+        ancestor (all the way up when they have none; the tree then says so)."""
+        up_base, up_frame = self._ancestry(base), self._ancestry(frame)
+        common = next((name for name in up_frame if name in up_base), None)
+        if common is None:
+            return up_base + up_frame
+        return up_base[:up_base.index(common)] + up_frame[:up_frame.index(common)]
 
     def _interpolated(self, parent: str, child: str, history: deque[tuple[float, np.ndarray, np.ndarray]],
-                      stamp: float) -> np.ndarray:
+                      stamp: float, wait: bool) -> np.ndarray:
         first, last = history[0], history[-1]
-        if stamp >= last[0]:
+        if stamp > last[0]:
             if stamp - last[0] > self.max_extrapolation:
                 raise TransformError(f"{parent!r} -> {child!r} at t={stamp:.3f}: its newest transform is of "
                                      f"t={last[0]:.3f}, more than max_extrapolation = "
                                      f"{self.max_extrapolation} s before (is /tf still published?)")
+            if wait:
+                raise TransformNotYet(f"{parent!r} -> {child!r} at t={stamp:.3f}: not yet (newest "
+                                      f"t={last[0]:.3f})")
+            return matrix(tuple(last[1]), tuple(last[2]))
+        if stamp == last[0]:
             return matrix(tuple(last[1]), tuple(last[2]))
         if stamp < first[0]:
             raise TransformError(f"{parent!r} -> {child!r} at t={stamp:.3f}: before its oldest transform "

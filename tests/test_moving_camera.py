@@ -94,6 +94,18 @@ def test_the_short_way_round_a_turn_and_a_bag_played_again() -> None:
     assert mount_of(tf.between("base_link", "head_pan", 0.5)).yaw == pytest.approx(0.3)
 
 
+def test_only_the_joints_between_the_two_frames_are_looked_up() -> None:
+    # odometry that stopped publishing (or an arm that stands still) does not hold up the head camera
+    tf = buffer()
+    tf.add_message(decoded(tf_message([("odom", "base_link", (1.0, 0.0, 0.0), quaternion())], 5.0)),
+                   static=False)
+    tf.add_message(decoded(pan(0.0, 10.0)), static=False)
+    tf.add_message(decoded(pan(0.4, 11.0)), static=False)
+    assert mount_of(tf.between("base_link", "camera_link", 10.5)).yaw == pytest.approx(0.2)
+    with pytest.raises(TransformError, match="'odom' -> 'base_link'"):  # where it is on the way, it counts
+        tf.between("odom", "camera_link", 10.5)
+
+
 def test_history_beyond_the_horizon_is_forgotten_and_bad_transforms_are_named() -> None:
     tf = buffer(horizon=1.0)
     for i in range(30):
@@ -140,6 +152,35 @@ def test_frames_carry_the_cameras_pose_at_their_stamp() -> None:
         cam.on_transforms(b"\x00\x01\x00\x00 not a TFMessage", static=False)
     assert err.value.reason == "malformed_ros2"
     assert cam.counts["transforms"] == 2 and cam.counts["static_transforms"] == 1
+
+
+def test_a_frame_before_the_transforms_of_its_instant_waits_for_them() -> None:
+    cam = CameraAdapter(adapter_config())
+    cam.on_info(ros2_info(10.0, 10.0, 3.5, 2.5, 8, 6))
+    cam.on_transforms(tf_message(STATIC, 0.0), static=True)
+    cam.on_transforms(pan(0.0, 10.0), static=False)
+    cam.on_color(ros2_image(COLOR, "rgb8", 10.05))
+    assert cam.on_depth(ros2_image(DEPTH, "16UC1", 10.05)) is None  # the head's pose at 10.05: not yet
+    assert cam.take_ready() == [] and cam.counts["waited_for_transforms"] == 1
+    cam.on_transforms(pan(0.2, 10.1), static=False)  # the head moved on meanwhile: interpolated, not held
+    (frame,) = cam.take_ready()
+    assert frame.header.stamp == pytest.approx(10.05) and frame.mount.yaw == pytest.approx(0.1)
+    # /tf stops: a waiting frame goes with the newest pose when the next image comes; that image, more
+    # than max_extrapolation after the newest transform, is refused
+    cam.on_color(ros2_image(COLOR, "rgb8", 10.15))
+    assert cam.on_depth(ros2_image(DEPTH, "16UC1", 10.15)) is None
+    cam.on_color(ros2_image(COLOR, "rgb8", 10.30))
+    with pytest.raises(Rejected, match=r"newest transform is of t=10\.100") as err:
+        cam.on_depth(ros2_image(DEPTH, "16UC1", 10.30))
+    assert err.value.reason == "no_transform"
+    (held,) = cam.take_ready()
+    assert held.header.stamp == pytest.approx(10.15) and held.mount.yaw == pytest.approx(0.2)
+    # a waiting frame whose transforms are gone (the bag played again) is refused when found out
+    cam.on_color(ros2_image(COLOR, "rgb8", 10.18))
+    assert cam.on_depth(ros2_image(DEPTH, "16UC1", 10.18)) is None
+    cam.on_transforms(pan(0.0, 2.0), static=False)
+    (late,) = cam.take_late_rejections()
+    assert late.reason == "no_transform" and cam.take_ready() == []
 
 
 def test_a_fixed_camera_sends_no_pose() -> None:

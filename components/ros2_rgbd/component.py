@@ -36,6 +36,7 @@ refused as `no_transform`, naming the joint; a transform that is no rigid motion
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from typing import Annotated, Any, Literal
 
@@ -56,7 +57,7 @@ from mmr.ros2 import (
     image_pixels,
     stamp_seconds,
 )
-from mmr.tf import TransformBuffer, TransformError, camera_body, mount_of
+from mmr.tf import TransformBuffer, TransformError, TransformNotYet, camera_body, mount_of
 
 
 class InputSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
@@ -126,9 +127,9 @@ class MountSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     """The camera's frame in the transforms ("" = the images' header frame); an optical frame
     (`..._optical_frame`, z forward) is turned to the camera body's axes (x forward), as the mount wants."""
     max_extrapolation: NonNegative = 0.1
-    """s: an image after a moving joint's newest transform by up to this takes that transform (robot_state_
-    publisher's transforms come a little after the image of the same instant); later ones are refused
-    as `no_transform`."""
+    """s: an image after a moving joint's newest transform by up to this waits for the transform of its
+    instant (over a bridge, topics need not arrive in time order), or takes the newest when the next
+    image comes first (`waited_for_transforms` counts them); later ones are refused as `no_transform`."""
     horizon: Positive = 10.0
     """s of each moving joint's transforms kept for images that arrive late."""
 
@@ -154,7 +155,9 @@ class _Image(msgspec.Struct):
 class CameraAdapter:
     """The adapter's work without its transport: `on_color`, `on_depth` take CDR payloads and return the
     RGBDFrame a new pair makes (or None); `on_info` keeps the intrinsics. Bad input raises `Rejected`;
-    what happened is counted in `counts`."""
+    what happened is counted in `counts`. With `[mount] tf_key`, a frame newer than the head's latest
+    transform waits for the transform of its instant (`on_transforms`); `take_ready()` gives the frames
+    that were waiting and are ready now, and `take_late_rejections()` those that could not be placed."""
 
     def __init__(self, config: Ros2RgbdConfig) -> None:
         self.config = config
@@ -169,6 +172,9 @@ class CameraAdapter:
         self._seq = 0
         self.transforms = TransformBuffer(horizon=config.mount.horizon,
                                           max_extrapolation=config.mount.max_extrapolation)
+        self._awaiting: deque[tuple[RGBDFrame, str]] = deque()  # frames (and their TF frame) without a pose
+        self._ready: list[RGBDFrame] = []
+        self._late: list[Rejected] = []
 
     def count(self, name: str, n: int = 1) -> None:
         self.counts[name] = self.counts.get(name, 0) + n
@@ -191,7 +197,19 @@ class CameraAdapter:
             self.transforms.add_message(msg, static=static)
         except TransformError as err:
             raise Rejected("bad_transform", str(err)) from err
+        finally:
+            self._settle(wait=True)  # what arrived of the message may be what a frame waits for
         self.count("static_transforms" if static else "transforms")
+
+    def take_ready(self) -> list[RGBDFrame]:
+        """The frames that waited for their transforms and now have their pose, oldest first."""
+        ready, self._ready = self._ready, []
+        return ready
+
+    def take_late_rejections(self) -> list[Rejected]:
+        """The waiting frames that could not be placed after all (`no_transform`)."""
+        late, self._late = self._late, []
+        return late
 
     def on_color(self, payload: bytes) -> RGBDFrame | None:
         if self.config.input.color_format == "compressed":
@@ -264,7 +282,7 @@ class CameraAdapter:
         queue.clear()
         queue.extend(kept)
 
-    def _frame(self, color: _Image, depth: _Image) -> RGBDFrame:
+    def _frame(self, color: _Image, depth: _Image) -> RGBDFrame | None:
         if color.pixels.shape[:2] != depth.pixels.shape:
             raise Rejected("size_mismatch", f"colour {color.pixels.shape[1]} x {color.pixels.shape[0]}, "
                            f"depth {depth.pixels.shape[1]} x {depth.pixels.shape[0]}: the depth must be "
@@ -277,29 +295,61 @@ class CameraAdapter:
         if width and height and (width, height) != (color.pixels.shape[1], color.pixels.shape[0]):
             raise Rejected("size_mismatch", f"camera info for {width} x {height}, images of "
                            f"{color.pixels.shape[1]} x {color.pixels.shape[0]}")
-        mount = self._mount_at(color) if self.config.mount.tf_key else None
         out = self.config.output
-        self._last_published = color.stamp
-        self._seq += 1
-        self.count("frames")
-        return RGBDFrame(
-            header=Header(stamp=color.stamp, frame_id=out.frame_id or color.frame_id, seq=self._seq),
+        frame = RGBDFrame(
+            header=Header(stamp=color.stamp, frame_id=out.frame_id or color.frame_id, seq=self._seq + 1),
             intrinsics=CameraIntrinsics(fx=fx, fy=fy, cx=cx, cy=cy),
             depth=Array.from_numpy(depth.pixels),
             depth_scale=self.config.input.depth_scale,
             color=Array.from_numpy(color.pixels),
-            mount=mount,
         )
+        if self.config.mount.tf_key:
+            tf_frame = self.config.mount.camera_frame or color.frame_id
+            self._settle(wait=False, before=color.stamp)  # a newer image: the older ones wait no longer
+            try:
+                mount = None if self._awaiting else self._mount_at(color.stamp, tf_frame, wait=True)
+            except TransformNotYet:
+                mount = None
+            if mount is None:  # its pose comes with the transforms of its instant (or the next image)
+                self._awaiting.append((frame, tf_frame))
+                self.count("waited_for_transforms")
+                while len(self._awaiting) > self.config.input.pending:
+                    self._place(*self._awaiting.popleft(), wait=False)
+            else:
+                frame = msgspec.structs.replace(frame, mount=mount)
+        self._last_published = color.stamp
+        self._seq += 1
+        self.count("frames")
+        return None if self.config.mount.tf_key and frame.mount is None else frame
 
-    def _mount_at(self, color: _Image) -> Pose6:
-        """The camera body's pose on the base at the colour image's stamp."""
+    def _mount_at(self, stamp: float, tf_frame: str, *, wait: bool) -> Pose6:
+        """The camera body's pose on the base at `stamp` (TransformNotYet: its transform may still come)."""
         cfg = self.config.mount
-        frame = cfg.camera_frame or color.frame_id
         try:
-            pose = self.transforms.between(cfg.base_frame, frame, color.stamp)
+            pose = self.transforms.between(cfg.base_frame, tf_frame, stamp, wait=wait)
+        except TransformNotYet:
+            raise
         except TransformError as err:
-            raise Rejected("no_transform", f"the camera's pose at t={color.stamp:.3f}: {err}") from err
-        return mount_of(camera_body(pose, frame)[0])
+            raise Rejected("no_transform", f"the camera's pose at t={stamp:.3f}: {err}") from err
+        return mount_of(camera_body(pose, tf_frame)[0])
+
+    def _settle(self, *, wait: bool, before: float = math.inf) -> None:
+        """Places the waiting frames (older than `before`) whose transforms are there, oldest first; with
+        `wait=False` the newest transform within `max_extrapolation` serves too."""
+        while self._awaiting and self._awaiting[0][0].header.stamp < before:
+            try:
+                self._place(*self._awaiting[0], wait=wait)
+            except TransformNotYet:
+                return
+            self._awaiting.popleft()
+
+    def _place(self, frame: RGBDFrame, tf_frame: str, *, wait: bool) -> None:
+        try:
+            mount = self._mount_at(frame.header.stamp, tf_frame, wait=wait)
+        except Rejected as err:
+            self._late.append(err)
+            return
+        self._ready.append(msgspec.structs.replace(frame, mount=mount))
 
 
 def _pixels(convert: Any, msg: Any, *args: Any) -> np.ndarray:
@@ -340,13 +390,26 @@ class Ros2Rgbd(Component[Ros2RgbdConfig]):
 
     def _transforms(self, *, static: bool) -> Any:
         def on_payload(payload: bytes, _key: str) -> None:
-            self.adapter.on_transforms(payload, static=static)
+            try:
+                self.adapter.on_transforms(payload, static=static)
+            finally:
+                self._publish_settled()
 
         return on_payload
 
+    def _publish_settled(self) -> None:
+        """The frames that waited for their transforms: published, or rejected, in their order."""
+        for frame in self.adapter.take_ready():
+            self.out.put(frame)
+        for err in self.adapter.take_late_rejections():
+            self.reject(err.reason, err.detail)
+
     def _publishing(self, handle: Any) -> Any:
         def on_payload(payload: bytes, _key: str) -> None:
-            frame = handle(payload)
+            try:
+                frame = handle(payload)
+            finally:  # older frames that an image let go: before it
+                self._publish_settled()
             if frame is not None:
                 self.out.put(frame)
 
