@@ -39,6 +39,22 @@ def topics(path: Path) -> dict[str, str]:
         reader.close()
 
 
+def latched_topics(path: Path) -> dict[str, int]:
+    """The topics of a ROS 2 bag that its publishers offered as transient local (latched: /tf_static),
+    with their message counts: what the bridge keeps for subscribers that come later."""
+    reader = open_bag(Path(path))
+    try:
+        out: dict[str, int] = {}
+        for c in reader.connections:
+            profiles = getattr(c.ext, "offered_qos_profiles", None) or []
+            if c.topic.endswith("/tf_static") or any(
+                    getattr(q.durability, "name", "") == "TRANSIENT_LOCAL" for q in profiles):
+                out[c.topic] = out.get(c.topic, 0) + int(c.msgcount)
+        return out
+    finally:
+        reader.close()
+
+
 def bridge_key(topic: str, prefix: str = "") -> str:
     """The Zenoh key zenoh-bridge-ros2dds gives a ROS 2 topic: its name without the leading '/', after
     `prefix` when one is given."""

@@ -242,27 +242,31 @@ class Component(Generic[C]):
         return "/".join((self.robot, *parts))
 
     def subscribe(self, key: str, message_type: type[M], handler: Callable[[M, str], Any], *,
-                  overflow: Overflow = "drop", queue_size: int | None = None, expected: bool = False) -> None:
+                  overflow: Overflow = "drop", queue_size: int | None = None, expected: bool = False,
+                  latched: bool = False) -> None:
         """Subscribes to `key`: payloads are decoded as `message_type` and passed to
         `handler(message, key)` on the worker thread. See the module docstring for `overflow`. An
         `expected` input (a sensor stream that always flows) that has sent nothing `[component]
         silent_after` seconds after the start is said in the log, once, naming the key, and counted in
-        `silent_inputs`: the usual sign of a wrong key or a publisher that is not running."""
+        `silent_inputs`: the usual sign of a wrong key or a publisher that is not running. A `latched`
+        input (a ROS 2 transient-local topic, /tf_static) also gets what its publishers sent before
+        this component started (`Transport.subscriber(history=True)`)."""
         if overflow not in ("drop", "block"):
             raise ValueError(f"overflow {overflow!r} is not 'drop' or 'block'")
         sub = _Subscription(key, message_type, handler, overflow,
                             queue_size or self.config.component.queue_size, expected)
         self._subs.append(sub)
-        sub.zsub = self._transport().subscriber(key, lambda sample: self._enqueue(sub, sample))
+        sub.zsub = self._transport().subscriber(key, lambda sample: self._enqueue(sub, sample),
+                                                history=latched)
 
     def subscribe_raw(self, key: str, handler: Callable[[bytes, str], Any], *, overflow: Overflow = "drop",
-                      queue_size: int | None = None, expected: bool = False) -> None:
+                      queue_size: int | None = None, expected: bool = False, latched: bool = False) -> None:
         """Subscribes to `key` for payloads that are not mmr messages (ROS 2 CDR from a bridge, a vendor's
         format): `handler(payload, key)` gets the bytes on the worker thread, with the same queue,
         overflow, counters and rejection handling as `subscribe`; decoding is the handler's job (raise
         `Rejected` for a payload it cannot read)."""
         self.subscribe(key, _Raw, handler, overflow=overflow, queue_size=queue_size,  # type: ignore[arg-type]
-                       expected=expected)
+                       expected=expected, latched=latched)
 
     def publisher(self, key: str, *, block: bool = True) -> Publisher:
         """A publisher on `key`; `block=True` (BLOCK congestion control) for object streams."""

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 import numpy as np
 
@@ -73,6 +73,23 @@ def upside_down(t: np.ndarray) -> bool:
     return bool(t[2, 2] < 0.0)
 
 
+def joints_between(parent_of: Callable[[str], str | None], base: str, frame: str) -> list[str]:
+    """The child frames of the joints on the way from `base` to `frame` (`parent_of(child)` gives a
+    frame's parent, None at a root): up from each to their common ancestor, or all the way up when they
+    have none."""
+    def ancestry(name: str) -> list[str]:
+        names = [name.lstrip("/")]
+        while (parent := parent_of(names[-1])) is not None and parent not in names:
+            names.append(parent)
+        return names
+
+    up_base, up_frame = ancestry(base), ancestry(frame)
+    common = next((name for name in up_frame if name in up_base), None)
+    if common is None:
+        return up_base + up_frame
+    return up_base[:up_base.index(common)] + up_frame[:up_frame.index(common)]
+
+
 class TransformTree:
     """Parent -> child transforms (each child has one parent, as in TF); `between(a, b)` composes the
     chain from frame `a` to frame `b` through their common ancestor."""
@@ -86,6 +103,11 @@ class TransformTree:
     def has(self, child: str) -> bool:
         """Whether `child` has a transform from its parent here."""
         return child.lstrip("/") in self._parent
+
+    def joints_between(self, base: str, frame: str) -> list[str]:
+        """The child frames of the joints on the way from `base` to `frame`."""
+        return joints_between(lambda child: self._parent[child][0] if child in self._parent else None,
+                              base, frame)
 
     def add_message(self, msg: object) -> None:
         """Adds the transforms of a deserialised tf2_msgs/msg/TFMessage."""
@@ -189,7 +211,7 @@ class TransformBuffer:
         tree = TransformTree()
         for child, (parent, t) in self._static.items():
             tree.add(parent, child, t)
-        for child in self._joints_between(base, frame):
+        for child in joints_between(self._parent_of, base, frame):
             if child in self._moving:
                 parent, history = self._moving[child]
                 tree.add(parent, child, self._interpolated(parent, child, history, stamp, wait))
@@ -198,23 +220,9 @@ class TransformBuffer:
                 tree.add(parent, child, np.eye(4))
         return tree.between(base, frame)
 
-    def _ancestry(self, frame: str) -> list[str]:
-        """`frame`, its parent, its parent's parent, ... up to its tree's root."""
-        names = [frame.lstrip("/")]
-        while True:
-            link = self._static.get(names[-1]) or self._moving.get(names[-1])
-            if link is None or link[0] in names:
-                return names
-            names.append(link[0])
-
-    def _joints_between(self, base: str, frame: str) -> list[str]:
-        """The child frames of the joints on the way from `base` to `frame`: up from each to their common
-        ancestor (all the way up when they have none; the tree then says so)."""
-        up_base, up_frame = self._ancestry(base), self._ancestry(frame)
-        common = next((name for name in up_frame if name in up_base), None)
-        if common is None:
-            return up_base + up_frame
-        return up_base[:up_base.index(common)] + up_frame[:up_frame.index(common)]
+    def _parent_of(self, child: str) -> str | None:
+        link = self._static.get(child) or self._moving.get(child)
+        return None if link is None else link[0]
 
     def _interpolated(self, parent: str, child: str, history: deque[tuple[float, np.ndarray, np.ndarray]],
                       stamp: float, wait: bool) -> np.ndarray:

@@ -141,6 +141,8 @@ def zenoh_config(config: TransportConfig, listen: list[str], connect: list[str])
                     "retry": {"period_init_ms": 200, "period_max_ms": 2000, "period_increase_factor": 2.0}},
         "scouting": {"multicast": {"enabled": config.multicast_scouting}},
         "transport": {"shared_memory": {"enabled": config.shared_memory}},
+        # a sample carries its publisher's clock: what a latched publisher's cache (zenoh.ext) needs
+        "timestamping": {"enabled": {"router": True, "peer": True, "client": True}},
     }
     if config.tls is not None:
         tls = {k: v for k, v in msgspec.structs.asdict(config.tls).items() if v != ""}
@@ -210,9 +212,26 @@ class Transport:
             kwargs["priority"] = priority
         return self._keep(self.session.declare_publisher(key, **kwargs))
 
-    def subscriber(self, key: str, callback: Callable[[zenoh.Sample], Any]) -> zenoh.Subscriber:
-        """Declares a callback subscriber; the callback runs on a Zenoh thread and must stay short."""
+    def subscriber(self, key: str, callback: Callable[[zenoh.Sample], Any], *,
+                   history: bool = False) -> zenoh.Subscriber:
+        """Declares a callback subscriber; the callback runs on a Zenoh thread and must stay short. With
+        `history`, the samples latched publishers hold (`latched_publisher`; zenoh-bridge-ros2dds' for a
+        ROS 2 transient-local topic such as /tf_static) are fetched too, now and from publishers that
+        appear later: a subscriber that starts late, or restarts, still gets them."""
+        if history:
+            import zenoh.ext
+
+            return self._keep(zenoh.ext.declare_advanced_subscriber(
+                self.session, key, callback, history=zenoh.ext.HistoryConfig(detect_late_publishers=True)))
         return self._keep(self.session.declare_subscriber(key, callback))
+
+    def latched_publisher(self, key: str, keep: int) -> Any:
+        """A publisher that keeps its last `keep` samples for subscribers with `history` that come later
+        (a ROS 2 transient-local topic, as zenoh-bridge-ros2dds publishes one)."""
+        import zenoh.ext
+
+        return self._keep(zenoh.ext.declare_advanced_publisher(
+            self.session, key, cache=zenoh.ext.CacheConfig(max_samples=keep), publisher_detection=True))
 
     def queryable(self, key: str, callback: Callable[[zenoh.Query], Any]) -> zenoh.Queryable:
         """Declares a queryable answering `get`s on `key` from a Zenoh thread."""

@@ -134,7 +134,8 @@ def test_frames_carry_the_cameras_pose_at_their_stamp() -> None:
     cam = CameraAdapter(adapter_config())
     cam.on_info(ros2_info(10.0, 10.0, 3.5, 2.5, 8, 6))
     cam.on_color(ros2_image(COLOR, "rgb8", 10.5))
-    nothing_yet = r"no frame 'base_link' in the transforms \(frames: none yet"  # no robot's tree yet
+    nothing_yet = (r"no frame 'base_link' in the transforms \(frames: none yet\) \(nothing has come on 'tf' "
+                   r"yet\) \(nothing has come on 'tf_static' yet\)")  # no robot's tree yet
     with pytest.raises(Rejected, match=nothing_yet) as err:
         cam.on_depth(ros2_image(DEPTH, "16UC1", 10.5))
     assert err.value.reason == "no_transform"
@@ -266,3 +267,46 @@ def test_a_head_turned_left_sees_the_tum_chairs_on_the_robots_left(runtime_port:
             assert 1.6 < c.pose[1] < 2.5 and abs(c.pose[0]) < 0.8, c.pose
         assert min(c.pose[0] for c in chairs) < -0.3 < 0.3 < max(c.pose[0] for c in chairs)
         assert adapter.status().rejected == {}
+
+
+def test_a_camera_adapter_that_starts_late_still_gets_the_robots_static_transforms(
+        tmp_path: Path, runtime_port: int) -> None:
+    # /tf_static is sent once, when the robot starts (transient local): the bridge keeps it for later
+    # subscribers, and so does `mmr replay --bridge`; an adapter started or restarted later needs it
+    import subprocess
+    import sys
+
+    from rosbags.rosbag2 import Writer
+
+    from mmr.bags import latched_topics
+
+    bag = tmp_path / "head"
+    with Writer(bag, version=9) as writer:
+        static = writer.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=typestore())
+        moving = writer.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=typestore())
+        writer.write(static, 10_000_000_000, tf_message(STATIC, 0.0))
+        for i in range(40):
+            writer.write(moving, 10_000_000_000 + i * 100_000_000, pan(0.01 * i, 10.0 + 0.1 * i))
+    assert latched_topics(bag) == {"/tf_static": 1}
+    tport = TransportConfig(port=runtime_port)
+    ada = load(ROOT / "etc" / "ros2_rgbd.toml", Ros2RgbdConfig)
+    ada = msgspec.structs.replace(
+        ada, component=msgspec.structs.replace(ada.component, robot="r8", heartbeat_period=0.2),
+        transport=tport, mount=msgspec.structs.replace(ada.mount, tf_key="tf"))
+    with Transport(tport, role="hub"):
+        replay = subprocess.Popen([sys.executable, "-m", "mmr", "replay", str(bag), "--bridge", "--port",
+                                   str(runtime_port), "--wait", "0.5"], cwd=ROOT, stdout=subprocess.PIPE,
+                                  stderr=subprocess.STDOUT, text=True)
+        try:
+            with Transport(tport, role="spoke") as tr:  # until the replay is under way
+                heard: list[bytes] = []
+                tr.subscriber("tf", lambda sample: heard.append(sample.payload.to_bytes()))
+                wait_for(lambda: len(heard) >= 3, 10, "the replay's /tf")
+            for _ in range(2):  # started once the static transforms were long sent, then again
+                with Ros2Rgbd(ada) as adapter:
+                    wait_for(lambda: adapter.status().counters.get("static_transforms") == 1, 5,
+                             "the static transforms, from the replay's cache")
+        finally:
+            out, _ = replay.communicate(timeout=30)
+    assert replay.returncode == 0, out
+

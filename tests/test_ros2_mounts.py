@@ -127,6 +127,22 @@ def test_mounts_from_a_ros2_bag(tmp_path: Path, capsys: pytest.CaptureFixture) -
     assert "frames: base_footprint, base_link, base_scan, camera_color_optical_frame" in listed
     assert main([*argv[:4], "--laser", "laser"]) == 2
     assert "no frame 'laser'" in capsys.readouterr().err
+    # a camera on a head whose pan joint moves on /tf: the mount is only its last pose, and it is said
+    head = tmp_path / "head"
+    with Writer(head, version=9) as writer:
+        static = writer.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=typestore())
+        moving = writer.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=typestore())
+        writer.write(static, 1, tf_message([ROBOT[0], ("base_link", "pan", (0.0, 0.0, 1.0), quaternion()),
+                                            ("tilt", "camera_link", (0.05, 0.0, 0.0), quaternion())]))
+        for i in range(3):
+            pan = ("pan", "tilt", (0.0, 0.0, 0.1), quaternion(yaw=0.1 * i))
+            laser = ("base_link", "base_scan", (0.2, 0.0, 0.18), quaternion())  # fixed, but on /tf
+            writer.write(moving, 2 + i, tf_message([pan, laser]))
+    assert main(["ros2", "mounts", "--bag", str(head), "--camera", "camera_link", "--laser",
+                 "base_scan"]) == 0
+    said = capsys.readouterr()
+    assert "yaw = 0.2" in said.out and said.err.count("joints that move") == 1  # the laser's is fixed
+    assert "(tilt, on /tf)" in said.err and 'mount.tf_key="tf"' in said.err
 
 
 def test_mounts_live_from_the_bridges_keys(runtime_port: int, capsys: pytest.CaptureFixture) -> None:

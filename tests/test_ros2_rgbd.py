@@ -322,6 +322,9 @@ def test_configs_that_cannot_work_are_refused_at_load(tmp_path: Path) -> None:
         ('camera = "front"', 'camera = "front/left"', "key segment"),
         ('depth_scale = 1000.0', 'depth_scal = 1000.0', "depth_scal"),
         ('max_rate = 10.0', 'max_rate = 60.0', "max_skew = 0.02 s is not below 1 / output.max_rate"),
+        ('color_key = "camera/camera/color/image_raw"',
+         'color_key = "camera/camera/color/image_raw/compressed"',
+         "an image_transport compressed topic: set input.color_format = 'compressed'"),
     ):
         assert old in text, old
         path = tmp_path / "bad.toml"

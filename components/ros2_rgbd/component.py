@@ -140,6 +140,13 @@ class Ros2RgbdConfig(ComponentConfig):
     mount: MountSection = msgspec.field(default_factory=MountSection)
 
     def __post_init__(self) -> None:
+        inp = self.input
+        for key, fmt, table_key, wanted, suffix in (
+                (inp.color_key, inp.color_format, "color_format", "compressed", "/compressed"),
+                (inp.depth_key, inp.depth_format, "depth_format", "compressedDepth", "/compressedDepth")):
+            if key.endswith(suffix) and fmt != wanted:  # image_transport's topics: raw would not decode
+                raise ValueError(f"input.{table_key} = {fmt!r} for {key!r}, an image_transport {wanted} "
+                                 f"topic: set input.{table_key} = {wanted!r}")
         rate, skew = self.output.max_rate, self.input.max_skew
         if rate > 0 and skew >= 1.0 / rate:
             raise ValueError(f"input.max_skew = {skew} s is not below 1 / output.max_rate = {1.0 / rate:.3f} "
@@ -330,7 +337,10 @@ class CameraAdapter:
         except TransformNotYet:
             raise
         except TransformError as err:
-            raise Rejected("no_transform", f"the camera's pose at t={stamp:.3f}: {err}") from err
+            nothing = (f" (nothing has come on {cfg.tf_key!r} yet)" if not self.counts.get("transforms")
+                       else "") + (f" (nothing has come on {cfg.tf_static_key!r} yet)"
+                                   if cfg.tf_static_key and not self.counts.get("static_transforms") else "")
+            raise Rejected("no_transform", f"the camera's pose at t={stamp:.3f}: {err}{nothing}") from err
         return mount_of(camera_body(pose, tf_frame)[0])
 
     def _settle(self, *, wait: bool, before: float = math.inf) -> None:
@@ -385,8 +395,9 @@ class Ros2Rgbd(Component[Ros2RgbdConfig]):
         mount = self.config.mount
         if mount.tf_key:  # the moving joints are published all the time; the fixed ones once, latched
             self.subscribe_raw(mount.tf_key, self._transforms(static=False), expected=True)
-            if mount.tf_static_key:
-                self.subscribe_raw(mount.tf_static_key, self._transforms(static=True))
+            if mount.tf_static_key:  # sent once at the robot's start: fetched from the bridge's cache
+                self.subscribe_raw(mount.tf_static_key, self._transforms(static=True), expected=True,
+                                   latched=True)
 
     def _transforms(self, *, static: bool) -> Any:
         def on_payload(payload: bytes, _key: str) -> None:

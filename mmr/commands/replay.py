@@ -70,6 +70,7 @@ def run(args: argparse.Namespace) -> int:
     from mmr.experiment.recording import read_mcap, replay, select
     from mmr.transport import Transport, TransportConfig, wait_for_subscribers
 
+    latched: dict[str, int] = {}  # key -> messages kept for later subscribers
     try:
         if args.laser_topic and args.streams:
             raise ValueError("--streams is for MCAP recordings; a bag's --laser-topic is its one stream")
@@ -79,9 +80,10 @@ def run(args: argparse.Namespace) -> int:
         if (args.topics or args.key_prefix) and not args.bridge:
             raise ValueError("--topic and --key-prefix go with --bridge")
         if args.bridge:
-            from mmr.bags import bridge_records
+            from mmr.bags import bridge_records, latched_topics
 
             keys, records = bridge_records(args.file, args.topics, args.key_prefix)
+            latched = {keys[t]: n for t, n in latched_topics(args.file).items() if t in keys}
             what = ", ".join(f"{t} as {k}" for t, k in keys.items())
         elif args.laser_topic:
             records, frames = bag_records(args.file, args.laser_topic, args.laser_key, args.frame_id,
@@ -100,8 +102,10 @@ def run(args: argparse.Namespace) -> int:
     with Transport(TransportConfig(port=args.port), role="spoke") as tr:
         # declared first, and matched, so that the first messages are not published into the void
         wanted = keys.values() if args.bridge else (r.key for r in records)
-        pubs = {key: tr.publisher(key, block=True) for key in dict.fromkeys(wanted)}
+        pubs = {key: tr.publisher(key, block=True) for key in dict.fromkeys(wanted) if key not in latched}
         alone = wait_for_subscribers(pubs, args.wait, stop=stop)
+        # a latched topic (/tf_static) is kept for subscribers that come later, as the bridge keeps it
+        pubs.update({key: tr.latched_publisher(key, keep=max(1, n)) for key, n in latched.items()})
         if alone:
             print(f"no subscriber for {', '.join(alone)}; sent anyway", file=sys.stderr)
         count = "" if args.bridge else f"{len(records)} "

@@ -1,6 +1,7 @@
 """`mmr ros2 mounts`: a ROS 2 robot's transforms (/tf_static, /tf) as the sensor mounts of this system's
 configs, from a ROS 2 bag or live over zenoh-bridge-ros2dds, printed as the `--set` args of
-etc/ros2_robot.toml's entries (the components have no TF listener: a mount is configuration)."""
+etc/ros2_robot.toml's entries (a fixed mount is configuration; only the camera adapter follows /tf,
+for a camera on a moving head)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import json
 import math
 import sys
 import time
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -58,8 +60,9 @@ def run(args: argparse.Namespace) -> int:
         return 2
 
     try:
-        messages = _from_bag(args.bag) if args.bag else _live(args.port, args.wait)
-        tree = tree_of(messages)
+        heard = _from_bag(args.bag) if args.bag else _live(args.port, args.wait)
+        tree = tree_of(msg for _, msg in heard)
+        moving = _moving_joints(msg for key, msg in heard if key.rsplit("/", 1)[-1] == "tf")
     except (BagError, MessageError, TransformError) as err:
         print(f"mmr ros2 mounts: {err}", file=sys.stderr)
         return 2
@@ -86,6 +89,9 @@ def run(args: argparse.Namespace) -> int:
             mount = mount_of(pose)
             out["camera"] = {"frame": args.camera, "mount": mount, "set": camera_setting(mount),
                              "from_optical": optical}
+        for name, frame in (("laser", args.laser), ("camera", args.camera)):
+            if frame:  # a mount through a joint is only the joint's last pose
+                out[name]["moving_joints"] = [j for j in tree.joints_between(args.base, frame) if j in moving]
     except TransformError as err:
         print(f"mmr ros2 mounts: {err}", file=sys.stderr)
         return 2
@@ -103,10 +109,26 @@ def run(args: argparse.Namespace) -> int:
                   file=sys.stderr)
         if entry.get("from_optical"):
             print("       (turned from the optical frame to the camera body's axes)")
+        if entry["moving_joints"]:
+            hint = ("set mount.tf_key=\"tf\" in the ros2_rgbd entry: its pose is then looked up in /tf at "
+                    "each frame" if name == "camera" else "the LIDAR takes a fixed mount")
+            print(f"       the way passes joints that move ({', '.join(entry['moving_joints'])}, on /tf): "
+                  f"this is their last pose; {hint}", file=sys.stderr)
     return 0
 
 
-def _from_bag(path: Path) -> list[Any]:
+def _moving_joints(messages: Iterable[Any]) -> set[str]:
+    """The child frames whose transforms on /tf change (a driver may send fixed ones there too)."""
+    seen: dict[str, set[tuple[float, ...]]] = {}
+    for msg in messages:
+        for ts in msg.transforms:
+            tr, q = ts.transform.translation, ts.transform.rotation
+            pose = tuple(round(v, 4) for v in (tr.x, tr.y, tr.z, q.x, q.y, q.z, q.w))
+            seen.setdefault(ts.child_frame_id.lstrip("/"), set()).add(pose)
+    return {child for child, poses in seen.items() if len(poses) > 1}
+
+
+def _from_bag(path: Path) -> list[tuple[str, Any]]:
     from mmr.bags import BagError, bridge_records, topics
     from mmr.ros2 import decode_cdr
 
@@ -115,25 +137,26 @@ def _from_bag(path: Path) -> list[Any]:
     if not present:
         raise BagError(f"bag {path}: no /tf_static or /tf (topics: {', '.join(sorted(available))})")
     _, records = bridge_records(path, present)
-    return [decode_cdr(r.payload, "tf2_msgs/msg/TFMessage") for r in records]
+    return [(r.key, decode_cdr(r.payload, "tf2_msgs/msg/TFMessage")) for r in records]
 
 
-def _live(port: int, wait: float) -> list[Any]:
-    """TFMessages heard on the bridge's keys for `wait` seconds (the bridge reads the latched /tf_static
-    once a Zenoh subscriber of its key appears, and forwards it)."""
+def _live(port: int, wait: float) -> list[tuple[str, Any]]:
+    """(key, TFMessage) heard on the bridge's keys for `wait` seconds (/tf_static fetched from the
+    publishers' caches, as zenoh-bridge-ros2dds keeps a transient-local topic)."""
     from mmr.messages import MessageError
     from mmr.ros2 import decode_cdr
     from mmr.transport import Transport, TransportConfig
 
-    payloads: list[bytes] = []
+    payloads: list[tuple[str, bytes]] = []
     with Transport(TransportConfig(port=port), role="spoke") as tr:
-        for key in ("tf_static", "tf"):
-            tr.subscriber(key, lambda s: payloads.append(s.payload.to_bytes()))
+        for key in ("tf_static", "tf"):  # /tf_static is latched: the bridge's cache holds it
+            tr.subscriber(key, lambda s: payloads.append((str(s.key_expr), s.payload.to_bytes())),
+                          history=key == "tf_static")
         time.sleep(wait)
     out = []
-    for payload in payloads:
+    for key, payload in payloads:
         try:
-            out.append(decode_cdr(payload, "tf2_msgs/msg/TFMessage"))
+            out.append((key, decode_cdr(payload, "tf2_msgs/msg/TFMessage")))
         except MessageError as err:
-            raise MessageError(f"a payload on tf_static or tf is no TFMessage: {err}") from err
+            raise MessageError(f"a payload on {key} is no TFMessage: {err}") from err
     return out
