@@ -212,6 +212,48 @@ def test_a_recording_is_scored_with_its_own_scenario_duration_and_fusion_setting
     assert "unknown sensor 'lidr' (did you mean 'lidar'?)" in told_to(capsys)
 
 
+def test_recordings_that_say_less_or_other_things_are_still_scored(run: ExperimentResult, tmp_path: Path,
+                                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    import msgspec
+
+    from mmr import messages as m
+    from mmr.cli import main
+    from mmr.experiment.recording import Record
+
+    def edited(r: Record, *, old: bool) -> Record | None:
+        if r.key.endswith("/status/mpi") and old:  # a setting of another version of the MPI
+            st = m.decode(r.payload, m.ComponentStatus)
+            return Record(r.log_ns, r.key, m.encode(msgspec.structs.replace(
+                st, parameters={**st.parameters, "fusion.forget_after": "3.0"})))
+        if not old and (r.stamp or 0.0) > DURATION / 2 and "/status/" not in r.key:
+            return None  # a run cut short halfway: everything after is missing
+        if r.key.endswith("/sim/ground_truth") and old:  # recorded before the ground truth named its scenario
+            gt = m.decode(r.payload, m.GroundTruth)
+            return Record(r.log_ns, r.key, m.encode(msgspec.structs.replace(gt, scenario="")))
+        if r.key.endswith("/objects/vision"):  # a sensor of one's own in the recording
+            return Record(r.log_ns, r.key.replace("/objects/vision", "/objects/sonar"), r.payload)
+        return r
+
+    old, short = tmp_path / "old.mcap", tmp_path / "short.mcap"
+    write_mcap(old, [e for r in run.records if (e := edited(r, old=True)) is not None])
+    write_mcap(short, [e for r in run.records if (e := edited(r, old=False)) is not None])
+    capsys.readouterr()
+    assert main(["experiment", "paper", "--from-recording", str(old)]) == 2
+    assert "unknown setting(s) ['forget_after']" in (said := told_to(capsys)) and "--mpi-config" in said
+    assert main(["experiment", "paper", "--from-recording", str(old), "--mpi-config",
+                 str(ROOT / "etc" / "mpi.toml"), "--sensors", "lidar,sonar"]) == 0
+    said = told_to(capsys)
+    assert "the recorded MPI settings are not readable here" in said and "carries no MPI" not in said
+    assert "does not name its scenario" in said and "scored as 'away'" in said
+    out = tmp_path / "short.json"
+    assert main(["experiment", "paper", "--from-recording", str(short), "--json", str(out)]) == 0
+    assert f"has ground truth for {DURATION / 2:.1f} s of the {DURATION:g} s asked" in told_to(capsys)
+    person = json.loads(out.read_text())["tables"]["person"]
+    assert person["LIDAR"]["fps"] == pytest.approx(_person(run)["LIDAR"]["fps"], rel=0.15)  # per covered s
+
+
 def test_the_in_process_run_agrees_with_the_live_one(run: ExperimentResult) -> None:
     """The same workers fed the same simulated streams in one process: the live run's tables, up to what
     the running system adds (the order of arrival at the MPI, odometry arriving after a scan)."""

@@ -93,11 +93,11 @@ def run(args: argparse.Namespace) -> int:
     if args.in_process and (args.port is not None or args.out is not None):
         err.print("mmr experiment: --port and --out are for a live run; --in-process launches nothing")
         return 2
-    if args.sensors:
+    if args.sensors and args.from_recording is None:  # a recording's generators are known once it is read
         from mmr.experiment.runner import sensor_list
 
         try:
-            sensor_list(args.sensors)
+            sensor_list(args.sensors, also=_deployment_entries(args))
         except ValueError as exc:
             err.print(f"mmr experiment: {exc}", markup=False)
             return 2
@@ -154,12 +154,25 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _deployment_entries(args: argparse.Namespace) -> set[str]:
+    """The entry names of the deployment the run would use (none when it cannot be read: said later)."""
+    from mmr.config import ConfigError
+    from mmr.deployment import load_deployment
+    from mmr.experiment.runner import ROOT
+
+    try:
+        return {e.name for e in load_deployment(args.deployment or ROOT / "etc" / "paper.toml")[0].component}
+    except (ConfigError, OSError):
+        return set()
+
+
 def _options(args: argparse.Namespace) -> ExperimentOptions:
     """The run the command line asks for (a live or an in-process one)."""
-    from mmr.experiment.runner import ExperimentOptions, sensor_list
+    from mmr.experiment.runner import ExperimentOptions
 
     opts = ExperimentOptions(scenario=args.scenario, duration=args.duration, speed=args.speed, port=args.port,
-                             sensors=sensor_list(args.sensors) if args.sensors else None, gate=args.gate)
+                             sensors=[n.strip() for n in args.sensors.split(",")] if args.sensors else None,
+                             gate=args.gate)
     if args.deployment is not None:
         opts.deployment = args.deployment
     if args.out is not None:
@@ -244,16 +257,37 @@ def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
             mpi_config = where["mpi"][0]
         records = read_mcap(args.from_recording)
         recorded_name = recorded_scenario(records)
+        if recorded_name is None and args.scenario is None:
+            err.print(f"mmr experiment: {args.from_recording} does not name its scenario (recorded before "
+                      "the ground truth said it): scored as 'away'; give --scenario if it was another",
+                      markup=False)
         args.scenario = _recorded_scenario(args.scenario, recorded_name, args.from_recording)
         # the simulator's heartbeat says what it was asked for (recordings that name their scenario:
         # before, it did not show the runner's MMR_SIM_* settings)
         sim = recorded_parameters(records, "sim") if recorded_name else {}
-        recorded = recorded_fusion(recorded_parameters(records, "mpi"))
+        unreadable = False
+        try:
+            recorded = recorded_fusion(recorded_parameters(records, "mpi"))
+        except InvalidSettings as exc:  # a recording of another version, with settings not known here
+            if not explicit:
+                raise InvalidSettings(f"{exc}; give --mpi-config to re-fuse it with a config's settings"
+                                      ) from None
+            err.print(f"mmr experiment: the recorded MPI settings are not readable here ({exc})",
+                      markup=False)
+            recorded, unreadable = None, True
         file_fusion = load_mpi_config(mpi_config).fusion
         use_recorded = recorded is not None and not explicit
         cfg = load_mpi_config(mpi_config, fusion_overrides(args.fusion),
                               fusion=recorded if use_recorded else None)
-        duration = args.duration or _recorded_sim_duration(sim, args.scenario) or recorded_duration(records)
+        covered = recorded_duration(records)
+        duration = args.duration or _recorded_sim_duration(sim, args.scenario) or covered
+        if not args.duration and covered is not None and duration is not None and covered < duration - 0.5:
+            err.print(f"mmr experiment: {args.from_recording} has ground truth for {covered:.1f} s of the "
+                      f"{duration:g} s asked (a run cut short): the rates are of those {covered:.1f} s",
+                      markup=False)
+            duration = covered
+        if args.sensors:  # generators of the recording beyond the paper's count too (a sensor of one's own)
+            sensor_list(args.sensors, also=_recorded_generators(records))
     except (ValueError, OSError, ConfigError, InvalidSettings, ScenarioError) as exc:  # RecordingError too
         err.print(f"mmr experiment: {exc}", markup=False)
         return None
@@ -262,7 +296,7 @@ def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
         return None
     left_out: list[str] = []
     if args.sensors:  # an ablation of the recorded run: the left-out generators' objects never reach the MPI
-        records, left_out = leave_out(records, sensor_list(args.sensors))
+        records, left_out = leave_out(records, [n.strip() for n in args.sensors.split(",")])
     skipped: Counter[str] = Counter()
     records = refuse(records, cfg, skipped)
     for key, n in sorted(skipped.items()):
@@ -283,11 +317,16 @@ def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
         if recorded is not None and (differ := fusion_differences(recorded, file_fusion)):
             err.print("mmr experiment: the recorded MPI ran with other [fusion] settings: "
                       f"{', '.join(differ)}", markup=False)
-        source = "" if recorded is not None else "; the recording carries no MPI settings"
+        source = "" if recorded is not None or unreadable else "; the recording carries no MPI settings"
         err.print(f"re-fused {args.from_recording} ({args.scenario}, {duration:g} s) with {mpi_config}"
                   f"{source} (replaced: {replaced})", markup=False)
     return ExperimentResult(evaluation=ev, records=records, launched=[], missing=[], deaths=[], events=[],
                             duration=duration, logs=None)
+
+
+def _recorded_generators(records: list) -> set[str]:
+    """The generators whose objects a recording holds (`<robot>/objects/<generator>`)."""
+    return {r.key.rsplit("/", 1)[-1] for r in records if "/objects/" in r.key}
 
 
 def _recorded_scenario(given: str | None, recorded: str | None, path: Path) -> str:

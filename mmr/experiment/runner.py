@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import importlib.util
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -109,13 +109,14 @@ def available_entries(path: Path) -> tuple[Deployment, dict[str, tuple[Path, Com
     return dep, where, missing
 
 
-def sensor_list(text: str) -> list[str]:
-    """`--sensors` as names (entry names or the paper's column names, any case); an unknown one is a
-    ValueError naming it and the known ones: a typo would otherwise leave its sensor out silently."""
+def sensor_list(text: str, also: Iterable[str] = ()) -> list[str]:
+    """`--sensors` as names (entry names or the paper's column names, any case, and the names in `also`:
+    a deployment's entries, a recording's generators); an unknown one is a ValueError naming it and the
+    known ones: a typo would otherwise leave its sensor out silently."""
     import difflib
 
     names = [n.strip() for n in text.split(",")]
-    known = sorted({*COLUMNS, *(c.lower() for c in PAPER_COLUMNS)})
+    known = sorted({*COLUMNS, *(c.lower() for c in PAPER_COLUMNS), *(n.lower() for n in also)})
     for name in names:
         if not name:
             raise ValueError(f"--sensors {text!r}: an empty name")
