@@ -76,12 +76,14 @@ def test_inspect_a_graph_stores_sqlite_file_as_it_is(tmp_path: Path,
     person = g.insert_node("person", "person_1", {"obj_c_type": 0.9})
     g.insert_or_assign_rt(root, person, [1000, 500, 0], [0, 0, 0])
     store.commit()
+    assert main(["inspect", "--file", str(db), "nodes", "--json"]) == 0  # while its agent still runs
+    assert "person_1" in capsys.readouterr().out
     store.close()
-    before = db.read_bytes()
+    before, files = db.read_bytes(), sorted(tmp_path.iterdir())
     assert main(["inspect", "--file", str(db), "node", "person_1"]) == 0
     out = capsys.readouterr().out
     assert "person_1  type=person" in out and "agent=100" in out and "0.9" in out
-    assert db.read_bytes() == before  # read only
+    assert db.read_bytes() == before and sorted(tmp_path.iterdir()) == files  # read only: no -wal, -shm
     assert main(["inspect", "--file", str(db), "import", str(_file(tmp_path))]) == 2
     assert "graph-store agent's store" in capsys.readouterr().err
     other = tmp_path / "other.sqlite"

@@ -44,32 +44,49 @@ def is_store(path: str | Path) -> bool:
 
 
 def read_store(path: str | Path, agent_id: int = 0) -> Graph:
-    """A graph holding what a graph-store agent's store has, read without writing to it (the agent may
-    be running: SQLite's WAL lets it go on).
+    """A graph holding what a graph-store agent's store has, read without writing to it: a store whose
+    agent has stopped is opened immutable (no -wal or -shm files appear beside it); one whose agent runs
+    (its -wal is there) read-only, which lets the agent go on.
 
     Raises:
         StoreError: the file cannot be read, is another application's database, or a register is invalid.
     """
     p = Path(path)
+    running = p.with_name(p.name + "-wal").exists()
     try:
-        db = sqlite3.connect(f"{p.resolve().as_uri()}?mode=ro", uri=True)
+        db = sqlite3.connect(f"{p.resolve().as_uri()}?{'mode=ro' if running else 'immutable=1'}", uri=True)
     except sqlite3.Error as err:
         raise StoreError(f"store {p}: {err}") from None
     try:
-        tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
-                  if not r[0].startswith("sqlite_")}
-        if tables != {"regs", "meta"}:
-            raise StoreError(f"store {p}: another application's database (tables {sorted(tables)}), not a "
-                             "graph store")
-        ops: list[Op] = [decode_op(r[0]) for r in db.execute("SELECT op FROM regs")]
-    except (sqlite3.Error, msgspec.DecodeError, TypeError) as err:
-        raise StoreError(f"store {p}: cannot read: {err}") from None
+        _check_tables(db, p, exact=True)
+        graph = Graph(agent_id)
+        _restore(db, p, graph)
     finally:
         db.close()
-    graph = Graph(agent_id)
-    for r in graph.apply(ops):
-        raise StoreError(f"store {p}: a stored register is invalid: {r.reason}")
     return graph
+
+
+def _check_tables(db: sqlite3.Connection, path: Path, *, exact: bool) -> None:
+    """A store's database has the store's tables (`exact`), or no others (a new store is made in it)."""
+    try:
+        tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
+                  if not r[0].startswith("sqlite_")}
+    except sqlite3.Error as err:
+        raise StoreError(f"store {path}: {err}") from None
+    if (tables != {"regs", "meta"}) if exact else bool(tables - {"regs", "meta"}):
+        raise StoreError(f"store {path}: another application's database (tables {sorted(tables)}), not a "
+                         "graph store; give another path")
+
+
+def _restore(db: sqlite3.Connection, path: Path, graph: Graph) -> int:
+    """Applies every stored register to `graph`; returns how many."""
+    try:
+        ops: list[Op] = [decode_op(r[0]) for r in db.execute("SELECT op FROM regs").fetchall()]
+    except (sqlite3.Error, msgspec.DecodeError, TypeError) as err:  # TypeError: a row that is no BLOB
+        raise StoreError(f"store {path}: cannot restore: {err}") from None
+    for r in graph.apply(ops):
+        raise StoreError(f"store {path}: a stored register is invalid: {r.reason}")
+    return len(ops)
 
 
 class Store:
@@ -80,12 +97,11 @@ class Store:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._db = sqlite3.connect(str(self.path), isolation_level=None, check_same_thread=False)
-            tables = {r[0] for r in self._db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
-                      if not r[0].startswith("sqlite_")}
-            if tables - {"regs", "meta"}:  # a typo in [dsr] store must not take over another file
+            try:  # a typo in [dsr] store must not take over another file
+                _check_tables(self._db, self.path, exact=False)
+            except StoreError:
                 self._db.close()
-                raise StoreError(f"store {self.path}: another application's database (tables "
-                                 f"{sorted(tables)}), not a graph store; give another path")
+                raise
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute(f"PRAGMA synchronous={synchronous.upper()}")
             self._db.executescript(_SCHEMA)
@@ -99,14 +115,7 @@ class Store:
 
     def restore(self, graph: Graph) -> int:
         """Applies every stored register to `graph` (before attaching); returns how many."""
-        try:
-            rows = self._db.execute("SELECT op FROM regs").fetchall()
-            ops: list[Op] = [decode_op(r[0]) for r in rows]
-        except (sqlite3.Error, msgspec.DecodeError, TypeError) as err:  # TypeError: a row that is no BLOB
-            raise StoreError(f"store {self.path}: cannot restore: {err}") from None
-        for r in graph.apply(ops):
-            raise StoreError(f"store {self.path}: a stored register is invalid: {r.reason}")
-        return len(ops)
+        return _restore(self._db, self.path, graph)
 
     def marks(self) -> dict[str, int]:
         return dict(self._db.execute("SELECT name, value FROM meta").fetchall())
