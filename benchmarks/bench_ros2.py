@@ -22,7 +22,7 @@ from components.ros2_rgbd.component import CameraAdapter, Ros2RgbdConfig
 from mmr import messages
 from mmr.config import load
 from mmr.messages import Array, CameraIntrinsics, Header, RGBDFrame
-from mmr.ros2 import encode_cdr, ros_header, typestore
+from mmr.ros2 import compressed_depth_data, encode_cdr, ros_header, typestore
 
 ROOT = Path(__file__).resolve().parents[1]
 SIZES = ((640, 480), (1280, 720))
@@ -39,19 +39,11 @@ def _cdr_image(pixels: np.ndarray, encoding: str, t: float) -> bytes:
 
 
 def _cdr_compressed_depth(depth: np.ndarray, t: float) -> bytes:
-    """16UC1 as image_transport's compressedDepth publisher sends it: a 12-byte header, then a PNG."""
-    import io
-    import struct
-
-    from PIL import Image
-
+    """16UC1 as image_transport's compressedDepth publisher sends it, as CDR."""
     T = typestore().types
-    buf = io.BytesIO()
-    Image.fromarray(depth).save(buf, format="PNG", compress_level=1)  # the publisher's png_level default
-    data = struct.pack("<i2f", 0, 0.0, 0.0) + buf.getvalue()
+    data = np.frombuffer(compressed_depth_data(depth, "16UC1"), np.uint8)
     msg = T["sensor_msgs/msg/CompressedImage"](header=ros_header(t, "camera_color_optical_frame"),
-                                               format="16UC1; compressedDepth png",
-                                               data=np.frombuffer(data, np.uint8))
+                                               format="16UC1; compressedDepth png", data=data)
     return encode_cdr(msg, "sensor_msgs/msg/CompressedImage")
 
 

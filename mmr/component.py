@@ -103,6 +103,12 @@ class Rejected(ValueError):
         self.reason, self.detail = reason, detail
 
 
+def worth_saying(n: int) -> bool:
+    """Whether the `n`th occurrence of a recurring problem goes to the log: the first three, then every
+    1000th (said, without flooding the log)."""
+    return n <= 3 or n % 1000 == 0
+
+
 def checked_stamp(header: Header, what: str) -> float:
     """The header's stamp, or Rejected("bad_stamp") when it is NaN or infinite: a perception time
     every output inherits, so it is checked before any work."""
@@ -120,10 +126,12 @@ def reject_reason(err: MessageError) -> str:
 class Publisher:
     """Encodes and publishes messages on one key, counting them in the component's `published`."""
 
-    def __init__(self, owner: Component, key: str, zpub: zenoh.Publisher) -> None:
+    def __init__(self, owner: Component, key: str, zpub: zenoh.Publisher, *,
+                 check_objects: bool = True) -> None:
         self.key = key
         self._owner = owner
         self._zpub = zpub
+        self._check_objects = check_objects
 
     def put(self, message: Any) -> None:
         """Encodes `message` (an `mmr.messages` struct) and publishes it. DetectedObjects are checked
@@ -131,7 +139,7 @@ class Publisher:
         NaN pose, a string where a number goes) is a bug of this component, which the MPI would reject;
         it is left out, counted in `invalid_output` and logged naming the field (a header stamp that is
         no finite number in `invalid_output_stamps`)."""
-        if isinstance(message, messages.DetectedObjects):
+        if self._check_objects and isinstance(message, messages.DetectedObjects):
             message = self._owner._valid_objects(message)
             if message is None:
                 return
@@ -268,13 +276,16 @@ class Component(Generic[C]):
         self.subscribe(key, _Raw, handler, overflow=overflow, queue_size=queue_size,  # type: ignore[arg-type]
                        expected=expected, latched=latched)
 
-    def publisher(self, key: str, *, block: bool = True) -> Publisher:
-        """A publisher on `key`; `block=True` (BLOCK congestion control) for object streams."""
-        return Publisher(self, key, self._transport().publisher(key, block=block))
+    def publisher(self, key: str, *, block: bool = True, check_objects: bool = True) -> Publisher:
+        """A publisher on `key`; `block=True` (BLOCK congestion control) for object streams.
+        `check_objects=False`: the DetectedObjects put are not checked (a forwarder of others' objects)."""
+        zpub = self._transport().publisher(key, block=block)
+        return Publisher(self, key, zpub, check_objects=check_objects)
 
-    def count(self, name: str, n: int = 1) -> None:
-        """Adds `n` to the counter `name`, shown in the heartbeat's counters."""
-        self._counts[name] = self._counts.get(name, 0) + n
+    def count(self, name: str, n: int = 1) -> int:
+        """Adds `n` to the counter `name`, shown in the heartbeat's counters; returns its new value."""
+        value = self._counts[name] = self._counts.get(name, 0) + n
+        return value
 
     def reject(self, reason: str, detail: str = "", key: str | None = None) -> None:
         """Counts one rejected input under `reason` (and, with `rejected_by_sender`, under the sender of
@@ -289,7 +300,7 @@ class Component(Generic[C]):
             # the log's rate limit per sender too: a new sensor's first mistakes are logged, whatever
             # another sender's went before
             said = self._said[(reason, sender)] = self._said.get((reason, sender), 0) + 1
-        if said <= 3 or said % 1000 == 0:
+        if worth_saying(said):
             self.log.warning("rejected (%s, %d so far): %s", reason, n, detail or reason)
 
     def _valid_objects(self, msg: messages.DetectedObjects) -> messages.DetectedObjects | None:
@@ -304,17 +315,13 @@ class Component(Generic[C]):
             try:
                 validate(o.id, o.c_id, o.type, o.c_type, o.pose, o.pose_err, o.t, o.source)
             except InvalidObject as err:
-                n = self._counts.get("invalid_output", 0) + 1
-                self._counts["invalid_output"] = n
-                if n <= 3 or n % 1000 == 0:
+                if worth_saying(n := self.count("invalid_output")):
                     self.log.error("an object this component made is not published (%d so far): %s; the "
                                    "MPI would reject it", n, err)
                 continue
             kept.append(o)
         if not isinstance(msg.header.stamp, (int, float)) or not math.isfinite(msg.header.stamp):
-            n = self._counts.get("invalid_output_stamps", 0) + 1
-            self._counts["invalid_output_stamps"] = n
-            if n <= 3 or n % 1000 == 0:  # its objects carry their own times: still published
+            if worth_saying(self.count("invalid_output_stamps")):  # its objects carry their own times
                 self.log.error("a DetectedObjects with header stamp %r: stamp it with the perception time",
                                msg.header.stamp)
         if len(kept) == len(msg.objects):
@@ -462,9 +469,7 @@ class Component(Generic[C]):
         try:
             fn()
         except Exception:
-            n = self._counts.get("errors", 0) + 1
-            self._counts["errors"] = n
-            if n <= 3 or n % 1000 == 0:
+            if worth_saying(n := self.count("errors")):
                 self.log.error("%s failed (%d errors so far):\n%s", fn.__name__, n, traceback.format_exc())
 
     # --- running -----------------------------------------------------------------------------

@@ -51,7 +51,7 @@ class Relay(Component[RelayConfig]):
 
     def setup(self) -> None:
         cfg = self.config.relay
-        self.out = self.publisher(self.key(cfg.output))
+        self.out = self.publisher(self.key(cfg.output), check_objects=False)  # others' objects, as they came
         self.subscribe(self.key(cfg.input), DetectedObjects, self.on_objects)
 
     def on_objects(self, msg: DetectedObjects, key: str) -> None:

@@ -185,6 +185,27 @@ def compressed_depth_pixels(msg: Any) -> np.ndarray:
     return metres
 
 
+def compressed_depth_data(depth: np.ndarray, encoding: str, *, depth_max: float = 10.0,
+                          quantization: float = 100.0) -> bytes:
+    """The data of a CompressedImage as image_transport's compressedDepth publisher makes it (its
+    defaults `depth_max` and `depth_quantization`): the header, then a 16-bit PNG of the depth as it is
+    (16UC1, mono16) or of its quantised inverse (32FC1 metres; 0 = no return or beyond `depth_max`).
+    What `compressed_depth_pixels` reads: for bags written by tools and tests."""
+    from PIL import Image
+
+    quant_a = quant_b = 0.0
+    stored = depth
+    if encoding == "32FC1":
+        quant_a = quantization * (quantization + 1.0)
+        quant_b = 1.0 - quant_a / depth_max
+        with np.errstate(invalid="ignore", divide="ignore"):
+            inverse = quant_a / depth + quant_b
+        stored = np.where(depth < depth_max, inverse, 0)  # NaN < depth_max is False: no return
+    buf = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(stored, dtype=np.uint16)).save(buf, format="PNG", compress_level=1)
+    return COMPRESSED_DEPTH_HEADER.pack(0, quant_a, quant_b) + buf.getvalue()
+
+
 def _png_uint16(png: bytes, form: str) -> np.ndarray:
     from PIL import Image, UnidentifiedImageError
 

@@ -122,7 +122,6 @@ class Mpi(Component[MpiConfig]):
         self._inputs = 0  # objects processed (valid or not)
         self._since_publish = 0
         self._stamp = -math.inf  # newest perception time seen
-        self._bad_header_stamps = 0
         self._clock_seen: float | None = None  # monotonic time of the latest clock message
         self._last_publish = 0.0
 
@@ -146,9 +145,7 @@ class Mpi(Component[MpiConfig]):
             self.count("objects", len(msg.objects))
             return
         if not math.isfinite(msg.header.stamp):  # the objects carry their own times: they are still fused
-            self.count("bad_header_stamps")
-            self._bad_header_stamps += 1
-            if self._bad_header_stamps <= 3:
+            if self.count("bad_header_stamps") <= 3:
                 self.log.warning("%s: header stamp %s is not finite (the %d objects' own times are used; "
                                  "counted in bad_header_stamps)", key, msg.header.stamp, len(msg.objects))
         integrator = self.integrator

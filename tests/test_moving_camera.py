@@ -221,6 +221,17 @@ def test_the_vision_places_objects_with_the_frames_own_mount(vision: VisionWorke
     turned = chair_seen(vision, m.Pose6(0.0, 0.0, 1.0, math.pi / 2, 0.0, 0.0))  # a head turned to the left
     assert turned.pose[1] == pytest.approx(fixed.pose[0] - 0.1, abs=0.02) and abs(turned.pose[0]) < 0.05
     assert turned.pose[2] == pytest.approx(fixed.pose[2], abs=0.02)
+    # a head tilted down: the frame's mount acts as a configured mount of that pitch does (the box is
+    # made upright with the robot's up in the camera frame, so it is not the level box turned)
+    tilted_mount = {"x": 0.1, "y": 0.0, "z": 1.0, "yaw": 0.2, "pitch": 0.3, "roll": 0.05}
+    tilted = chair_seen(vision, m.Pose6(**tilted_mount))
+    cfg = vision.config
+    configured = VisionWorker(msgspec.structs.replace(cfg, camera=msgspec.structs.replace(
+        cfg.camera, mount=msgspec.convert(tilted_mount, type(cfg.camera.mount)))))
+    reference = chair_seen(configured, None)
+    assert tilted.pose == pytest.approx(reference.pose)
+    assert tilted.pose_err == pytest.approx(reference.pose_err)
+    assert abs(tilted.pose[2] - fixed.pose[2]) > 0.1  # and the pitch did move it
     with pytest.raises(Rejected) as err:
         chair_seen(vision, m.Pose6(0.0, 0.0, math.nan, 0.0, 0.0, 0.0))
     assert err.value.reason == "bad_mount"

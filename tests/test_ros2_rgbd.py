@@ -25,6 +25,7 @@ from mmr.ros2 import (
     DEPTH_ENCODINGS,
     UnsupportedEncoding,
     camera_intrinsics,
+    compressed_depth_data,
     compressed_depth_pixels,
     decode_cdr,
     encode_cdr,
@@ -69,27 +70,11 @@ def ros2_compressed(rgb: np.ndarray, t: float, fmt: str = "jpeg") -> bytes:
     return encode_cdr(msg, "sensor_msgs/msg/CompressedImage")
 
 
-def ros2_compressed_depth(depth: np.ndarray, encoding: str, t: float, *, compression: str = "png",
-                          depth_max: float = 10.0, quantization: float = 100.0) -> bytes:
-    """`depth` as image_transport's compressedDepth publisher sends it (compressed_depth_image_transport's
-    codec, its default depth_max and depth_quantization): a 12-byte header, then a 16-bit PNG of the raw
-    depth (16UC1) or of the quantised inverse depth (32FC1, 0 = no return)."""
-    from PIL import Image
-
-    quant_a = quant_b = 0.0
-    stored = depth
-    if encoding == "32FC1":
-        quant_a = quantization * (quantization + 1.0)
-        quant_b = 1.0 - quant_a / depth_max
-        with np.errstate(invalid="ignore", divide="ignore"):
-            inverse = quant_a / depth + quant_b
-        stored = np.where(depth < depth_max, inverse, 0).astype(np.uint16)  # NaN < depth_max is False
-    buf = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(stored, dtype=np.uint16)).save(buf, format="PNG")
-    data = struct.pack("<i2f", 0, quant_a, quant_b) + buf.getvalue()
+def ros2_compressed_depth(depth: np.ndarray, encoding: str, t: float, *, compression: str = "png") -> bytes:
+    """`depth` as image_transport's compressedDepth publisher sends it, as CDR."""
     msg = T["sensor_msgs/msg/CompressedImage"](
         header=header(t), format=f"{encoding}; compressedDepth {compression}",
-        data=np.frombuffer(data, np.uint8))
+        data=np.frombuffer(compressed_depth_data(depth, encoding), np.uint8))
     return encode_cdr(msg, "sensor_msgs/msg/CompressedImage")
 
 
