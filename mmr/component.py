@@ -80,7 +80,7 @@ import zenoh
 from mmr import messages
 from mmr.commands import port_number
 from mmr.config import ComponentConfig, ConfigError, flatten, key_values, load
-from mmr.messages import ComponentStatus, Header, MessageError
+from mmr.messages import ComponentStatus, Header, MessageError, Odometry
 from mmr.status_view import REJECTED_FROM
 from mmr.transport import ENV_VAR, Transport, transport_from_env, with_overrides
 
@@ -706,13 +706,68 @@ class WorkerComponent(Component[C]):
     def prepare(self) -> None:
         self.worker = self.make_worker()
 
+    held_for_odometry: ClassVar[int] = 8
+    """Sensor messages that the worker refused as `no_odometry` but that are newer than the robot's newest
+    pose wait for their odometry (over Zenoh two keys keep no order between them: a frame may come before
+    the poses of its instant, at the start of a replay above all); beyond this many, the oldest is refused
+    as `no_odometry` after all, and so are those still waiting when the component stops."""
+    odometry_wait: ClassVar[float] = 1.0
+    """Seconds of stamp time ahead of the newest pose within which a message waits for its odometry."""
+
     def setup(self) -> None:
         self.out = self.publisher(self.key("objects", self.worker.config.output.generator), block=True)
+        self._held: deque[tuple[Any, Callable[[Any], Any], str]] = deque()
         for put in self.worker.inputs():
-            self.subscribe(self.key(put.key), put.kind, self._feeding(put.handle), queue_size=put.queue_size)
+            self.subscribe(self.key(put.key), put.kind, self._feeding(put.handle, put.kind is not Odometry),
+                           queue_size=put.queue_size)
 
-    def _feeding(self, handle: Callable[[Any], Any]) -> Callable[[Any, str], None]:
-        return lambda msg, _key: self.publish(handle(msg))
+    def _feeding(self, handle: Callable[[Any], Any], may_wait: bool) -> Callable[[Any, str], None]:
+        def feed(msg: Any, key: str) -> None:
+            if may_wait and self._held and self._ahead_of_odometry(msg):
+                self._hold(msg, handle, key)  # behind the ones already waiting: their order is kept
+                return
+            try:
+                result = handle(msg)
+            except Rejected as err:
+                if not (may_wait and err.reason == "no_odometry" and self._ahead_of_odometry(msg)):
+                    raise
+                self._hold(msg, handle, key)
+                return
+            self.publish(result)
+            self._release_held()  # an odometry message may have brought the poses they wait for
+
+        return feed
+
+    def _ahead_of_odometry(self, msg: Any) -> bool:
+        """Whether `msg` is newer than the worker's newest pose, by at most `odometry_wait` (its pose may
+        still come; a message far ahead has a wrong stamp, and waits for nothing)."""
+        poses = getattr(self.worker, "poses", None)
+        stamp = getattr(getattr(msg, "header", None), "stamp", None)
+        if poses is None or not isinstance(stamp, float) or not math.isfinite(stamp):
+            return False
+        return poses.empty or 0.0 < stamp - poses.latest_t <= self.odometry_wait
+
+    def _hold(self, msg: Any, handle: Callable[[Any], Any], key: str) -> None:
+        self._held.append((msg, handle, key))
+        self.count("waited_for_odometry")
+        while len(self._held) > self.held_for_odometry:
+            old, _, old_key = self._held.popleft()
+            self.reject("no_odometry", f"{old_key}: t={old.header.stamp}: no odometry came for it", old_key)
+
+    def teardown(self) -> None:
+        while self._held:  # their odometry never came: said as what they are
+            msg, _, key = self._held.popleft()
+            self.reject("no_odometry", f"{key}: t={msg.header.stamp}: no odometry came for it", key)
+
+    def _release_held(self) -> None:
+        while self._held and not self._ahead_of_odometry(self._held[0][0]):
+            msg, handle, key = self._held.popleft()
+            try:
+                self.publish(handle(msg))
+            except Rejected as err:
+                self.reject(err.reason, f"{key}: {err.detail or err.reason}", key)
+            except Exception as err:
+                self.reject_error(err, f"handler of {key}", key)
 
     def publish(self, result: Any) -> None:
         for msg in outputs(result):

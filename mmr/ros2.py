@@ -200,7 +200,7 @@ def compressed_depth_data(depth: np.ndarray, encoding: str, *, depth_max: float 
         quant_b = 1.0 - quant_a / depth_max
         with np.errstate(invalid="ignore", divide="ignore"):
             inverse = quant_a / depth + quant_b
-        stored = np.where(depth < depth_max, inverse, 0)  # NaN < depth_max is False: no return
+        stored = np.where((depth > 0) & (depth < depth_max), inverse, 0)  # NaN, 0 and beyond: no return
     buf = io.BytesIO()
     Image.fromarray(np.ascontiguousarray(stored, dtype=np.uint16)).save(buf, format="PNG", compress_level=1)
     return COMPRESSED_DEPTH_HEADER.pack(0, quant_a, quant_b) + buf.getvalue()

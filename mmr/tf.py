@@ -179,8 +179,10 @@ class TransformBuffer:
         self._moving: dict[str, tuple[str, deque[tuple[float, np.ndarray, np.ndarray]]]] = {}
 
     def add_message(self, msg: object, *, static: bool) -> None:
-        """Adds the transforms of a deserialised tf2_msgs/msg/TFMessage (raises TransformError, naming the
-        child frame, for one that is no rigid motion; the ones before it in the message are kept)."""
+        """Adds the transforms of a deserialised tf2_msgs/msg/TFMessage; one that is no rigid motion is
+        left out (the others of the message are kept: robot_state_publisher sends every joint in one)
+        and TransformError names it, after the others are in."""
+        bad: list[str] = []
         for ts in msg.transforms:  # type: ignore[attr-defined]
             tr, q = ts.transform.translation, ts.transform.rotation
             parent, child = ts.header.frame_id.lstrip("/"), ts.child_frame_id.lstrip("/")
@@ -188,7 +190,8 @@ class TransformBuffer:
             try:
                 t = matrix(translation, quaternion)
             except TransformError as err:
-                raise TransformError(f"transform {parent!r} -> {child!r}: {err}") from None
+                bad.append(f"transform {parent!r} -> {child!r}: {err}")
+                continue
             if static:
                 self._static[child] = (parent, t)
                 self._moving.pop(child, None)
@@ -204,6 +207,8 @@ class TransformBuffer:
             history.append((stamp, np.asarray(translation, float), q_unit))
             while history and history[0][0] < stamp - self.horizon:
                 history.popleft()
+        if bad:
+            raise TransformError("; ".join(bad) + " (left out; the message's other transforms are kept)")
 
     def between(self, base: str, frame: str, stamp: float, *, wait: bool = False) -> np.ndarray:
         """The pose of `frame` in `base` at `stamp` (p_base = T p_frame); TransformError naming the joint

@@ -112,9 +112,13 @@ def test_history_beyond_the_horizon_is_forgotten_and_bad_transforms_are_named() 
         tf.add_message(decoded(pan(0.01 * i, 10.0 + 0.1 * i)), static=False)
     with pytest.raises(TransformError, match=r"before its oldest transform \(t=11\.9"):
         tf.between("base_link", "head_pan", 11.0)
-    bad = tf_message([("torso", "head_pan", (0.0, 0.0, 0.3), (0.0, 0.0, 0.0, 0.0))], 13.0)
-    with pytest.raises(TransformError, match=r"'torso' -> 'head_pan'.*not a rigid motion"):
+    # robot_state_publisher sends every joint in one message: a broken one elsewhere leaves the head's in
+    bad = tf_message([("torso", "arm", (0.0, 0.0, 0.3), (0.0, 0.0, 0.0, 0.0)),
+                      ("torso", "head_pan", (0.0, 0.0, 0.3), quaternion(yaw=0.5))], 13.0)
+    broken = r"'torso' -> 'arm'.*not a rigid motion.*other transforms are kept"
+    with pytest.raises(TransformError, match=broken):
         tf.add_message(decoded(bad), static=False)
+    assert mount_of(tf.between("base_link", "head_pan", 13.0)).yaw == pytest.approx(0.5)
 
 
 # --- the adapter and the vision -----------------------------------------------------------------------------
@@ -278,6 +282,48 @@ def test_a_head_turned_left_sees_the_tum_chairs_on_the_robots_left(runtime_port:
             assert 1.6 < c.pose[1] < 2.5 and abs(c.pose[0]) < 0.8, c.pose
         assert min(c.pose[0] for c in chairs) < -0.3 < 0.3 < max(c.pose[0] for c in chairs)
         assert adapter.status().rejected == {}
+
+
+def test_the_adapter_publishes_frames_that_waited_in_their_order(runtime_port: int) -> None:
+    tport = TransportConfig(port=runtime_port)
+    ada = load(ROOT / "etc" / "ros2_rgbd.toml", Ros2RgbdConfig)
+    ada = msgspec.structs.replace(
+        ada, component=msgspec.structs.replace(ada.component, robot="rv", heartbeat_period=0.2),
+        transport=tport, output=msgspec.structs.replace(ada.output, max_rate=0.0),
+        mount=msgspec.structs.replace(ada.mount, tf_key="tf"))
+    got: list[m.RGBDFrame] = []
+    with Transport(tport, role="spoke") as tr:
+        tr.subscriber("rv/sensors/rgbd/front",
+                      lambda s: got.append(m.decode(s.payload.to_bytes(), m.RGBDFrame)))
+        with Ros2Rgbd(ada) as adapter:
+            pubs = {k: tr.publisher(k) for k in (
+                "camera/camera/color/image_raw", "camera/camera/aligned_depth_to_color/image_raw",
+                "camera/camera/color/camera_info", "tf", "tf_static")}
+            wait_for(lambda: all(p.matching_status.matching for p in pubs.values()), 5, "matching")
+
+            def sent(key: str, payload: bytes, counter: str, n: int) -> None:
+                pubs[key].put(payload)
+                wait_for(lambda: adapter.status().counters.get(counter, 0) >= n, 5, counter)
+
+            def pair(t: float, n: int) -> None:
+                pubs["camera/camera/color/image_raw"].put(ros2_image(COLOR, "rgb8", t))
+                sent("camera/camera/aligned_depth_to_color/image_raw", ros2_image(DEPTH, "16UC1", t),
+                     "depth_images", n)
+
+            sent("camera/camera/color/camera_info", ros2_info(10.0, 10.0, 3.5, 2.5, 8, 6), "camera_infos", 1)
+            sent("tf_static", tf_message(STATIC, 0.0), "static_transforms", 1)
+            sent("tf", pan(0.0, 10.0), "transforms", 1)
+            pair(10.05, 1)                                 # waits for the head's pose of its instant
+            sent("tf", pan(0.2, 10.1), "transforms", 2)    # which comes: placed, interpolated
+            pair(10.15, 2)                                 # waits ...
+            pair(10.18, 3)                                 # ... and goes with the newest when this comes
+            sent("tf", pan(0.4, 10.2), "transforms", 3)    # 10.18 placed
+            pair(10.25, 4)                                 # waits until the adapter stops
+            wait_for(lambda: len(got) == 3, 5, "the frames that were placed")
+        wait_for(lambda: len(got) == 4, 5, "the last frame, placed when the adapter stopped")
+    assert [round(f.header.stamp, 2) for f in got] == [10.05, 10.15, 10.18, 10.25]
+    assert [f.header.seq for f in got] == [1, 2, 3, 4]
+    assert [round(f.mount.yaw, 3) for f in got] == [0.1, 0.2, 0.36, 0.4]
 
 
 def test_a_camera_adapter_that_starts_late_still_gets_the_robots_static_transforms(

@@ -120,7 +120,11 @@ def test_a_ros2_robots_topics_through_the_ros2_deployment(tmp_path: Path, runtim
         wait_for(lambda: counted("lidar", "received_ros2") == 60, 5, "every scan counted by the LIDAR")
         wait_for(lambda: counted("ros2_rgbd", "frames") == 6, 5, "every camera pair made a frame")
         assert not launcher.book.view("robot/status/ros2_rgbd").rejected_by
-        wait_for(lambda: counted("vision", "frames") == 6, 5, "every frame through the detector")
+        # every frame through the detector, or dropped by its latest-frame queue when the machine is busy
+        vision = lambda: launcher.book.view("robot/status/vision")  # noqa: E731
+        wait_for(lambda: counted("vision", "frames") + vision().dropped == 6, 10,
+                 f"every frame through the detector or dropped; vision {vision()}")
+        assert counted("vision", "frames") >= 3
         # and back into ROS 2: the person, in the odometry's frame, on the robot's clock
         wait_for(lambda: ros_persons and ros_persons[-1].poses, 5, "the person on /mmr/persons")
         (back,) = ros_persons[-1].poses

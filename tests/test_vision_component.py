@@ -127,6 +127,15 @@ def test_detections_and_depth_give_objects_in_the_world(tmp_path: Path, port: in
         assert (msg.header.stamp, msg.header.frame_id) == (0.5, "world")
         assert (obj.id, obj.c_id, obj.type, obj.source) == ("unknown", 0.0, "chair", "vision")
         assert obj.c_type == pytest.approx(0.9) and obj.t == 0.5
+        # a frame ahead of the odometry by more than odom_max_age (two keys keep no order) waits for its pose
+        dets.put(frame(1.6))
+        wait_for(lambda: seen.status.counters.get("waited_for_odometry") == 1, 5, "the frame waiting")
+        assert len(seen.received) == 1
+        for i in range(21, 35):
+            odom.put(messages.encode(Odometry(header=Header(stamp=i * 0.05, frame_id="world"), x=1.0, y=2.0,
+                                              yaw=math.pi / 2)))
+        wait_for(lambda: len(seen.received) == 2, 5, "the waiting frame's objects")
+        assert seen.received[1].header.stamp == 1.6 and seen.status.rejected["no_odometry"] == 1
         # camera frame: front face at x = 1.8, centre y = 0.1, z = -0.2; mount (0.1, 0, 1.0); robot (1, 2, +y)
         # the shipped chair prior (etc/vision.toml [box.types.chair] depth) puts the centre depth/2 behind
         # the face, the only surface the camera sees

@@ -33,8 +33,8 @@ class RfidLocator(WorkerComponent[RfidLocatorConfig]):
         self._unknown_said = 0  # how many of the worker's unknown EPCs (in order of arrival) were said
         super().setup()  # reads and odometry: RfidWorker.inputs
 
-    def _feeding(self, handle: Callable[[Any], Any]) -> Callable[[Any, str], None]:
-        feed = super()._feeding(handle)
+    def _feeding(self, handle: Callable[[Any], Any], may_wait: bool) -> Callable[[Any, str], None]:
+        feed = super()._feeding(handle, may_wait)
 
         def fed(msg: Any, key: str) -> None:
             self._last_input = time.monotonic()

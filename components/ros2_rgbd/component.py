@@ -89,7 +89,9 @@ class InputSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     max_skew: NonNegative = 0.02
     """s: the largest stamp difference between a colour image and the depth image paired with it."""
     pending: Annotated[int, msgspec.Meta(ge=1, le=100)] = 4
-    """Images of each stream kept while waiting for a partner; the oldest beyond this is dropped."""
+    """Images of each stream kept while waiting for a partner, and frames waiting for the transforms of
+    their instant (`[mount]`); the oldest beyond this is dropped (an image) or placed as it can be (a
+    frame)."""
     queue_size: Annotated[int, msgspec.Meta(ge=1, le=1000)] = 4
     """Inbound queue bound per topic (images are large; a full queue drops and counts in `dropped`)."""
 
@@ -129,7 +131,8 @@ class MountSection(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     max_extrapolation: NonNegative = 0.1
     """s: an image after a moving joint's newest transform by up to this waits for the transform of its
     instant (over a bridge, topics need not arrive in time order), or takes the newest when the next
-    image comes first (`waited_for_transforms` counts them); later ones are refused as `no_transform`."""
+    colour and depth pair comes first, or the component stops (`waited_for_transforms` counts them; at
+    most `[input] pending` wait); later ones are refused as `no_transform`."""
     horizon: Positive = 10.0
     """s of each moving joint's transforms kept for images that arrive late."""
 
@@ -200,13 +203,17 @@ class CameraAdapter:
 
     def on_transforms(self, payload: bytes, *, static: bool) -> None:
         msg = decode_input(payload, "tf2_msgs/msg/TFMessage")
+        self.count("static_transforms" if static else "transforms")
         try:
             self.transforms.add_message(msg, static=static)
-        except TransformError as err:
+        except TransformError as err:  # its good transforms are in
             raise Rejected("bad_transform", str(err)) from err
         finally:
             self._settle(wait=True)  # what arrived of the message may be what a frame waits for
-        self.count("static_transforms" if static else "transforms")
+
+    def flush(self) -> None:
+        """Places the frames still waiting with the transforms there are (at the end: nothing will come)."""
+        self._settle(wait=False)
 
     def take_ready(self) -> list[RGBDFrame]:
         """The frames that waited for their transforms and now have their pose, oldest first."""
@@ -326,8 +333,10 @@ class CameraAdapter:
                 frame = msgspec.structs.replace(frame, mount=mount)
         self._last_published = color.stamp
         self._seq += 1
+        if self.config.mount.tf_key and frame.mount is None:
+            return None  # counted in frames when placed
         self.count("frames")
-        return None if self.config.mount.tf_key and frame.mount is None else frame
+        return frame
 
     def _mount_at(self, stamp: float, tf_frame: str, *, wait: bool) -> Pose6:
         """The camera body's pose on the base at `stamp` (TransformNotYet: its transform may still come)."""
@@ -359,6 +368,7 @@ class CameraAdapter:
         except Rejected as err:
             self._late.append(err)
             return
+        self.count("frames")
         self._ready.append(msgspec.structs.replace(frame, mount=mount))
 
 
@@ -407,6 +417,10 @@ class Ros2Rgbd(Component[Ros2RgbdConfig]):
                 self._publish_settled()
 
         return on_payload
+
+    def teardown(self) -> None:
+        self.adapter.flush()  # frames waiting for transforms that will not come now: as they can be
+        self._publish_settled()
 
     def _publish_settled(self) -> None:
         """The frames that waited for their transforms: published, or rejected, in their order."""

@@ -97,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
         from mmr.experiment.runner import sensor_list
 
         try:
-            sensor_list(args.sensors, also=_deployment_entries(args))
+            sensor_list(args.sensors)  # a live or in-process run turns the four sensor entries on or off
         except ValueError as exc:
             err.print(f"mmr experiment: {exc}", markup=False)
             return 2
@@ -152,18 +152,6 @@ def run(args: argparse.Namespace) -> int:
         n = write_mcap(args.record, result.records)
         err.print(f"recording: {args.record} ({n} messages)")
     return 0
-
-
-def _deployment_entries(args: argparse.Namespace) -> set[str]:
-    """The entry names of the deployment the run would use (none when it cannot be read: said later)."""
-    from mmr.config import ConfigError
-    from mmr.deployment import load_deployment
-    from mmr.experiment.runner import ROOT
-
-    try:
-        return {e.name for e in load_deployment(args.deployment or ROOT / "etc" / "paper.toml")[0].component}
-    except (ConfigError, OSError):
-        return set()
 
 
 def _options(args: argparse.Namespace) -> ExperimentOptions:
@@ -257,7 +245,7 @@ def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
             mpi_config = where["mpi"][0]
         records = read_mcap(args.from_recording)
         recorded_name = recorded_scenario(records)
-        if recorded_name is None and args.scenario is None:
+        if recorded_name is None and args.scenario is None and recorded_duration(records) is not None:
             err.print(f"mmr experiment: {args.from_recording} does not name its scenario (recorded before "
                       "the ground truth said it): scored as 'away'; give --scenario if it was another",
                       markup=False)

@@ -46,21 +46,36 @@ def is_store(path: str | Path) -> bool:
 def read_store(path: str | Path, agent_id: int = 0) -> Graph:
     """A graph holding what a graph-store agent's store has, read without writing to it: a store whose
     agent has stopped is opened immutable (no -wal or -shm files appear beside it); one whose agent runs
-    (its -wal is there) read-only, which lets the agent go on.
+    (its -wal is there), or starts during the read (the file changed meanwhile), read-only, which lets
+    the agent go on.
 
     Raises:
         StoreError: the file cannot be read, is another application's database, or a register is invalid.
     """
     p = Path(path)
-    running = p.with_name(p.name + "-wal").exists()
+    wal = p.with_name(p.name + "-wal")
+    if not wal.exists():
+        try:
+            before = p.stat()
+            graph = _read(p, "immutable=1", agent_id)
+            after = p.stat()
+            unchanged = (before.st_mtime_ns, before.st_size) == (after.st_mtime_ns, after.st_size)
+            if unchanged and not wal.exists():
+                return graph
+        except (StoreError, OSError):  # torn by a writer that started: read again, with its locks
+            pass
+    return _read(p, "mode=ro", agent_id)
+
+
+def _read(path: Path, mode: str, agent_id: int) -> Graph:
     try:
-        db = sqlite3.connect(f"{p.resolve().as_uri()}?{'mode=ro' if running else 'immutable=1'}", uri=True)
+        db = sqlite3.connect(f"{path.resolve().as_uri()}?{mode}", uri=True)
     except sqlite3.Error as err:
-        raise StoreError(f"store {p}: {err}") from None
+        raise StoreError(f"store {path}: {err}") from None
     try:
-        _check_tables(db, p, exact=True)
+        _check_tables(db, path, exact=True)
         graph = Graph(agent_id)
-        _restore(db, p, graph)
+        _restore(db, path, graph)
     finally:
         db.close()
     return graph
