@@ -131,8 +131,10 @@ def transport_to_env(config: TransportConfig) -> str:
     return msgspec.json.encode(config).decode()
 
 
-def zenoh_config(config: TransportConfig, listen: list[str], connect: list[str]) -> zenoh.Config:
-    """The Zenoh config of a peer session listening on `listen` and connecting to `connect`."""
+def zenoh_config(config: TransportConfig, listen: list[str], connect: list[str], *,
+                 timestamping: bool = False) -> zenoh.Config:
+    """The Zenoh config of a peer session listening on `listen` and connecting to `connect`; with
+    `timestamping`, its samples carry the session's clock (what a latched publisher's cache needs)."""
     doc: dict[str, Any] = {
         "mode": "peer",
         "listen": {"endpoints": listen},
@@ -141,8 +143,7 @@ def zenoh_config(config: TransportConfig, listen: list[str], connect: list[str])
                     "retry": {"period_init_ms": 200, "period_max_ms": 2000, "period_increase_factor": 2.0}},
         "scouting": {"multicast": {"enabled": config.multicast_scouting}},
         "transport": {"shared_memory": {"enabled": config.shared_memory}},
-        # a sample carries its publisher's clock: what a latched publisher's cache (zenoh.ext) needs
-        "timestamping": {"enabled": {"router": True, "peer": True, "client": True}},
+        "timestamping": {"enabled": {"router": timestamping, "peer": timestamping, "client": timestamping}},
     }
     if config.tls is not None:
         tls = {k: v for k, v in msgspec.structs.asdict(config.tls).items() if v != ""}
@@ -157,16 +158,20 @@ class PortInUse(RuntimeError):
     """The hub port is held by another process (a `role="hub"` session cannot open)."""
 
 
-def _open(config: TransportConfig, role: Role, hub_wait: float) -> tuple[zenoh.Session, str]:
+def _open(config: TransportConfig, role: Role, hub_wait: float,
+          timestamping: bool = False) -> tuple[zenoh.Session, str]:
+    def zconfig(listen: list[str], connect: list[str]) -> zenoh.Config:
+        return zenoh_config(config, listen, connect, timestamping=timestamping)
+
     if not config.automatic:
-        return zenoh.open(zenoh_config(config, list(config.listen), list(config.connect))), "explicit"
+        return zenoh.open(zconfig(list(config.listen), list(config.connect))), "explicit"
     proto = "tls" if config.tls is not None else "tcp"
     hub = f"{proto}/{config.host}:{config.port}"
     if role != "spoke":
         deadline = time.monotonic() + (hub_wait if role == "hub" else 0.0)
         while True:
             try:
-                return zenoh.open(zenoh_config(config, [hub], [])), "hub"
+                return zenoh.open(zconfig([hub], [])), "hub"
             except zenoh.ZError as err:
                 if "in use" not in str(err):
                     raise
@@ -176,7 +181,7 @@ def _open(config: TransportConfig, role: Role, hub_wait: float) -> tuple[zenoh.S
         if role == "hub":
             raise PortInUse(f"{hub} is in use by another process (another deployment, or a component "
                             f"started by hand on the same port?)")
-    return zenoh.open(zenoh_config(config, [f"{proto}/{config.host}:0"], [hub])), "spoke"
+    return zenoh.open(zconfig([f"{proto}/{config.host}:0"], [hub])), "spoke"
 
 
 class Transport:
@@ -189,15 +194,16 @@ class Transport:
             seconds for it; `"spoke"` (tools such as `mmr status`, test clients) never takes it, so a
             short-lived tool cannot leave a deployment without its hub.
         hub_wait: seconds a `"hub"` session waits for the port to be free.
+        timestamping: samples carry the session's clock (needed by `latched_publisher`).
     Raises:
         PortInUse: `role="hub"` and the port stays taken.
         zenoh.ZError: the session cannot open (a bad endpoint, a TLS file missing, ...).
     """
 
     def __init__(self, config: TransportConfig | None = None, *, role: Role = "auto",
-                 hub_wait: float = 3.0) -> None:
+                 hub_wait: float = 3.0, timestamping: bool = False) -> None:
         self.config = config or TransportConfig()
-        self.session, self.role = _open(self.config, role, hub_wait)
+        self.session, self.role = _open(self.config, role, hub_wait, timestamping)
         self._declared: list[Any] = []
         self._lock = threading.Lock()
         self._closed = False
@@ -227,7 +233,8 @@ class Transport:
 
     def latched_publisher(self, key: str, keep: int) -> Any:
         """A publisher that keeps its last `keep` samples for subscribers with `history` that come later
-        (a ROS 2 transient-local topic, as zenoh-bridge-ros2dds publishes one)."""
+        (a ROS 2 transient-local topic, as zenoh-bridge-ros2dds publishes one); the session must be
+        opened with `timestamping`."""
         import zenoh.ext
 
         return self._keep(zenoh.ext.declare_advanced_publisher(

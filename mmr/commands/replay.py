@@ -99,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
-    with Transport(TransportConfig(port=args.port), role="spoke") as tr:
+    with Transport(TransportConfig(port=args.port), role="spoke", timestamping=bool(latched)) as tr:
         # declared first, and matched, so that the first messages are not published into the void
         wanted = keys.values() if args.bridge else (r.key for r in records)
         pubs = {key: tr.publisher(key, block=True) for key in dict.fromkeys(wanted) if key not in latched}
