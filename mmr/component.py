@@ -723,6 +723,8 @@ class WorkerComponent(Component[C]):
 
     def _feeding(self, handle: Callable[[Any], Any], may_wait: bool) -> Callable[[Any, str], None]:
         def feed(msg: Any, key: str) -> None:
+            if may_wait and self._held:
+                self._expire_held(msg)
             if may_wait and self._held and self._ahead_of_odometry(msg):
                 self._hold(msg, handle, key)  # behind the ones already waiting: their order is kept
                 return
@@ -753,6 +755,16 @@ class WorkerComponent(Component[C]):
         while len(self._held) > self.held_for_odometry:
             old, _, old_key = self._held.popleft()
             self.reject("no_odometry", f"{old_key}: t={old.header.stamp}: no odometry came for it", old_key)
+
+    def _expire_held(self, newer: Any) -> None:
+        """Refuses the waiting messages more than `odometry_wait` older than `newer`: their odometry is not
+        coming (a driver that stopped)."""
+        stamp = getattr(getattr(newer, "header", None), "stamp", None)
+        if not isinstance(stamp, float) or not math.isfinite(stamp):
+            return
+        while self._held and self._held[0][0].header.stamp < stamp - self.odometry_wait:
+            old, _, key = self._held.popleft()
+            self.reject("no_odometry", f"{key}: t={old.header.stamp}: no odometry came for it", key)
 
     def teardown(self) -> None:
         while self._held:  # their odometry never came: said as what they are

@@ -136,6 +136,12 @@ def test_detections_and_depth_give_objects_in_the_world(tmp_path: Path, port: in
                                               yaw=math.pi / 2)))
         wait_for(lambda: len(seen.received) == 2, 5, "the waiting frame's objects")
         assert seen.received[1].header.stamp == 1.6 and seen.status.rejected["no_odometry"] == 1
+        # the odometry stops: a waiting frame is refused once a frame more than 1 s newer comes
+        dets.put(frame(2.6))
+        wait_for(lambda: seen.status.counters.get("waited_for_odometry") == 2, 5, "the next frame waiting")
+        dets.put(frame(3.8))
+        wait_for(lambda: seen.status.rejected.get("no_odometry") == 3, 5, "both refused, the waiting one too")
+        assert seen.status.counters["detection_sets"] == 2  # 0.5 and 1.6: the waiting one counted once
         # camera frame: front face at x = 1.8, centre y = 0.1, z = -0.2; mount (0.1, 0, 1.0); robot (1, 2, +y)
         # the shipped chair prior (etc/vision.toml [box.types.chair] depth) puts the centre depth/2 behind
         # the face, the only surface the camera sees

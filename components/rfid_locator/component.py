@@ -54,4 +54,5 @@ class RfidLocator(WorkerComponent[RfidLocatorConfig]):
 
     def teardown(self) -> None:
         self.publish(self.worker.flush())
+        super().teardown()
 

@@ -170,12 +170,11 @@ class FaceWorker:
             (f.box, f.identity, f.score if f.identity != UNKNOWN else 1.0)
             for f in self.recogniser.recognise(color)
         ]
-        self.counts["frames"] += 1
-        if not faces:
-            return None
-        return self._objects(
+        objects = None if not faces else self._objects(
             self.camera, msg.header, faces, array(msg.depth, "depth"), msg.depth_scale, msg.intrinsics
         )
+        self.counts["frames"] += 1  # after the pose: a frame refused as no_odometry may be tried again
+        return objects
 
     def _objects(
         self,
@@ -192,14 +191,15 @@ class FaceWorker:
             found, dropped = locator.locate(faces, depth, depth_scale, intrinsics)
         except VisionInputError as err:
             raise Rejected(err.reason, str(err)) from err
+        out = self.config.output
+        # the pose first: a message refused as no_odometry waits and is tried again, counted once
+        pose = robot_pose(self.poses, header.stamp, out.require_odometry) if found else None
         for reason, n in dropped.items():
             self.counts[f"dropped_{reason}"] += n
         if locator.located_by_size > by_size:
             self.counts["located_by_size"] += locator.located_by_size - by_size
-        if not found:
+        if pose is None:
             return None
-        out = self.config.output
-        pose = robot_pose(self.poses, header.stamp, out.require_odometry)
         ids = {id(o): identity for o, identity in found}
 
         def ident(o: Object3D) -> tuple[str, float]:

@@ -152,8 +152,9 @@ class VisionWorker:
             )
         except VisionInputError as err:
             raise Rejected(err.reason, str(err)) from err
-        self.counts["frames"] += 1
-        return self._objects(msg.header, found, mount)
+        objects = self._objects(msg.header, found, mount)
+        self.counts["frames"] += 1  # after the pose: a frame refused as no_odometry may be tried again
+        return objects
 
     def on_detections(self, msg: Detections2D) -> DetectedObjects | None:
         checked_stamp(msg.header, "detections")
@@ -165,16 +166,18 @@ class VisionWorker:
                                          up=up)
         except VisionInputError as err:
             raise Rejected(err.reason, str(err)) from err
+        objects = self._objects(msg.header, found, mount)
         self.counts["detection_sets"] += 1
-        return self._objects(msg.header, found, mount)
+        return objects
 
     def _objects(self, header: Header, found: Located, mount: _vision.Pose6) -> DetectedObjects | None:
+        out = self.config.output
+        # the pose first: a message refused as no_odometry waits and is tried again, counted once
+        pose = robot_pose(self.poses, header.stamp, out.require_odometry) if found.objects else None
         for reason, n in found.dropped.items():
             self.counts[f"dropped_{reason}"] += n
-        if not found.objects:
+        if pose is None:
             return None
-        out = self.config.output
-        pose = robot_pose(self.poses, header.stamp, out.require_odometry)
         objs = world_objects(
             found.objects,
             header.stamp,
