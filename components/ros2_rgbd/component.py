@@ -226,20 +226,14 @@ class CameraAdapter:
         return late
 
     def on_color(self, payload: bytes) -> RGBDFrame | None:
-        if self.config.input.color_format == "compressed":
-            msg = decode_input(payload, "sensor_msgs/msg/CompressedImage")
-            return self._arrived("color", msg, lambda m: _pixels(compressed_pixels, m))
-        msg = decode_input(payload, "sensor_msgs/msg/Image")
-        return self._arrived("color", msg, lambda m: _pixels(image_pixels, m, COLOR_ENCODINGS))
+        return self._arrived("color", payload, self.config.input.color_format)
 
     def on_depth(self, payload: bytes) -> RGBDFrame | None:
-        if self.config.input.depth_format == "compressedDepth":
-            msg = decode_input(payload, "sensor_msgs/msg/CompressedImage")
-            return self._arrived("depth", msg, lambda m: _pixels(compressed_depth_pixels, m))
-        msg = decode_input(payload, "sensor_msgs/msg/Image")
-        return self._arrived("depth", msg, lambda m: _pixels(image_pixels, m, DEPTH_ENCODINGS))
+        return self._arrived("depth", payload, self.config.input.depth_format)
 
-    def _arrived(self, stream: str, msg: Any, pixels: Any) -> RGBDFrame | None:
+    def _arrived(self, stream: str, payload: bytes, fmt: str) -> RGBDFrame | None:
+        msgtype, convert = _IMAGE_READERS[stream, fmt]
+        msg = decode_input(payload, msgtype)
         self.count(f"{stream}_images")
         want = self.config.input.frame_id
         if want and msg.header.frame_id != want:
@@ -250,7 +244,7 @@ class CameraAdapter:
         if self._too_soon(t):  # before its pixels are converted: most of a fast camera's images end here
             self.count("throttled")
             return None
-        return self._pair(stream, _Image(t, str(msg.header.frame_id), pixels(msg)))
+        return self._pair(stream, _Image(t, str(msg.header.frame_id), _pixels(convert, msg)))
 
     def _too_soon(self, t: float) -> bool:
         """Whether an image at `t` cannot belong to the next frame `max_rate` allows: it is less than the
@@ -372,9 +366,18 @@ class CameraAdapter:
         self._ready.append(msgspec.structs.replace(frame, mount=mount))
 
 
-def _pixels(convert: Any, msg: Any, *args: Any) -> np.ndarray:
+_IMAGE_READERS: dict[tuple[str, str], tuple[str, Any]] = {
+    # (stream, its [input] format) -> the ROS 2 message type and what reads its pixels
+    ("color", "raw"): ("sensor_msgs/msg/Image", lambda m: image_pixels(m, COLOR_ENCODINGS)),
+    ("color", "compressed"): ("sensor_msgs/msg/CompressedImage", compressed_pixels),
+    ("depth", "raw"): ("sensor_msgs/msg/Image", lambda m: image_pixels(m, DEPTH_ENCODINGS)),
+    ("depth", "compressedDepth"): ("sensor_msgs/msg/CompressedImage", compressed_depth_pixels),
+}
+
+
+def _pixels(convert: Any, msg: Any) -> np.ndarray:
     try:
-        return convert(msg, *args)
+        return convert(msg)
     except UnsupportedEncoding as err:
         raise Rejected("unsupported_encoding", str(err)) from err
     except MessageError as err:
