@@ -103,6 +103,12 @@ class Rejected(ValueError):
         self.reason, self.detail = reason, detail
 
 
+def _stamp_of(msg: Any) -> float | None:
+    """A message's header stamp when it is a finite number, else None."""
+    stamp = getattr(getattr(msg, "header", None), "stamp", None)
+    return stamp if isinstance(stamp, float) and math.isfinite(stamp) else None
+
+
 def worth_saying(n: int) -> bool:
     """Whether the `n`th occurrence of a recurring problem goes to the log: the first three, then every
     1000th (said, without flooding the log)."""
@@ -420,12 +426,17 @@ class Component(Generic[C]):
             except MessageError as err:
                 self.reject(reject_reason(err), f"{key}: {err}", key)
                 return
+        self._handled(lambda: sub.handler(message, key), key, f"handler of {sub.key}")
+
+    def _handled(self, work: Callable[[], Any], key: str, what: str) -> None:
+        """Runs a handler's `work` on an input from `key`: a `Rejected` is counted under its reason, any
+        other exception as the rejection "error <type>" (`reject_error`)."""
         try:
-            sub.handler(message, key)
+            work()
         except Rejected as err:
             self.reject(err.reason, f"{key}: {err.detail or err.reason}", key)
         except Exception as err:
-            self.reject_error(err, f"handler of {sub.key}", key)
+            self.reject_error(err, what, key)
 
     def reject_error(self, err: Exception, what: str, key: str) -> None:
         """Counts an unexpected exception of `what` on an input from `key` as the rejection
@@ -744,8 +755,8 @@ class WorkerComponent(Component[C]):
         """Whether `msg` is newer than the worker's newest pose, by at most `odometry_wait` (its pose may
         still come; a message far ahead has a wrong stamp, and waits for nothing)."""
         poses = getattr(self.worker, "poses", None)
-        stamp = getattr(getattr(msg, "header", None), "stamp", None)
-        if poses is None or not isinstance(stamp, float) or not math.isfinite(stamp):
+        stamp = _stamp_of(msg)
+        if poses is None or stamp is None:
             return False
         return poses.empty or 0.0 < stamp - poses.latest_t <= self.odometry_wait
 
@@ -753,33 +764,27 @@ class WorkerComponent(Component[C]):
         self._held.append((msg, handle, key))
         self.count("waited_for_odometry")
         while len(self._held) > self.held_for_odometry:
-            old, _, old_key = self._held.popleft()
-            self.reject("no_odometry", f"{old_key}: t={old.header.stamp}: no odometry came for it", old_key)
+            self._refuse_oldest_held()
 
     def _expire_held(self, newer: Any) -> None:
         """Refuses the waiting messages more than `odometry_wait` older than `newer`: their odometry is not
         coming (a driver that stopped)."""
-        stamp = getattr(getattr(newer, "header", None), "stamp", None)
-        if not isinstance(stamp, float) or not math.isfinite(stamp):
-            return
-        while self._held and self._held[0][0].header.stamp < stamp - self.odometry_wait:
-            old, _, key = self._held.popleft()
-            self.reject("no_odometry", f"{key}: t={old.header.stamp}: no odometry came for it", key)
+        stamp = _stamp_of(newer)
+        while stamp is not None and self._held and self._held[0][0].header.stamp < stamp - self.odometry_wait:
+            self._refuse_oldest_held()
+
+    def _refuse_oldest_held(self) -> None:
+        msg, _, key = self._held.popleft()
+        self.reject("no_odometry", f"{key}: t={msg.header.stamp}: no odometry came for it", key)
 
     def teardown(self) -> None:
         while self._held:  # their odometry never came: said as what they are
-            msg, _, key = self._held.popleft()
-            self.reject("no_odometry", f"{key}: t={msg.header.stamp}: no odometry came for it", key)
+            self._refuse_oldest_held()
 
     def _release_held(self) -> None:
         while self._held and not self._ahead_of_odometry(self._held[0][0]):
             msg, handle, key = self._held.popleft()
-            try:
-                self.publish(handle(msg))
-            except Rejected as err:
-                self.reject(err.reason, f"{key}: {err.detail or err.reason}", key)
-            except Exception as err:
-                self.reject_error(err, f"handler of {key}", key)
+            self._handled(lambda msg=msg, handle=handle: self.publish(handle(msg)), key, f"handler of {key}")
 
     def publish(self, result: Any) -> None:
         for msg in outputs(result):

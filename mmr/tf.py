@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 
 import numpy as np
 
@@ -73,6 +73,16 @@ def upside_down(t: np.ndarray) -> bool:
     return bool(t[2, 2] < 0.0)
 
 
+def transforms_of(msg: object) -> Iterator[tuple[str, str, tuple[float, float, float],
+                                                 tuple[float, float, float, float], float]]:
+    """(parent, child, translation, quaternion x y z w, stamp in s) of each transform of a deserialised
+    tf2_msgs/msg/TFMessage, the frames without a leading '/'."""
+    for ts in msg.transforms:  # type: ignore[attr-defined]
+        tr, q, stamp = ts.transform.translation, ts.transform.rotation, ts.header.stamp
+        yield (ts.header.frame_id.lstrip("/"), ts.child_frame_id.lstrip("/"), (tr.x, tr.y, tr.z),
+               (q.x, q.y, q.z, q.w), stamp.sec + stamp.nanosec * 1e-9)
+
+
 def joints_between(parent_of: Callable[[str], str | None], base: str, frame: str) -> list[str]:
     """The child frames of the joints on the way from `base` to `frame` (`parent_of(child)` gives a
     frame's parent, None at a root): up from each to their common ancestor, or all the way up when they
@@ -111,9 +121,8 @@ class TransformTree:
 
     def add_message(self, msg: object) -> None:
         """Adds the transforms of a deserialised tf2_msgs/msg/TFMessage."""
-        for ts in msg.transforms:  # type: ignore[attr-defined]
-            tr, q = ts.transform.translation, ts.transform.rotation
-            self.add(ts.header.frame_id, ts.child_frame_id, matrix((tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w)))
+        for parent, child, translation, quaternion, _ in transforms_of(msg):
+            self.add(parent, child, matrix(translation, quaternion))
 
     @property
     def frames(self) -> list[str]:
@@ -183,10 +192,7 @@ class TransformBuffer:
         left out (the others of the message are kept: robot_state_publisher sends every joint in one)
         and TransformError names it, after the others are in."""
         bad: list[str] = []
-        for ts in msg.transforms:  # type: ignore[attr-defined]
-            tr, q = ts.transform.translation, ts.transform.rotation
-            parent, child = ts.header.frame_id.lstrip("/"), ts.child_frame_id.lstrip("/")
-            translation, quaternion = (tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w)
+        for parent, child, translation, quaternion, stamp in transforms_of(msg):
             try:
                 t = matrix(translation, quaternion)
             except TransformError as err:
@@ -196,7 +202,6 @@ class TransformBuffer:
                 self._static[child] = (parent, t)
                 self._moving.pop(child, None)
                 continue
-            stamp = ts.header.stamp.sec + ts.header.stamp.nanosec * 1e-9
             known = self._moving.get(child)
             if known is None or known[0] != parent:
                 known = self._moving[child] = (parent, deque())

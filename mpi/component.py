@@ -29,7 +29,7 @@ from typing import Annotated, Literal
 
 import msgspec
 
-from mmr.component import Component, Rejected
+from mmr.component import Component, Rejected, worth_saying
 from mmr.config import ComponentConfig, KeyExpr
 from mmr.messages import (
     DetectedObjects,
@@ -145,7 +145,7 @@ class Mpi(Component[MpiConfig]):
             self.count("objects", len(msg.objects))
             return
         if not math.isfinite(msg.header.stamp):  # the objects carry their own times: they are still fused
-            if self.count("bad_header_stamps") <= 3:
+            if worth_saying(self.count("bad_header_stamps")):
                 self.log.warning("%s: header stamp %s is not finite (the %d objects' own times are used; "
                                  "counted in bad_header_stamps)", key, msg.header.stamp, len(msg.objects))
         integrator = self.integrator

@@ -24,7 +24,7 @@ from typing import Annotated, Any
 import msgspec
 import numpy as np
 
-from mmr.component import Component, Rejected
+from mmr.component import Component, checked_stamp
 from mmr.config import ComponentConfig, Fraction, KeyExpr, NonNegative, OptionalKeyExpr, Positive
 from mmr.messages import FusedObjectMsg, FusedSet
 from mmr.ros2 import encode_cdr, ros_header, typestore
@@ -174,8 +174,7 @@ class Ros2Markers(Component[Ros2MarkersConfig]):
         if now < self._next:
             self.count("throttled")
             return
-        if not math.isfinite(fused.header.stamp):
-            raise Rejected("bad_stamp", f"fused set stamp {fused.header.stamp}")
+        checked_stamp(fused.header, "fused set")
         self._next = now + 1.0 / self.config.output.max_rate
         out = self.config.output
         array, left_out = marker_array(fused, out.frame_id, self.config.markers)

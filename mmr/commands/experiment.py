@@ -97,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
         from mmr.experiment.runner import sensor_list
 
         try:
-            sensor_list(args.sensors)  # a live or in-process run turns the four sensor entries on or off
+            args.sensor_names = sensor_list(args.sensors)  # a live or in-process run: the four sensors
         except ValueError as exc:
             err.print(f"mmr experiment: {exc}", markup=False)
             return 2
@@ -159,7 +159,7 @@ def _options(args: argparse.Namespace) -> ExperimentOptions:
     from mmr.experiment.runner import ExperimentOptions
 
     opts = ExperimentOptions(scenario=args.scenario, duration=args.duration, speed=args.speed, port=args.port,
-                             sensors=[n.strip() for n in args.sensors.split(",")] if args.sensors else None,
+                             sensors=getattr(args, "sensor_names", None),
                              gate=args.gate)
     if args.deployment is not None:
         opts.deployment = args.deployment
@@ -227,6 +227,7 @@ def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
         load_mpi_config,
         recorded_fusion,
         refuse,
+        with_fusion,
     )
     from mmr.experiment.recording import read_mcap, recorded_duration, recorded_parameters, recorded_scenario
     from mmr.experiment.runner import ExperimentResult, available_entries, evaluate_records, sensor_list
@@ -245,7 +246,8 @@ def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
             mpi_config = where["mpi"][0]
         records = read_mcap(args.from_recording)
         recorded_name = recorded_scenario(records)
-        if recorded_name is None and args.scenario is None and recorded_duration(records) is not None:
+        covered = recorded_duration(records)
+        if recorded_name is None and args.scenario is None and covered is not None:
             err.print(f"mmr experiment: {args.from_recording} does not name its scenario (recorded before "
                       "the ground truth said it): scored as 'away'; give --scenario if it was another",
                       markup=False)
@@ -263,19 +265,19 @@ def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
             err.print(f"mmr experiment: the recorded MPI settings are not readable here ({exc})",
                       markup=False)
             recorded, unreadable = None, True
-        file_fusion = load_mpi_config(mpi_config).fusion
+        file_cfg = load_mpi_config(mpi_config)
+        file_fusion = file_cfg.fusion
         use_recorded = recorded is not None and not explicit
-        cfg = load_mpi_config(mpi_config, fusion_overrides(args.fusion),
-                              fusion=recorded if use_recorded else None)
-        covered = recorded_duration(records)
+        cfg = with_fusion(file_cfg, fusion_overrides(args.fusion), fusion=recorded if use_recorded else None,
+                          where=str(mpi_config))
         duration = args.duration or _recorded_sim_duration(sim, args.scenario) or covered
         if not args.duration and covered is not None and duration is not None and covered < duration - 0.5:
             err.print(f"mmr experiment: {args.from_recording} has ground truth for {covered:.1f} s of the "
                       f"{duration:g} s asked (a run cut short): the rates are of those {covered:.1f} s",
                       markup=False)
             duration = covered
-        if args.sensors:  # generators of the recording beyond the paper's count too (a sensor of one's own)
-            sensor_list(args.sensors, also=_recorded_generators(records))
+        # generators of the recording beyond the paper's count too (a sensor of one's own)
+        sensors = sensor_list(args.sensors, also=_recorded_generators(records)) if args.sensors else None
     except (ValueError, OSError, ConfigError, InvalidSettings, ScenarioError) as exc:  # RecordingError too
         err.print(f"mmr experiment: {exc}", markup=False)
         return None
@@ -283,8 +285,8 @@ def _refused(args: argparse.Namespace, err: Console) -> ExperimentResult | None:
         err.print(f"mmr experiment: {args.from_recording} has no ground truth to score against")
         return None
     left_out: list[str] = []
-    if args.sensors:  # an ablation of the recorded run: the left-out generators' objects never reach the MPI
-        records, left_out = leave_out(records, [n.strip() for n in args.sensors.split(",")])
+    if sensors:  # an ablation of the recorded run: the left-out generators' objects never reach the MPI
+        records, left_out = leave_out(records, sensors)
     skipped: Counter[str] = Counter()
     records = refuse(records, cfg, skipped)
     for key, n in sorted(skipped.items()):

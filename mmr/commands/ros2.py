@@ -119,12 +119,12 @@ def run(args: argparse.Namespace) -> int:
 
 def _moving_joints(messages: Iterable[Any]) -> set[str]:
     """The child frames whose transforms on /tf change (a driver may send fixed ones there too)."""
+    from mmr.tf import transforms_of
+
     seen: dict[str, set[tuple[float, ...]]] = {}
     for msg in messages:
-        for ts in msg.transforms:
-            tr, q = ts.transform.translation, ts.transform.rotation
-            pose = tuple(round(v, 4) for v in (tr.x, tr.y, tr.z, q.x, q.y, q.z, q.w))
-            seen.setdefault(ts.child_frame_id.lstrip("/"), set()).add(pose)
+        for _, child, translation, quaternion, _ in transforms_of(msg):
+            seen.setdefault(child, set()).add(tuple(round(v, 4) for v in (*translation, *quaternion)))
     return {child for child, poses in seen.items() if len(poses) > 1}
 
 

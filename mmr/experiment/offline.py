@@ -50,19 +50,26 @@ def fusion_overrides(settings: Iterable[str]) -> dict[str, Any]:
 def load_mpi_config(mpi_config: str | Path, overrides: Mapping[str, Any] | None = None, *,
                     settings: Mapping[str, Any] | None = None,
                     fusion: FusionSettings | None = None) -> MpiConfig:
-    """An MPI config file (with `settings` laid over it: a deployment entry's --set; its [fusion]
-    replaced by `fusion`, e.g. a recording's) with some [fusion] settings replaced; unknown or bad
-    settings raise `mpi.InvalidSettings` naming them."""
+    """An MPI config file (with `settings` laid over it: a deployment entry's --set), its [fusion] as
+    `with_fusion` makes it; unknown or bad settings raise `mpi.InvalidSettings` naming them."""
     from mpi.component import MpiConfig
-    from mpi.settings import settings_from_mapping
 
     cfg = load(mpi_config, MpiConfig, settings, why="the deployment entry's --set")
+    return with_fusion(cfg, overrides, fusion=fusion, where=str(mpi_config))
+
+
+def with_fusion(cfg: MpiConfig, overrides: Mapping[str, Any] | None = None, *,
+                fusion: FusionSettings | None = None, where: str = "the config") -> MpiConfig:
+    """`cfg` with its [fusion] replaced by `fusion` (e.g. a recording's), then some of its settings by
+    `overrides` (--fusion; `where` names the config in errors)."""
+    from mpi.settings import settings_from_mapping
+
     if fusion is not None:
         cfg = msgspec.structs.replace(cfg, fusion=fusion)
     if overrides:
         table = {**msgspec.structs.asdict(cfg.fusion), **overrides}
-        fusion = settings_from_mapping(table, where=f"--fusion (over the [fusion] of {mpi_config})")
-        cfg = msgspec.structs.replace(cfg, fusion=fusion)
+        cfg = msgspec.structs.replace(cfg, fusion=settings_from_mapping(
+            table, where=f"--fusion (over the [fusion] of {where})"))
     return cfg
 
 
