@@ -50,6 +50,13 @@ def test_training_is_reproducible_and_reports_held_out_figures(tmp_path: Path) -
     assert seg["fp"] + seg["tn"] == ra["held_out"]["negatives"]
     assert seg["precision"] == pytest.approx(seg["tp"] / (seg["tp"] + seg["fp"]))
     assert ra["training"]["synthetic_positives"] > 0
+    # the held-out bag's own scenes: the same legs against the room around them, and the training bags'
+    # rooms among the training negatives
+    sc = ra["held_out"]["scenes"]
+    assert sc["tp"] + sc["fn"] == ra["held_out"]["positives"]
+    assert sc["fp"] + sc["tn"] > 10 * sc["scans"] > 0
+    assert sc["recall"] == pytest.approx(seg["recall"])
+    assert 0 < ra["training"]["scene_negatives"] < ra["training"]["negatives"]
     # whole bags are held out: none of the training bags is evaluated on
     assert not set(ra["params"]["train_bags"]) & set(ra["params"]["holdout_bags"])
     # even a small model separates legs from background on data it never saw
@@ -58,7 +65,10 @@ def test_training_is_reproducible_and_reports_held_out_figures(tmp_path: Path) -
     # target, and allowing more false legs lowers the threshold and never loses a held-out leg
     points = ra["operating_points"]
     assert [o["target_false_per_scan"] for o in points] == [0.25, 0.5, 0.75, 1.0]
-    assert points[1]["threshold"] == pytest.approx(ma.threshold)
+    # ... unless the scenes' cross-validated precision asks for a stricter one
+    cal = ra["calibration"]
+    assert cal["threshold_for_false_per_scan"] == pytest.approx(points[1]["threshold"])
+    assert ma.threshold == pytest.approx(max(points[1]["threshold"], cal["threshold_for_scene_precision"]))
     assert [o["threshold"] for o in points] == sorted((o["threshold"] for o in points), reverse=True)
     assert [o["recall"] for o in points] == sorted(o["recall"] for o in points)
     assert points[0]["false_per_negative_scan"] <= points[-1]["false_per_negative_scan"]

@@ -8,6 +8,7 @@ well be a leg. Negatives: every segment of the people-free bag. Features are com
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -145,3 +146,86 @@ def negative_segments(
     scans: Iterable[ScanRecord], jump_distance: float, min_points: int, source: str
 ) -> SegmentSet:
     return background((scan_features(s, jump_distance, min_points)[0] for s in scans), source)
+
+
+@dataclass
+class SceneBackground:
+    """The background segments of a positive bag's scenes, found by background subtraction."""
+
+    segments: SegmentSet  # segments whose readings lie on the bag's background: walls, furniture
+    unknown: int  # segments neither matched to a label nor on the background (people outside the
+    # labelled arc, the extraction's cut-out, background pieces half hidden by a passer-by)
+    labelled_on_background: int  # matched leg segments the test calls background (a sanity count: 0)
+    on_background: float  # share of the bag's valid readings within tolerance of the background
+
+
+def _valid_ranges(scan: ScanRecord) -> np.ndarray:
+    r = np.asarray(scan.ranges, dtype=np.float64).copy()
+    r[~np.isfinite(r) | (r < scan.range_min) | (r > scan.range_max)] = np.nan
+    return r
+
+
+def scene_background(
+    scans: list[LabelledScan],
+    source: str,
+    *,
+    match_radius: float,
+    jump_distance: float,
+    min_points: int,
+    percentile: float,
+    tolerance: float,
+    share: float,
+    min_on_background: float,
+) -> SceneBackground:
+    """The background segments of a bag recorded by a scanner that stood still.
+
+    leg_tracker's positive bags label only the legs inside an arc, but their scans hold the whole room
+    around it. Where the scanner stood still, each beam's background is the `percentile` (a far one:
+    a person standing in a beam for a while must not become the background) of its valid readings over
+    the bag; a segment not matched to a label is background when at least `share` of its readings lie
+    within `tolerance` of their beams' background. Everything else is left unknown, not used: a moving
+    or half-hidden segment may be a person the labels do not cover.
+
+    Raises ValueError when fewer than `min_on_background` of the bag's readings lie on its background:
+    the scanner moved and the bag's scenes have no single background.
+    """
+    if not scans:
+        return SceneBackground(SegmentSet(), 0, 0, 0.0)
+    beams = len(scans[0].scan.ranges)
+    if any(len(ls.scan.ranges) != beams for ls in scans):
+        raise ValueError(f"{source}: scans of different lengths, not one scanner standing still")
+    ranges = np.stack([_valid_ranges(ls.scan) for ls in scans])
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # beams that never return: an all-NaN column
+        background_range = np.nanpercentile(ranges, percentile, axis=0)
+        on = np.abs(ranges - background_range) < tolerance
+    valid = np.isfinite(ranges)
+    on_background = float(on[valid].mean()) if valid.any() else 0.0
+    if on_background < min_on_background:
+        raise ValueError(
+            f"{source}: only {on_background:.0%} of the readings lie within {tolerance} m of the bag's "
+            f"background (at least {min_on_background:.0%} needed): the scanner moved, so the bag's "
+            "scenes give no background segments"
+        )
+    rows: list[np.ndarray] = []
+    unknown = labelled_on = 0
+    for k, ls in enumerate(scans):
+        s = ls.scan
+        feats, centroids, first_last = _lidar_legs.scan_features(
+            s.ranges, s.angle_min, s.angle_increment, s.range_min, s.range_max, jump_distance, min_points
+        )
+        matched = {int(i) for i in match_segments(centroids, ls.labels, match_radius) if i >= 0}
+        for j, (first, last) in enumerate(np.asarray(first_last).reshape(-1, 2)):
+            idx = np.arange(first, last + 1) if first <= last else np.r_[first:beams, 0 : last + 1]
+            idx = idx[valid[k, idx]]
+            is_background = len(idx) > 0 and on[k, idx].mean() >= share
+            if j in matched:
+                labelled_on += bool(is_background)
+            elif is_background:
+                rows.append(feats[j])
+            else:
+                unknown += 1
+    out = SegmentSet()
+    if rows:
+        out.extend(np.stack(rows), np.zeros(len(rows)), f"{source}:scene")
+    return SceneBackground(out, unknown, labelled_on, on_background)

@@ -63,21 +63,37 @@ class TrainParams:
     # synthetic legs cost less held-out precision.
     synthetic_per_scan: float = 0.1
     seed: int = 0
-    # The decision threshold is calibrated by cross-validation on the training data only (each fold
-    # holds out one positive bag and a time block of the negative scans) to give this many false legs
-    # per people-free scan; the class imbalance makes the boosted vote's own boundary (0) too strict.
-    # 1.0, not 0.5: the cross-validation is pessimistic about recall (a fold's held-out positive bag is
-    # harder than positive_6/7) and at 0.5 the detector misses a fifth of the legs; at 1.0 it finds
-    # the issue's 0.85 of the labels (0.90 with the 25 features). The report's operating-point table
-    # gives the stricter thresholds (`[detector] margin_threshold`, `detect-bag --threshold`).
     # Hard-negative bootstrapping: after a first fit, the `hard_negatives` highest-scoring training
     # negatives are repeated `hard_negative_copies` more times (their weight multiplied) and the model is
-    # fitted again; 0 copies = one plain fit. Done inside every cross-validation fold too.
+    # fitted again; 0 copies = one plain fit. Done inside every cross-validation fold too. Off since the
+    # scenes' background is among the negatives: at the calibrated precision below, 500 x 2 gave a
+    # cross-validated recall of 0.772 against 0.780 without (the report's variants show it held out).
     hard_negatives: int = 500
-    hard_negative_copies: int = 2
+    hard_negative_copies: int = 0
+    # The decision threshold is calibrated by cross-validation on the training data only (each fold
+    # holds out one positive bag, its scenes' background and a time block of the people-free scans;
+    # the class imbalance makes the boosted vote's own boundary, 0, far too strict). It is the
+    # stricter of two: the one giving `target_false_per_scan` false legs per people-free scan, and,
+    # when `target_scene_precision` is not 0, the loosest one at which the fold bags' legs against their
+    # own scenes' background keep that precision (the issue's per-segment target, in rooms with people).
+    # The scenes' one decides (the report gives both); the people-free one bounds the detector in an
+    # empty room. The report's operating-point table gives other thresholds (`[detector]
+    # margin_threshold`, `detect-bag --threshold`).
     target_false_per_scan: float = 1.0
+    target_scene_precision: float = 0.9
     calibration_folds: int = 4
     eval_gate: float = 0.10  # metres: a label counts as found if a detected leg is this close
+    # The rooms around the positive bags' labelled arcs (dataset.scene_background): with
+    # `scene_background` their background segments are training negatives of the training bags, and the
+    # held-out bags' ones give the report's precision in scenes with people. A beam's background is the
+    # `background_percentile` of its readings over the bag; a segment lies on it when `background_share`
+    # of its readings are within `background_tolerance`; a bag needs `background_min_share` of its
+    # readings on its background (a scanner that stood still).
+    scene_background: bool = True
+    background_percentile: float = 90.0
+    background_tolerance: float = 0.05  # metres
+    background_share: float = 0.8
+    background_min_share: float = 0.5
 
 
 @dataclass
@@ -86,6 +102,10 @@ class Split:
     negatives: ds.SegmentSet
     labels_matched: int = 0
     labels_total: int = 0
+    # the background of the positive bags' own scenes (held out: the report's precision in scenes)
+    scene_negatives: ds.SegmentSet = field(default_factory=ds.SegmentSet)
+    scene_unknown: int = 0  # their segments neither legs nor background, not evaluated
+    scene_scans: int = 0
 
 
 def _data_dir(data: Path) -> Path:
@@ -119,6 +139,10 @@ DATA_FIELDS = (
     "match_radius",
     "jump_distance",
     "min_points",
+    "background_percentile",
+    "background_tolerance",
+    "background_share",
+    "background_min_share",
 )
 
 
@@ -135,6 +159,7 @@ class TrainingData:
     negative_scans: list  # the people-free bag's training scans, in bag order
     negative_features: list[np.ndarray]  # each of those scans' segment features
     negatives: ds.SegmentSet  # all of them, as the training split's background
+    scenes_by_bag: dict[str, ds.SceneBackground]  # each training bag's scene background
 
     def check(self, p: TrainParams) -> None:
         diff = [n for n in DATA_FIELDS if getattr(p, n) != getattr(self.params, n)]
@@ -148,7 +173,30 @@ class TrainingData:
         for b in p.train_bags:
             pos = pos + self.positives_by_bag[b]
         pos = pos + synthetic_positives(self.negative_scans, p)
-        return Split(pos, self.negatives, self.labels_matched, self.labels_total)
+        return Split(pos, self.negatives + self.scene_negatives(p, p.train_bags), self.labels_matched,
+                     self.labels_total)
+
+    def scene_negatives(self, p: TrainParams, bags: list[str]) -> ds.SegmentSet:
+        """The scene background of `bags` when p trains with it (else none)."""
+        out = ds.SegmentSet()
+        if p.scene_background:
+            for b in bags:
+                out = out + self.scenes_by_bag[b].segments
+        return out
+
+
+def _scene_background(scans: list[ds.LabelledScan], source: str, p: TrainParams) -> ds.SceneBackground:
+    return ds.scene_background(
+        scans,
+        source,
+        match_radius=p.match_radius,
+        jump_distance=p.jump_distance,
+        min_points=p.min_points,
+        percentile=p.background_percentile,
+        tolerance=p.background_tolerance,
+        share=p.background_share,
+        min_on_background=p.background_min_share,
+    )
 
 
 def build_sets(data: Path, p: TrainParams) -> tuple[TrainingData, Split, list, list]:
@@ -158,9 +206,11 @@ def build_sets(data: Path, p: TrainParams) -> tuple[TrainingData, Split, list, l
     if missing:
         raise FileNotFoundError(f"training data: {missing} not found in {d}")
     pos_by_bag, matched, total = {}, 0, 0
+    scenes = {}
     for b in p.train_bags:
         pos_by_bag[b], m, t = ds.positive_segments([d / b], p.match_radius, p.jump_distance, p.min_points)
         matched, total = matched + m, total + t
+        scenes[b] = _scene_background(ds.labelled_scans(d / b), b, p)
     ho_pos, ho_m, ho_t = ds.positive_segments(
         [d / b for b in p.holdout_bags], p.match_radius, p.jump_distance, p.min_points
     )
@@ -168,11 +218,18 @@ def build_sets(data: Path, p: TrainParams) -> tuple[TrainingData, Split, list, l
     neg_feats = [ds.scan_features(s, p.jump_distance, p.min_points)[0] for s in neg_train]
     tr_neg = ds.background(neg_feats, p.negative_bag)
     ho_neg = ds.negative_segments(neg_held, p.jump_distance, p.min_points, p.negative_bag)
-    held_scans = [ls for b in p.holdout_bags for ls in ds.labelled_scans(d / b)]
+    held_by_bag = {b: ds.labelled_scans(d / b) for b in p.holdout_bags}
+    held_scans = [ls for b in p.holdout_bags for ls in held_by_bag[b]]
+    ho_scenes = [_scene_background(held_by_bag[b], b, p) for b in p.holdout_bags]
+    ho_scene_neg = ds.SegmentSet()
+    for sc in ho_scenes:
+        ho_scene_neg = ho_scene_neg + sc.segments
     training = TrainingData(
-        TrainParams(**asdict(p)), pos_by_bag, matched, total, neg_train, neg_feats, tr_neg
+        TrainParams(**asdict(p)), pos_by_bag, matched, total, neg_train, neg_feats, tr_neg, scenes
     )
-    return training, Split(ho_pos, ho_neg, ho_m, ho_t), held_scans, neg_held
+    held = Split(ho_pos, ho_neg, ho_m, ho_t, ho_scene_neg, sum(sc.unknown for sc in ho_scenes),
+                 len(held_scans))
+    return training, held, held_scans, neg_held
 
 
 def calibrate_threshold(training: TrainingData, p: TrainParams) -> dict:
@@ -184,7 +241,7 @@ def calibrate_threshold(training: TrainingData, p: TrainParams) -> dict:
     neg_feats = [training.negative_features[i] for i in order]
     k = max(2, min(p.calibration_folds, len(p.train_bags)))
     blocks = np.array_split(np.arange(len(neg_train)), k)
-    val_pos, val_neg = [], []
+    val_pos, val_neg, val_scene = [], [], []
     for fold in range(k):
         held_bags = p.train_bags[fold::k]
         held_block = set(blocks[fold].tolist())
@@ -195,28 +252,51 @@ def calibrate_threshold(training: TrainingData, p: TrainParams) -> dict:
         pos = pos + synthetic_positives([s for i, s in enumerate(neg_train) if i not in held_block], p)
         neg = ds.background((neg_feats[i] for i in range(len(neg_train)) if i not in held_block),
                             p.negative_bag)
+        neg = neg + training.scene_negatives(p, [b for b in p.train_bags if b not in held_bags])
         clf = train(Split(pos, neg), p)
         for b in held_bags:
             val_pos.append(clf.margins(pos_by_bag[b].features))
+            val_scene.append(clf.margins(training.scenes_by_bag[b].segments.features))
         held_rows = [neg_feats[i] for i in sorted(held_block) if len(neg_feats[i])]
         if held_rows:
             val_neg.append(clf.margins(np.concatenate(held_rows)))
-    mp, mn = np.concatenate(val_pos), np.concatenate(val_neg)
+    mp, mn, ms = np.concatenate(val_pos), np.concatenate(val_neg), np.concatenate(val_scene)
     ranked = np.sort(mn)[::-1]
 
     def threshold_for(false_per_scan: float) -> float:
         allowed = int(false_per_scan * len(neg_train))
         return float(ranked[allowed]) if allowed < len(ranked) else float(ranked[-1]) - 1e-6
 
-    threshold = threshold_for(p.target_false_per_scan)
+    def threshold_for_scene_precision(precision: float) -> float:
+        """The loosest threshold at which the fold bags' legs against their scenes' background keep
+        `precision` (the strictest one there is if none does)."""
+        margins = np.concatenate([mp, ms])
+        is_leg = np.concatenate([np.ones(len(mp), bool), np.zeros(len(ms), bool)])
+        order = np.argsort(-margins, kind="stable")
+        tp = np.cumsum(is_leg[order])
+        held = tp / np.arange(1, len(order) + 1) >= precision
+        if not held.any():
+            return float(margins[order[0]])
+        last = int(np.nonzero(held)[0][-1])
+        return float(margins[order[last + 1]]) if last + 1 < len(order) else float(margins[order[-1]]) - 1e-6
+
+    by_false = threshold_for(p.target_false_per_scan)
+    by_scene = -np.inf
+    if p.target_scene_precision:
+        by_scene = threshold_for_scene_precision(p.target_scene_precision)
+    threshold = max(by_false, by_scene)
     return {
         "threshold": threshold,
+        "threshold_for_false_per_scan": by_false,
+        "threshold_for_scene_precision": by_scene if p.target_scene_precision else None,
         # the thresholds the same cross-validation gives for other targets (the report's operating points)
         "operating_points": {
             f"{t}": threshold_for(t) for t in sorted({0.25, 0.5, 0.75, 1.0, p.target_false_per_scan})
         },
         "validation_recall": float((mp > threshold).mean()),
         "validation_false_per_scan": float((mn > threshold).sum() / len(neg_train)),
+        # the held-out fold bags' legs against their own scenes' background, at the threshold
+        "validation_scene_precision": _precision(int((mp > threshold).sum()), int((ms > threshold).sum())),
         "validation_positives": len(mp),
         "validation_negatives": len(mn),
         "folds": k,
@@ -250,6 +330,32 @@ def _fit(x: np.ndarray, y: np.ndarray, p: TrainParams) -> _lidar_legs.LegClassif
         p.positive_weight,
         p.ignored_features,
     )
+
+
+def _precision(tp: int, fp: int) -> float:
+    return tp / (tp + fp) if tp + fp else 0.0
+
+
+def scene_metrics(clf: _lidar_legs.LegClassifier, split: Split) -> dict:
+    """Per segment in the held-out positive bags' own scenes: their legs against their background."""
+    mp = clf.margins(split.positives.features)
+    ms = clf.margins(split.scene_negatives.features)
+    thr = clf.threshold
+    tp, fp = int((mp > thr).sum()), int((ms > thr).sum())
+    at_recall = float(np.quantile(mp, 0.15)) if len(mp) else thr  # the threshold of recall 0.85
+    tp85, fp85 = int((mp > at_recall).sum()), int((ms > at_recall).sum())
+    return {
+        "tp": tp,
+        "fn": len(mp) - tp,
+        "fp": fp,
+        "tn": len(ms) - fp,
+        "precision": _precision(tp, fp),
+        "recall": tp / len(mp) if len(mp) else 0.0,
+        "false_per_scan": fp / split.scene_scans if split.scene_scans else 0.0,
+        "precision_at_recall_0.85": _precision(tp85, fp85),
+        "unknown": split.scene_unknown,
+        "scans": split.scene_scans,
+    }
 
 
 def segment_metrics(clf: _lidar_legs.LegClassifier, split: Split, negative_scans: int) -> dict:
@@ -326,6 +432,7 @@ def run(data: Path, out: Path, p: TrainParams, ablations: bool = True) -> dict:
             "positives": len(train_split.positives.labels),
             "synthetic_positives": int(sum(s == "synthetic" for s in train_split.positives.source)),
             "negatives": len(train_split.negatives.labels),
+            "scene_negatives": len(training.scene_negatives(p, p.train_bags).labels),
             "labels_matched": train_split.labels_matched,
             "labels_total": train_split.labels_total,
         },
@@ -335,6 +442,7 @@ def run(data: Path, out: Path, p: TrainParams, ablations: bool = True) -> dict:
             "labels_matched": held_split.labels_matched,
             "labels_total": held_split.labels_total,
             "segments": segment_metrics(reloaded, held_split, len(neg_held)),
+            "scenes": scene_metrics(reloaded, held_split),
             "detections": detection_metrics(reloaded, p, labelled, neg_held),
         },
         "calibration": calibration,
@@ -349,6 +457,7 @@ def run(data: Path, out: Path, p: TrainParams, ablations: bool = True) -> dict:
             {
                 "target_false_per_scan": float(target),
                 **segment_metrics(c, held_split, len(neg_held)),
+                "scenes": scene_metrics(c, held_split),
                 "detections": detection_metrics(c, p, labelled, neg_held),
             }
         )
@@ -360,7 +469,12 @@ def run(data: Path, out: Path, p: TrainParams, ablations: bool = True) -> dict:
             "shape-against-view features ignored (the 18 of the previous model)": {
                 "ignored_features": [*SHAPE_FEATURES]
             },
-            "no hard-negative bootstrapping": {"hard_negative_copies": 0},
+            **(
+                {"hard-negative bootstrapping, 500 x 2": {"hard_negatives": 500, "hard_negative_copies": 2}}
+                if p.hard_negative_copies == 0
+                else {"no hard-negative bootstrapping": {"hard_negative_copies": 0}}
+            ),
+            "no scene background (people-free negatives only)": {"scene_background": False},
             "no synthetic legs": {"synthetic_per_scan": 0.0},
             "synthetic legs, 0.3 pairs per scan": {"synthetic_per_scan": 0.3},
             "real AdaBoost": {"boost_type": "real"},
@@ -368,10 +482,12 @@ def run(data: Path, out: Path, p: TrainParams, ablations: bool = True) -> dict:
         }
         for name, change in variants.items():
             q = TrainParams(**{**asdict(p), **change})
-            tr = training.split(q) if "synthetic_per_scan" in change else train_split
+            new_data = {"synthetic_per_scan", "scene_background"} & change.keys()
+            tr = training.split(q) if new_data else train_split
             c = train(tr, q)
             c.threshold = calibrate_threshold(training, q)["threshold"]
-            rows.append({"variant": name, **segment_metrics(c, held_split, len(neg_held))})
+            rows.append({"variant": name, **segment_metrics(c, held_split, len(neg_held)),
+                         "scenes": scene_metrics(c, held_split)})
         report["ablations"] = rows
     report_path = out.with_name(out.name.split(".")[0] + "_report")
     report_path.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
@@ -380,10 +496,13 @@ def run(data: Path, out: Path, p: TrainParams, ablations: bool = True) -> dict:
     return report
 
 
-def precision_recall_curve(clf: _lidar_legs.LegClassifier, split: Split) -> tuple[np.ndarray, np.ndarray]:
-    """(precision, recall) of every threshold on the held-out margins, from the strictest down."""
+def precision_recall_curve(
+    clf: _lidar_legs.LegClassifier, split: Split, negatives: ds.SegmentSet | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(precision, recall) of every threshold on the held-out margins, from the strictest down; the
+    negatives are the split's people-free ones unless given (e.g. its scene background)."""
     mp = clf.margins(split.positives.features)
-    mn = clf.margins(split.negatives.features)
+    mn = clf.margins((split.negatives if negatives is None else negatives).features)
     margins = np.concatenate([mp, mn])
     is_leg = np.concatenate([np.ones(len(mp), bool), np.zeros(len(mn), bool)])
     order = np.argsort(-margins, kind="stable")
@@ -403,9 +522,23 @@ def precision_recall_plot(clf: _lidar_legs.LegClassifier, split: Split, points: 
 
     precision, recall = precision_recall_curve(clf, split)
     fig, ax = plt.subplots(figsize=(6.0, 4.5))
-    ax.plot(recall, precision, color="tab:blue", lw=1.5, label="held out, every threshold")
+    ax.plot(recall, precision, color="tab:blue", lw=1.5,
+            label="legs against the people-free held-out scans")
+    if len(split.scene_negatives.labels):
+        sp, sr = precision_recall_curve(clf, split, split.scene_negatives)
+        ax.plot(sr, sp, color="tab:orange", lw=1.5, label="legs against their own scenes' background")
+        for pt in points:
+            ax.plot(pt["scenes"]["recall"], pt["scenes"]["precision"], "s", color="tab:orange", ms=4)
     ax.fill_between([target[0], 1.0], target[1], 1.0, color="tab:green", alpha=0.15,
                     label=f"target: recall >= {target[0]}, precision >= {target[1]}")
+    own = clf.threshold  # the model's own operating point, on both curves
+    mp = clf.margins(split.positives.features)
+    tp = int((mp > own).sum())
+    for negatives in (split.negatives, split.scene_negatives):
+        if len(negatives.labels):
+            fp = int((clf.margins(negatives.features) > own).sum())
+            ax.plot(tp / max(len(mp), 1), _precision(tp, fp), "*", color="black", ms=11, zorder=5)
+    ax.plot([], [], "*", color="black", ms=11, label=f"the model's threshold ({own:.2f})")
     for pt in points:
         ax.plot(pt["recall"], pt["precision"], "o", color="tab:red")
         ax.annotate(f"{pt['target_false_per_scan']:g} false/scan", (pt["recall"], pt["precision"]),
@@ -415,7 +548,7 @@ def precision_recall_plot(clf: _lidar_legs.LegClassifier, split: Split, points: 
     ax.set_xlim(0.4, 1.0)
     ax.set_ylim(0.3, 1.0)
     ax.grid(alpha=0.3)
-    ax.set_title("Leg classifier, per segment, on bags it never saw", fontsize=10)
+    ax.set_title("Leg classifier, per segment, on bags it never saw (dots: operating points)", fontsize=10)
     ax.legend(loc="lower left", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -425,6 +558,8 @@ def precision_recall_plot(clf: _lidar_legs.LegClassifier, split: Split, points: 
 
 def markdown(r: dict) -> str:
     s = r["held_out"]["segments"]
+    sc = r["held_out"]["scenes"]
+    cal = r["calibration"]
     d = r["held_out"]["detections"]
     p = r["params"]
     tr = r["training"]
@@ -453,22 +588,42 @@ def markdown(r: dict) -> str:
         + ".",
         "",
         f"Threshold {s['threshold']:.3f}, calibrated on the training data alone "
-        f"({r['calibration']['folds']}-fold, one positive bag and a time block of negatives out per fold) "
-        "for "
-        f"{p['target_false_per_scan']} false legs per people-free scan: there it gave recall "
-        f"{r['calibration']['validation_recall']:.3f} at {r['calibration']['validation_false_per_scan']:.3f} "
-        "false legs per scan.",
+        f"({cal['folds']}-fold, one positive bag with its scenes and a time block of people-free scans out "
+        "per fold): the stricter of the one for "
+        f"{p['target_false_per_scan']} false legs per people-free scan "
+        f"({cal['threshold_for_false_per_scan']:.3f})"
+        + (
+            f" and the loosest one keeping precision {p['target_scene_precision']} in the fold bags' scenes "
+            f"({cal['threshold_for_scene_precision']:.3f})"
+            if cal.get("threshold_for_scene_precision") is not None
+            else ""
+        )
+        + f". There it gave recall {cal['validation_recall']:.3f}, precision in the scenes "
+        f"{cal['validation_scene_precision']:.3f} and {cal['validation_false_per_scan']:.3f} false legs per "
+        "people-free scan.",
+        "",
+        "## Per segment in the held-out bags' own scenes",
+        "",
+        "The held-out positive bags' legs against the other segments of the same scans that lie on the "
+        "bags' background (walls and furniture of the room around the labelled arc, found by background "
+        f"subtraction: the scanner stood still): {sc['tp'] + sc['fn']} legs, {sc['fp'] + sc['tn']} "
+        f"background segments in {sc['scans']} scans; {sc['unknown']} segments neither (people outside "
+        "the labelled arc, the extraction's cut-out, half-hidden pieces) are not evaluated.",
+        "",
+        f"precision **{sc['precision']:.3f}**, recall **{sc['recall']:.3f}** at the calibrated threshold "
+        f"({sc['fp']} false legs, {sc['false_per_scan']:.3f} per scan); precision at recall 0.85: "
+        f"**{sc['precision_at_recall_0.85']:.3f}**.",
         "",
         "## Operating points (thresholds from the same cross-validation on training data, for other "
         "targets)",
         "",
         "| target false legs / scan (validation) | margin threshold | precision | recall | "
-        "false legs / held-out scan | labels found within the gate |",
-        "|---|---|---|---|---|---|",
+        "false legs / held-out scan | labels found within the gate | precision in the scenes |",
+        "|---|---|---|---|---|---|---|",
         *(
             f"| {o['target_false_per_scan']} | {o['threshold']:.3f} | {o['precision']:.3f} | "
             f"{o['recall']:.3f} | {o['false_per_negative_scan']:.3f} | "
-            f"{o['detections']['label_recall']:.3f} |"
+            f"{o['detections']['label_recall']:.3f} | {o['scenes']['precision']:.3f} |"
             for o in r.get("operating_points", [])
         ),
         "",
@@ -482,7 +637,8 @@ def markdown(r: dict) -> str:
         "## Data and parameters",
         "",
         f"- training: {tr['positives']} leg segments ({tr['synthetic_positives']} synthetic), "
-        f"{tr['negatives']} background segments; labels matched {tr['labels_matched']} of "
+        f"{tr['negatives']} background segments ({tr['scene_negatives']} of them from the training bags' "
+        f"scenes); labels matched {tr['labels_matched']} of "
         f"{tr['labels_total']}; held out: {r['held_out']['positives']} legs "
         f"({r['held_out']['labels_matched']} of {r['held_out']['labels_total']} labels matched), "
         f"{r['held_out']['negatives']} background segments",
@@ -498,12 +654,15 @@ def markdown(r: dict) -> str:
             "",
             "## Variants (same held-out data, each with its own calibrated threshold)",
             "",
-            "| variant | precision | recall | F1 | false legs / scan | recall at 0.5 false / scan |",
-            "|---|---|---|---|---|---|",
+            "| variant | precision | recall | F1 | false legs / scan | recall at 0.5 false / scan | "
+            "precision in the scenes | ... at recall 0.85 |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         for a in r["ablations"]:
             lines.append(
                 f"| {a['variant']} | {a['precision']:.3f} | {a['recall']:.3f} | {a['f1']:.3f} | "
-                f"{a['false_per_negative_scan']:.3f} | {a['recall_at_false_per_scan']['0.5']['recall']:.3f} |"
+                f"{a['false_per_negative_scan']:.3f} | "
+                f"{a['recall_at_false_per_scan']['0.5']['recall']:.3f} | {a['scenes']['precision']:.3f} | "
+                f"{a['scenes']['precision_at_recall_0.85']:.3f} |"
             )
     return "\n".join(lines) + "\n"

@@ -15,6 +15,7 @@ _TRAIN_PARAMS = (
     "positive_weight",
     "synthetic_per_scan",
     "target_false_per_scan",
+    "target_scene_precision",
 )
 
 
@@ -86,7 +87,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "calibrated threshold allows",
     )
     t.add_argument(
+        "--target-scene-precision",
+        type=float,
+        default=None,
+        help="precision of legs against their own scenes' background, in cross-validation on the training "
+        "bags, that the calibrated threshold keeps (0: only --target-false-per-scan decides)",
+    )
+    t.add_argument(
         "--ignore-jumps", action="store_true", help="keep the classifier off the jump-distance features"
+    )
+    t.add_argument(
+        "--no-scene-background",
+        action="store_true",
+        help="train on the people-free bag's background only, not also on the background of the "
+        "positive bags' scenes (the report still evaluates the held-out scenes)",
     )
     t.add_argument("--no-ablations", action="store_true", help="skip the variants table of the report")
     t.set_defaults(handler=_train)
@@ -119,6 +133,8 @@ def _train(args: argparse.Namespace) -> int:
             setattr(p, name, getattr(args, name))
     if args.ignore_jumps:
         p.ignored_features = ["jump_before", "jump_after"]
+    if args.no_scene_background:
+        p.scene_background = False
     args.out = args.out or DEFAULT_MODEL
     args.data = args.data or DEFAULT_DATA
     try:
@@ -132,6 +148,13 @@ def _train(args: argparse.Namespace) -> int:
     print(
         f"held out, per segment: precision {s['precision']:.3f} recall {s['recall']:.3f} F1 {s['f1']:.3f} "
         f"(TP {s['tp']} FP {s['fp']} FN {s['fn']} TN {s['tn']})"
+    )
+    sc = report["held_out"]["scenes"]
+    print(
+        f"held out, per segment in the positive bags' own scenes: precision {sc['precision']:.3f} "
+        f"recall {sc['recall']:.3f} (TP {sc['tp']} FP {sc['fp']} against {sc['fp'] + sc['tn']} background "
+        f"segments; {sc['unknown']} unknown ones not evaluated); precision at recall 0.85 "
+        f"{sc['precision_at_recall_0.85']:.3f}"
     )
     print(
         f"held out, detections: label recall {d['label_recall']:.3f} at 0.10 m, "
