@@ -15,7 +15,7 @@ BEAMS = 360
 INC = np.radians(0.5)
 ANGLE_MIN = -INC * (BEAMS - 1) / 2
 KW = dict(match_radius=0.03, jump_distance=0.13, min_points=3, percentile=90.0, tolerance=0.05, share=0.8,
-          min_on_background=0.5)
+          min_on_background=0.5, min_returns=0.5)
 
 
 def _disc(ranges: np.ndarray, cx: float, cy: float, r: float) -> None:
@@ -29,12 +29,13 @@ def _disc(ranges: np.ndarray, cx: float, cy: float, r: float) -> None:
             ranges[i] = min(ranges[i], b - np.sqrt(disc))
 
 
-def _scene(k: int, rng: np.random.Generator, moving_x: float | None, wall: float = 4.0) -> np.ndarray:
-    """A room: a wall `wall` m ahead, a chair leg standing at (2, -1), and a person's leg at
-    (moving_x, 1) when given; 5 mm range noise."""
+def _scene(k: int, rng: np.random.Generator, moving_x: float | None, wall: float = 4.0,
+           wall_sector: float = 60.0) -> np.ndarray:
+    """A room: a wall `wall` m ahead (within +-`wall_sector` degrees; nothing beyond), a chair leg standing
+    at (2, -1), and a person's leg at (moving_x, 1) when given; 5 mm range noise."""
     angles = ANGLE_MIN + INC * np.arange(BEAMS)
     ranges = np.full(BEAMS, np.inf)
-    ahead = np.abs(angles) < np.radians(60)
+    ahead = np.abs(angles) < np.radians(wall_sector)
     ranges[ahead] = wall / np.cos(angles[ahead])
     _disc(ranges, 2.0, -1.0, 0.03)
     if moving_x is not None:
@@ -72,6 +73,27 @@ def test_a_labelled_leg_is_never_taken_as_background() -> None:
     assert labelled.labelled_on_background == len(still)
 
 
+def test_a_person_standing_for_a_while_is_not_background() -> None:
+    rng = np.random.default_rng(3)
+    # a person stands at one place for 60 % of the bag, then walks on: the background behind is the wall
+    scans = [_scan(_scene(k, rng, 1.5 if k < 24 else 0.5 + 0.05 * (k - 24)), 0.1 * k) for k in range(40)]
+    bg = scene_background(scans, "room", **KW)
+    assert bg.unknown == len(scans)  # the person's leg, in every scan
+    width = bg.segments.features[:, feature_names().index("width")]
+    assert int((width < 0.08).sum()) == len(scans)  # the chair leg, still background
+
+
+def test_beams_that_rarely_return_have_no_background() -> None:
+    rng = np.random.default_rng(4)
+    # the wall covers +-10 degrees only; a leg at (1.5, 1), 34 degrees left, stands there in 20 % of the
+    # scans: its beams return only then, so its readings are all those beams ever saw
+    scans = [_scan(_scene(k, rng, 1.5 if k % 5 == 0 else None, wall_sector=10.0), 0.1 * k) for k in range(40)]
+    bg = scene_background(scans, "room", **KW)
+    assert bg.unknown == len(scans) // 5
+    loose = scene_background(scans, "room", **{**KW, "min_returns": 0.0})
+    assert loose.unknown == 0  # without the rule, the leg would be taken for background
+
+
 def test_a_scanner_that_moved_is_refused() -> None:
     rng = np.random.default_rng(2)
     # the robot drives towards the wall: no reading stays where it was
@@ -89,5 +111,6 @@ def test_the_real_positive_bags_have_a_background() -> None:
     # the room around the labelled arc: walls and furniture, about 25 segments in every scan
     assert bg.on_background > 0.8
     assert len(bg.segments.labels) > 20 * len(scans)
+    # a leg is rarely where the background test would put it (legs that stood still; they stay legs)
     labels = sum(len(s.labels) for s in scans)
-    assert bg.labelled_on_background < 0.02 * labels
+    assert bg.labelled_on_background < 0.05 * labels

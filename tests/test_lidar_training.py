@@ -14,6 +14,7 @@ from components.lidar_legs_cpp.training import (
     DEFAULT_DATA,
     Split,
     TrainParams,
+    build_sets,
     precision_recall_curve,
     run,
     train,
@@ -29,9 +30,7 @@ def small_params() -> TrainParams:
         calibration_folds=2,
         synthetic_per_scan=0.1,
         target_false_per_scan=0.5,  # the small model's precision floor below is for this operating point
-        # on 15 trees of depth 2 the repeated hard negatives cost precision (0.49 against 0.56 here);
-        # the full-size model gains from them (the report's variants); test_hard_negatives covers them
-        hard_negative_copies=0,
+        hard_negative_copies=0,  # the default; test_hard_negatives covers them
     )
 
 
@@ -57,6 +56,14 @@ def test_training_is_reproducible_and_reports_held_out_figures(tmp_path: Path) -
     assert sc["fp"] + sc["tn"] > 10 * sc["scans"] > 0
     assert sc["recall"] == pytest.approx(seg["recall"])
     assert 0 < ra["training"]["scene_negatives"] < ra["training"]["negatives"]
+    # the false legs in the scenes, counted again from the model and the held-out scenes' segments
+    p = small_params()
+    training, held, _scans, _neg = build_sets(DEFAULT_DATA, p)
+    assert sc["fp"] == int((ma.margins(held.scene_negatives.features) > ma.threshold).sum())
+    # the training split holds the people-free background and the training bags' scenes
+    split = training.split(p)
+    assert len(split.negatives.labels) == len(training.negatives.labels) + ra["training"]["scene_negatives"]
+    assert any(src.endswith(":scene") for src in split.negatives.source)
     # whole bags are held out: none of the training bags is evaluated on
     assert not set(ra["params"]["train_bags"]) & set(ra["params"]["holdout_bags"])
     # even a small model separates legs from background on data it never saw
@@ -69,6 +76,9 @@ def test_training_is_reproducible_and_reports_held_out_figures(tmp_path: Path) -
     cal = ra["calibration"]
     assert cal["threshold_for_false_per_scan"] == pytest.approx(points[1]["threshold"])
     assert ma.threshold == pytest.approx(max(points[1]["threshold"], cal["threshold_for_scene_precision"]))
+    if cal["threshold_for_scene_precision"] >= cal["threshold_for_false_per_scan"]:
+        # the scenes' rule decided: the validation kept its precision
+        assert cal["validation_scene_precision"] >= small_params().target_scene_precision
     assert [o["threshold"] for o in points] == sorted((o["threshold"] for o in points), reverse=True)
     assert [o["recall"] for o in points] == sorted(o["recall"] for o in points)
     assert points[0]["false_per_negative_scan"] <= points[-1]["false_per_negative_scan"]

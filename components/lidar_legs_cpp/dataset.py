@@ -1,9 +1,11 @@
 """The training set of the leg classifier, from leg_tracker's labelled real scans.
 
 Positives: in the positive bags, every segment whose centroid lies within `match_radius` of a leg label
-(labels are cluster centroids, written just before their scan). Other segments of positive bags are
-not used: the labels only cover an arc in front of the scanner, so an unlabelled segment there may
-well be a leg. Negatives: every segment of the people-free bag. Features are computed by the C++ core.
+(labels are cluster centroids, written just before their scan). Negatives: every segment of the
+people-free bag, and the segments of the positive bags that lie on their scanner's still background
+(`scene_background`). The other segments of positive bags are not used: the labels only cover an arc in
+front of the scanner, so an unlabelled segment that moves may well be a leg. Features are computed by the
+C++ core.
 """
 
 from __future__ import annotations
@@ -155,7 +157,8 @@ class SceneBackground:
     segments: SegmentSet  # segments whose readings lie on the bag's background: walls, furniture
     unknown: int  # segments neither matched to a label nor on the background (people outside the
     # labelled arc, the extraction's cut-out, background pieces half hidden by a passer-by)
-    labelled_on_background: int  # matched leg segments the test calls background (a sanity count: 0)
+    labelled_on_background: int  # matched leg segments the test would call background: a person who
+    # stood in the same beams for most of the bag (few; they stay positives)
     on_background: float  # share of the bag's valid readings within tolerance of the background
 
 
@@ -176,6 +179,7 @@ def scene_background(
     tolerance: float,
     share: float,
     min_on_background: float,
+    min_returns: float,
 ) -> SceneBackground:
     """The background segments of a bag recorded by a scanner that stood still.
 
@@ -183,8 +187,11 @@ def scene_background(
     around it. Where the scanner stood still, each beam's background is the `percentile` (a far one:
     a person standing in a beam for a while must not become the background) of its valid readings over
     the bag; a segment not matched to a label is background when at least `share` of its readings lie
-    within `tolerance` of their beams' background. Everything else is left unknown, not used: a moving
-    or half-hidden segment may be a person the labels do not cover.
+    within `tolerance` of their beams' background. A beam has a background only when it returns in at
+    least `min_returns` of the scans: one that rarely does (leg_tracker cut the room out around the
+    labelled arc, leaving only the legs) would take whatever passed through it, often a leg, for the
+    background. Everything else is left unknown, not used: a moving or half-hidden segment may be a
+    person the labels do not cover.
 
     Raises ValueError when fewer than `min_on_background` of the bag's readings lie on its background:
     the scanner moved and the bag's scenes have no single background.
@@ -198,8 +205,10 @@ def scene_background(
     with np.errstate(invalid="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # beams that never return: an all-NaN column
         background_range = np.nanpercentile(ranges, percentile, axis=0)
-        on = np.abs(ranges - background_range) < tolerance
     valid = np.isfinite(ranges)
+    background_range[valid.mean(axis=0) < min_returns] = np.nan
+    with np.errstate(invalid="ignore"):
+        on = np.abs(ranges - background_range) < tolerance
     on_background = float(on[valid].mean()) if valid.any() else 0.0
     if on_background < min_on_background:
         raise ValueError(

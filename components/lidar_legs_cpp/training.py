@@ -94,6 +94,21 @@ class TrainParams:
     background_tolerance: float = 0.05  # metres
     background_share: float = 0.8
     background_min_share: float = 0.5
+    background_min_returns: float = 0.5  # a beam has a background if it returns in this share of scans
+
+    def __post_init__(self) -> None:
+        checks = {
+            "background_percentile": 0 < self.background_percentile <= 100,
+            "background_tolerance": self.background_tolerance > 0,
+            "background_share": 0 < self.background_share <= 1,
+            "background_min_share": 0 <= self.background_min_share <= 1,
+            "background_min_returns": 0 <= self.background_min_returns <= 1,
+            "target_scene_precision": 0 <= self.target_scene_precision < 1,
+            "target_false_per_scan": self.target_false_per_scan > 0,
+        }
+        bad = [f"{k} = {getattr(self, k)!r}" for k, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError(f"training parameters out of range: {', '.join(bad)} (see TrainParams)")
 
 
 @dataclass
@@ -106,6 +121,7 @@ class Split:
     scene_negatives: ds.SegmentSet = field(default_factory=ds.SegmentSet)
     scene_unknown: int = 0  # their segments neither legs nor background, not evaluated
     scene_scans: int = 0
+    scene_labelled_on_background: int = 0  # legs that stood still long enough to look like background
 
 
 def _data_dir(data: Path) -> Path:
@@ -143,14 +159,15 @@ DATA_FIELDS = (
     "background_tolerance",
     "background_share",
     "background_min_share",
+    "background_min_returns",
 )
 
 
 @dataclass
 class TrainingData:
     """The training bags read and their segments' features computed once, shared by the model, its
-    threshold calibration and the report's variants (which differ in the classifier's parameters and
-    the synthetic legs only)."""
+    threshold calibration and the report's variants (which differ in the classifier's parameters, the
+    synthetic legs and whether the scenes' background is used)."""
 
     params: TrainParams  # what the data was built with (its DATA_FIELDS count)
     positives_by_bag: dict[str, ds.SegmentSet]  # each training bag's leg segments matched to labels
@@ -196,6 +213,7 @@ def _scene_background(scans: list[ds.LabelledScan], source: str, p: TrainParams)
         tolerance=p.background_tolerance,
         share=p.background_share,
         min_on_background=p.background_min_share,
+        min_returns=p.background_min_returns,
     )
 
 
@@ -228,12 +246,14 @@ def build_sets(data: Path, p: TrainParams) -> tuple[TrainingData, Split, list, l
         TrainParams(**asdict(p)), pos_by_bag, matched, total, neg_train, neg_feats, tr_neg, scenes
     )
     held = Split(ho_pos, ho_neg, ho_m, ho_t, ho_scene_neg, sum(sc.unknown for sc in ho_scenes),
-                 len(held_scans))
+                 len(held_scans), sum(sc.labelled_on_background for sc in ho_scenes))
     return training, held, held_scans, neg_held
 
 
 def calibrate_threshold(training: TrainingData, p: TrainParams) -> dict:
-    """The margin threshold giving `target_false_per_scan` on cross-validated training data."""
+    """The margin threshold, from cross-validated training data: the stricter of the one giving
+    `target_false_per_scan` false legs per people-free scan and the loosest one keeping
+    `target_scene_precision` in the fold bags' scenes (TrainParams)."""
     training.check(p)
     pos_by_bag = training.positives_by_bag
     order = sorted(range(len(training.negative_scans)), key=lambda i: training.negative_scans[i].t)
@@ -269,16 +289,22 @@ def calibrate_threshold(training: TrainingData, p: TrainParams) -> dict:
 
     def threshold_for_scene_precision(precision: float) -> float:
         """The loosest threshold at which the fold bags' legs against their scenes' background keep
-        `precision` (the strictest one there is if none does)."""
+        `precision`; ValueError if none does."""
         margins = np.concatenate([mp, ms])
         is_leg = np.concatenate([np.ones(len(mp), bool), np.zeros(len(ms), bool)])
-        order = np.argsort(-margins, kind="stable")
-        tp = np.cumsum(is_leg[order])
-        held = tp / np.arange(1, len(order) + 1) >= precision
-        if not held.any():
-            return float(margins[order[0]])
-        last = int(np.nonzero(held)[0][-1])
-        return float(margins[order[last + 1]]) if last + 1 < len(order) else float(margins[order[-1]]) - 1e-6
+        ranked = np.argsort(-margins, kind="stable")
+        sorted_margins = margins[ranked]
+        tp = np.cumsum(is_leg[ranked])
+        keeps = tp / np.arange(1, len(ranked) + 1) >= precision
+        # a threshold keeps a whole run of equal margins or none of it: cut only where the margin drops
+        keeps[:-1] &= sorted_margins[:-1] > sorted_margins[1:]
+        if not keeps.any():
+            raise ValueError(
+                f"no threshold keeps precision {precision} in the fold bags' scenes in cross-validation "
+                "(lower --target-scene-precision, or 0 to calibrate on false legs per scan alone)"
+            )
+        last = int(np.nonzero(keeps)[0][-1])
+        return float(sorted_margins[last + 1]) if last + 1 < len(ranked) else float(sorted_margins[-1]) - 1e-6
 
     by_false = threshold_for(p.target_false_per_scan)
     by_scene = -np.inf
@@ -342,7 +368,9 @@ def scene_metrics(clf: _lidar_legs.LegClassifier, split: Split) -> dict:
     ms = clf.margins(split.scene_negatives.features)
     thr = clf.threshold
     tp, fp = int((mp > thr).sum()), int((ms > thr).sum())
-    at_recall = float(np.quantile(mp, 0.15)) if len(mp) else thr  # the threshold of recall 0.85
+    # the strictest threshold that finds 85 % of the legs
+    k = int(np.ceil(0.85 * len(mp)))
+    at_recall = float(np.sort(mp)[::-1][k]) if k < len(mp) else -np.inf
     tp85, fp85 = int((mp > at_recall).sum()), int((ms > at_recall).sum())
     return {
         "tp": tp,
@@ -354,6 +382,7 @@ def scene_metrics(clf: _lidar_legs.LegClassifier, split: Split) -> dict:
         "false_per_scan": fp / split.scene_scans if split.scene_scans else 0.0,
         "precision_at_recall_0.85": _precision(tp85, fp85),
         "unknown": split.scene_unknown,
+        "labelled_on_background": split.scene_labelled_on_background,
         "scans": split.scene_scans,
     }
 
@@ -608,7 +637,9 @@ def markdown(r: dict) -> str:
         "bags' background (walls and furniture of the room around the labelled arc, found by background "
         f"subtraction: the scanner stood still): {sc['tp'] + sc['fn']} legs, {sc['fp'] + sc['tn']} "
         f"background segments in {sc['scans']} scans; {sc['unknown']} segments neither (people outside "
-        "the labelled arc, the extraction's cut-out, half-hidden pieces) are not evaluated.",
+        "the labelled arc, the extraction's cut-out, half-hidden pieces) are not evaluated; "
+        f"{sc.get('labelled_on_background', 0)} of the legs stood where the test would call them background "
+        "(they stay legs).",
         "",
         f"precision **{sc['precision']:.3f}**, recall **{sc['recall']:.3f}** at the calibrated threshold "
         f"({sc['fp']} false legs, {sc['false_per_scan']:.3f} per scan); precision at recall 0.85: "

@@ -127,17 +127,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _train(args: argparse.Namespace) -> int:
     from components.lidar_legs_cpp.training import DEFAULT_DATA, DEFAULT_MODEL, TrainParams, run
 
-    p = TrainParams()
-    for name in _TRAIN_PARAMS:
-        if getattr(args, name) is not None:
-            setattr(p, name, getattr(args, name))
+    given = {name: getattr(args, name) for name in _TRAIN_PARAMS if getattr(args, name) is not None}
     if args.ignore_jumps:
-        p.ignored_features = ["jump_before", "jump_after"]
+        given["ignored_features"] = ["jump_before", "jump_after"]
     if args.no_scene_background:
-        p.scene_background = False
+        given["scene_background"] = False
     args.out = args.out or DEFAULT_MODEL
     args.data = args.data or DEFAULT_DATA
     try:
+        p = TrainParams(**given)  # checks the values' ranges
         report = run(args.data, args.out, p, ablations=not args.no_ablations)
     except (FileNotFoundError, ValueError, RuntimeError) as err:
         print(f"mmr lidar train: {err}", file=sys.stderr)
