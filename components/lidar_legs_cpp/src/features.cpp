@@ -41,7 +41,7 @@ std::array<double, 2> inscribed_angles(const std::vector<Point>& pts) {
   for (std::size_t i = 1; i + 1 < pts.size(); ++i) {
     const double ux = a.x - pts[i].x, uy = a.y - pts[i].y;
     const double vx = b.x - pts[i].x, vy = b.y - pts[i].y;
-    if (std::hypot(ux, uy) < 1e-9 || std::hypot(vx, vy) < 1e-9) continue;  // no angle at an end point
+    if (planar_norm(ux, uy) < 1e-9 || planar_norm(vx, vy) < 1e-9) continue;  // no angle at an end point
     const double angle = std::fabs(std::atan2(ux * vy - uy * vx, ux * vx + uy * vy));
     sum += angle;
     sum_sq += angle * angle;
@@ -105,11 +105,11 @@ FeatureVector features_of(const Segment& segment, const SegmentGeometry& g) {
   const double scatter = (g.sxx + g.syy) * n;  // sum |p - mean|^2
   f[kStdDev] = static_cast<float>(std::sqrt(scatter / (n - 1.0)));
   double dev = 0.0;
-  for (const Point& p : pts) dev += std::hypot(p.x - g.mx, p.y - g.my);
+  for (const Point& p : pts) dev += planar_norm(p.x - g.mx, p.y - g.my);
   f[kMeanDevFromMedian] = static_cast<float>(dev / n);
   f[kJumpBefore] = static_cast<float>(capped_jump(segment.gap_before));
   f[kJumpAfter] = static_cast<float>(capped_jump(segment.gap_after));
-  f[kWidth] = static_cast<float>(std::hypot(pts.back().x - pts.front().x, pts.back().y - pts.front().y));
+  f[kWidth] = static_cast<float>(planar_norm(pts.back().x - pts.front().x, pts.back().y - pts.front().y));
 
   // Line: eigenvalues of the 2x2 covariance.
   const double half_trace = 0.5 * (g.sxx + g.syy);
@@ -151,7 +151,7 @@ FeatureVector features_of(const Segment& segment, const SegmentGeometry& g) {
   double circ = 0.0;
   if (circle_ok) {
     for (const Point& p : pts) {
-      const double e = radius - std::hypot(p.x - ccx, p.y - ccy);
+      const double e = radius - planar_norm(p.x - ccx, p.y - ccy);
       circ += e * e;
     }
   } else {
@@ -162,7 +162,7 @@ FeatureVector features_of(const Segment& segment, const SegmentGeometry& g) {
 
   // Boundary: consecutive distances, curvature, turning angles.
   const auto step = [&pts](std::size_t i) {  // distance from point i - 1 to point i
-    return std::hypot(pts[i].x - pts[i - 1].x, pts[i].y - pts[i - 1].y);
+    return planar_norm(pts[i].x - pts[i - 1].x, pts[i].y - pts[i - 1].y);
   };
   double length = 0.0, length_sq = 0.0;
   for (std::size_t i = 1; i < count; ++i) {
@@ -183,7 +183,7 @@ FeatureVector features_of(const Segment& segment, const SegmentGeometry& g) {
     const double ax = pts[i].x - pts[i - 1].x, ay = pts[i].y - pts[i - 1].y;
     const double bx = pts[i + 1].x - pts[i].x, by = pts[i + 1].y - pts[i].y;
     const double la = step(i), lb = step(i + 1);
-    const double lc = std::hypot(pts[i + 1].x - pts[i - 1].x, pts[i + 1].y - pts[i - 1].y);
+    const double lc = planar_norm(pts[i + 1].x - pts[i - 1].x, pts[i + 1].y - pts[i - 1].y);
     if (la < 1e-9 || lb < 1e-9 || lc < 1e-9) continue;  // repeated points carry no shape
     const double cross = ax * by - ay * bx;
     curvature += 2.0 * std::fabs(cross) / (la * lb * lc);
@@ -196,11 +196,11 @@ FeatureVector features_of(const Segment& segment, const SegmentGeometry& g) {
   }
   f[kMeanCurvature] = static_cast<float>(curvature);
   f[kMeanAngularDifference] = static_cast<float>(turning);
-  const double range = std::hypot(g.cx, g.cy);
+  const double range = planar_norm(g.cx, g.cy);
   f[kDistance] = static_cast<float>(range);
 
   f[kConvexity] =
-      static_cast<float>(circle_ok ? clamp_abs(std::hypot(ccx, ccy) - range, kConvexityCap) : 0.0);
+      static_cast<float>(circle_ok ? clamp_abs(planar_norm(ccx, ccy) - range, kConvexityCap) : 0.0);
   const std::array<double, 2> inscribed = inscribed_angles(pts);
   f[kInscribedAngleMean] = static_cast<float>(inscribed[0]);
   f[kInscribedAngleStd] = static_cast<float>(inscribed[1]);
@@ -248,7 +248,7 @@ std::vector<FeatureVector> compute_features(const std::vector<Segment>& segments
   std::vector<int> nearby(m, 0);
   for (std::size_t i = 0; i < m; ++i) {
     for (std::size_t j = i + 1; j < m; ++j) {
-      const double d = std::hypot(centre[i][0] - centre[j][0], centre[i][1] - centre[j][1]);
+      const double d = planar_norm(centre[i][0] - centre[j][0], centre[i][1] - centre[j][1]);
       nearest[i] = std::min(nearest[i], d);
       nearest[j] = std::min(nearest[j], d);
       if (std::fabs(out[i][kWidth] - out[j][kWidth]) < kSimilarWidth) {

@@ -50,13 +50,13 @@ std::vector<Segment> jump_distance_segments(const std::vector<Point>& points,
     runs.front() = std::move(last);
     runs.pop_back();
   }
-  const auto dist = [](const Point& a, const Point& b) { return std::hypot(a.x - b.x, a.y - b.y); };
+  const auto dist = [](const Point& a, const Point& b) { return planar_norm(a.x - b.x, a.y - b.y); };
   // Across the seam of a full turn the beam indices do not say whether two points are adjacent, so the
   // seam's neighbours count as "nothing in front" (the default): one beam pair in a whole turn.
   const auto occlusion = [](const Point& outside, const Point& end) {
     const std::size_t beams = outside.beam > end.beam ? outside.beam - end.beam : end.beam - outside.beam;
     if (beams > kAdjacentBeams) return std::numeric_limits<double>::infinity();
-    return std::hypot(outside.x, outside.y) - std::hypot(end.x, end.y);
+    return planar_norm(outside.x, outside.y) - planar_norm(end.x, end.y);
   };
   const std::size_t n = runs.size();
   for (std::size_t i = 0; i < n; ++i) {

@@ -8,6 +8,7 @@
 // as one segment separated from the wall behind it.
 #pragma once
 
+#include <cmath>
 #include <cstddef>
 #include <limits>
 #include <vector>
@@ -29,6 +30,10 @@ struct Point {
   double y = 0.0;
   std::size_t beam = 0;
 };
+
+// Length of (dx, dy). Not std::hypot: its guard against overflow and underflow, which laser
+// coordinates in metres never come near, made it a fifth of a scan's time.
+inline double planar_norm(double dx, double dy) { return std::sqrt(dx * dx + dy * dy); }
 
 // The valid readings of `scan` as points, in beam order. Throws std::invalid_argument if the scan's
 // geometry is unusable (a non-finite angle or increment, range_max <= range_min).
