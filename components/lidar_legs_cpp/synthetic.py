@@ -39,7 +39,7 @@ def add_leg_pair(
 
     The person stands in the scanner's field of view between 0.5 m and `max_distance`; each leg is a
     circle of radius 5-8 cm, the legs 10-45 cm apart centre to centre; the range noise added to the
-    legs' readings has a standard deviation drawn from `noise` (metres): scanners differ (1-3 cm).
+    legs' readings has a standard deviation drawn from `noise` (metres): scanners differ (0.5-2.5 cm).
     """
     fov = scan.angle_increment * (len(scan.ranges) - 1)
     lo, hi = sorted((scan.angle_min, scan.angle_min + fov))

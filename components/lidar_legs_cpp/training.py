@@ -67,7 +67,8 @@ class TrainParams:
     # negatives are repeated `hard_negative_copies` more times (their weight multiplied) and the model is
     # fitted again; 0 copies = one plain fit. Done inside every cross-validation fold too. Off since the
     # scenes' background is among the negatives: at the calibrated precision below, 500 x 2 gave a
-    # cross-validated recall of 0.772 against 0.780 without (the report's variants show it held out).
+    # cross-validated recall of 0.772 against 0.780 without, in a first training (within the noise; the
+    # report's variants show it held out).
     hard_negatives: int = 500
     hard_negative_copies: int = 0
     # The decision threshold is calibrated by cross-validation on the training data only (each fold

@@ -47,8 +47,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=_TrainDefaults,
         help="train the AdaBoost leg classifier on leg_tracker's labelled real scans",
         description="Builds the training set (segments matched to leg labels; background from "
-        "the people-free bag), holds out whole bags, trains cv::ml::Boost, writes the model and "
-        "a report (<model>_report.md/.json) beside it.",
+        "the people-free bag and from the positive bags' own scenes), holds out whole bags, trains "
+        "cv::ml::Boost, writes the model and a report (<model>_report.md/.json) beside it.",
     )
     t.add_argument(
         "--data",
