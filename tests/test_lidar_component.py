@@ -72,9 +72,12 @@ def test_component_detects_persons_from_both_inputs_and_counts_bad_ones(
         scan_pub.put(messages.encode(good))
         cdr_pub.put(ros2_scan_cdr(person_scan(2.5, 0.0, t=0.9)))
         wait_for(lambda: len(objects) >= 2, 10, "persons from both inputs")
+        # a status counts a ROS 2 scan as received before its person is counted: wait for both
         wait_for(
             lambda: (
-                watch.status.counters.get("received_ros2", 0) >= 2 and watch.status.counters["rejected"] >= 4
+                watch.status.counters.get("received_ros2", 0) >= 2
+                and watch.status.counters["rejected"] >= 4
+                and watch.status.counters.get("persons", 0) >= 2
             ),
             5,
             "the counters",
