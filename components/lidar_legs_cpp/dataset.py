@@ -100,21 +100,21 @@ def match_segments(centroids: np.ndarray, labels: np.ndarray, radius: float) -> 
 
 
 def positive_segments(
-    bags: Iterable[Path], match_radius: float, jump_distance: float, min_points: int
+    scans: Iterable[LabelledScan], source: str, match_radius: float, jump_distance: float, min_points: int
 ) -> tuple[SegmentSet, int, int]:
-    """Matched leg segments of positive bags. Returns (set, labels matched, labels in all)."""
+    """Matched leg segments of a positive bag's scans (`labelled_scans`). Returns (set, labels matched,
+    labels in all)."""
     out = SegmentSet()
     matched = total = 0
-    for bag in bags:
-        rows = []
-        for ls in labelled_scans(bag):
-            feats, cents = scan_features(ls.scan, jump_distance, min_points)
-            m = match_segments(cents, ls.labels, match_radius)
-            total += len(m)
-            matched += int((m >= 0).sum())
-            rows.extend(feats[i] for i in m if i >= 0)
-        if rows:
-            out.extend(np.stack(rows), np.ones(len(rows)), f"{bag.name}:{POSITIVE_TOPIC}")
+    rows = []
+    for ls in scans:
+        feats, cents = scan_features(ls.scan, jump_distance, min_points)
+        m = match_segments(cents, ls.labels, match_radius)
+        total += len(m)
+        matched += int((m >= 0).sum())
+        rows.extend(feats[i] for i in m if i >= 0)
+    if rows:
+        out.extend(np.stack(rows), np.ones(len(rows)), f"{source}:{POSITIVE_TOPIC}")
     return out, matched, total
 
 

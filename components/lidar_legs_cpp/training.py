@@ -224,22 +224,27 @@ def build_sets(data: Path, p: TrainParams) -> tuple[TrainingData, Split, list, l
     missing = [n for n in [*p.train_bags, *p.holdout_bags, p.negative_bag] if not (d / n).exists()]
     if missing:
         raise FileNotFoundError(f"training data: {missing} not found in {d}")
+    scans_by_bag = {b: ds.labelled_scans(d / b) for b in [*p.train_bags, *p.holdout_bags]}  # read once
+
+    def legs(b: str) -> tuple[ds.SegmentSet, int, int]:
+        return ds.positive_segments(scans_by_bag[b], b, p.match_radius, p.jump_distance, p.min_points)
+
     pos_by_bag, matched, total = {}, 0, 0
     scenes = {}
     for b in p.train_bags:
-        pos_by_bag[b], m, t = ds.positive_segments([d / b], p.match_radius, p.jump_distance, p.min_points)
+        pos_by_bag[b], m, t = legs(b)
         matched, total = matched + m, total + t
-        scenes[b] = _scene_background(ds.labelled_scans(d / b), b, p)
-    ho_pos, ho_m, ho_t = ds.positive_segments(
-        [d / b for b in p.holdout_bags], p.match_radius, p.jump_distance, p.min_points
-    )
+        scenes[b] = _scene_background(scans_by_bag[b], b, p)
+    ho_pos, ho_m, ho_t = ds.SegmentSet(), 0, 0
+    for b in p.holdout_bags:
+        pos, m, t = legs(b)
+        ho_pos, ho_m, ho_t = ho_pos + pos, ho_m + m, ho_t + t
     neg_train, neg_held = ds.negative_scans(d / p.negative_bag, p.negative_holdout_fraction)
     neg_feats = [ds.scan_features(s, p.jump_distance, p.min_points)[0] for s in neg_train]
     tr_neg = ds.background(neg_feats, p.negative_bag)
     ho_neg = ds.negative_segments(neg_held, p.jump_distance, p.min_points, p.negative_bag)
-    held_by_bag = {b: ds.labelled_scans(d / b) for b in p.holdout_bags}
-    held_scans = [ls for b in p.holdout_bags for ls in held_by_bag[b]]
-    ho_scenes = [_scene_background(held_by_bag[b], b, p) for b in p.holdout_bags]
+    held_scans = [ls for b in p.holdout_bags for ls in scans_by_bag[b]]
+    ho_scenes = [_scene_background(scans_by_bag[b], b, p) for b in p.holdout_bags]
     ho_scene_neg = ds.SegmentSet()
     for sc in ho_scenes:
         ho_scene_neg = ho_scene_neg + sc.segments
@@ -291,12 +296,8 @@ def calibrate_threshold(training: TrainingData, p: TrainParams) -> dict:
     def threshold_for_scene_precision(precision: float) -> float:
         """The loosest threshold at which the fold bags' legs against their scenes' background keep
         `precision`; ValueError if none does."""
-        margins = np.concatenate([mp, ms])
-        is_leg = np.concatenate([np.ones(len(mp), bool), np.zeros(len(ms), bool)])
-        ranked = np.argsort(-margins, kind="stable")
-        sorted_margins = margins[ranked]
-        tp = np.cumsum(is_leg[ranked])
-        keeps = tp / np.arange(1, len(ranked) + 1) >= precision
+        sorted_margins, tp = _ranked(mp, ms)
+        keeps = tp / np.arange(1, len(tp) + 1) >= precision
         # a threshold keeps a whole run of equal margins or none of it: cut only where the margin drops
         keeps[:-1] &= sorted_margins[:-1] > sorted_margins[1:]
         if not keeps.any():
@@ -305,7 +306,7 @@ def calibrate_threshold(training: TrainingData, p: TrainParams) -> dict:
                 "(lower --target-scene-precision, or 0 to calibrate on false legs per scan alone)"
             )
         last = int(np.nonzero(keeps)[0][-1])
-        return float(sorted_margins[last + 1]) if last + 1 < len(ranked) else float(sorted_margins[-1]) - 1e-6
+        return float(sorted_margins[last + 1]) if last + 1 < len(tp) else float(sorted_margins[-1]) - 1e-6
 
     by_false = threshold_for(p.target_false_per_scan)
     by_scene = -np.inf
@@ -526,6 +527,15 @@ def run(data: Path, out: Path, p: TrainParams, ablations: bool = True) -> dict:
     return report
 
 
+def _ranked(legs: np.ndarray, background: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Legs' and background's margins together from the highest down: (margins, legs among the first
+    i + 1), so that precision at cut i is tp[i] / (i + 1)."""
+    margins = np.concatenate([legs, background])
+    is_leg = np.concatenate([np.ones(len(legs), bool), np.zeros(len(background), bool)])
+    order = np.argsort(-margins, kind="stable")
+    return margins[order], np.cumsum(is_leg[order])
+
+
 def precision_recall_curve(
     clf: _lidar_legs.LegClassifier, split: Split, negatives: ds.SegmentSet | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -533,12 +543,8 @@ def precision_recall_curve(
     negatives are the split's people-free ones unless given (e.g. its scene background)."""
     mp = clf.margins(split.positives.features)
     mn = clf.margins((split.negatives if negatives is None else negatives).features)
-    margins = np.concatenate([mp, mn])
-    is_leg = np.concatenate([np.ones(len(mp), bool), np.zeros(len(mn), bool)])
-    order = np.argsort(-margins, kind="stable")
-    tp = np.cumsum(is_leg[order])
-    fp = np.cumsum(~is_leg[order])
-    return tp / (tp + fp), tp / max(len(mp), 1)
+    _margins, tp = _ranked(mp, mn)
+    return tp / np.arange(1, len(tp) + 1), tp / max(len(mp), 1)
 
 
 def precision_recall_plot(clf: _lidar_legs.LegClassifier, split: Split, points: list[dict], path: Path,
